@@ -1,0 +1,118 @@
+//! Per-stage timings for `asparagus-vision bench` and `cargo bench`.
+//!
+//! Times are wall-clock per call, median and minimum over the iterations,
+//! after warm-up. A GPU row times upload + dispatch + wait for completion
+//! (no readback: the pipeline keeps data on the GPU between stages).
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::calib::{CameraCalibration, Distortion};
+use crate::config::CloudConfig;
+use crate::error::Result;
+use crate::frame::DepthFrame;
+use crate::pipeline::{Backend, CloudStage};
+use crate::rng;
+
+/// One line of the bench table (the DESIGN.md contract's keys, and the frame size).
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchRow {
+    pub stage: String,
+    pub backend: String,
+    pub adapter: String,
+    pub width: u32,
+    pub height: u32,
+    pub iterations: usize,
+    pub ms_median: f64,
+    pub ms_min: f64,
+    pub fps: f64,
+}
+
+/// Median and minimum milliseconds of `iters` calls of `f`, after `warmup` calls.
+pub fn time_ms(warmup: usize, iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, f64)> {
+    for _ in 0..warmup {
+        f()?;
+    }
+    let mut ms = Vec::with_capacity(iters.max(1));
+    for _ in 0..iters.max(1) {
+        let t = Instant::now();
+        f()?;
+        ms.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    ms.sort_by(f64::total_cmp);
+    Ok((ms[ms.len() / 2], ms[0]))
+}
+
+/// A pinhole camera of `width x height` with a ~70° horizontal field of view
+/// (Kinect v2-like), for synthetic frames of any size.
+pub fn synthetic_camera(width: u32, height: u32) -> CameraCalibration {
+    let f = width as f64 / (2.0 * 35f64.to_radians().tan());
+    CameraCalibration {
+        name: format!("synthetic {width}x{height}, 70° HFOV"),
+        width,
+        height,
+        fx: f,
+        fy: f,
+        cx: (width as f64 - 1.0) / 2.0,
+        cy: (height as f64 - 1.0) / 2.0,
+        depth_scale: 0.001,
+        distortion: Distortion::default(),
+    }
+}
+
+/// A seeded synthetic depth frame: a tilted floor 0.6-2 m away, noise of a few
+/// millimetres, and about 3 % of pixels without a return.
+pub fn synthetic_depth(width: u32, height: u32, seed: u64) -> DepthFrame {
+    let n = width as usize * height as usize;
+    let data = (0..n)
+        .map(|i| {
+            let v = (i / width.max(1) as usize) as f64 / height.max(1) as f64;
+            if rng::uniform(seed, 2 * i as u64) < 0.03 {
+                0
+            } else {
+                let z = 2000.0 - 1400.0 * v + 6.0 * (rng::uniform(seed, 2 * i as u64 + 1) - 0.5);
+                z as u16
+            }
+        })
+        .collect();
+    DepthFrame {
+        width,
+        height,
+        data,
+        timestamp: 0.0,
+    }
+}
+
+/// Time `depth_to_points` on one backend.
+pub fn bench_depth_to_points(backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
+    let calib = synthetic_camera(width, height);
+    let frame = synthetic_depth(width, height, 7);
+    let mut stage = CloudStage::new(backend, &calib, &CloudConfig::default())?;
+    let (ms_median, ms_min) = time_ms(3, iters, || stage.run_in_place(&frame))?;
+    Ok(BenchRow {
+        stage: "depth_to_points".into(),
+        backend: backend.name().into(),
+        adapter: backend.adapter(),
+        width,
+        height,
+        iterations: iters,
+        ms_median,
+        ms_min,
+        fps: 1e3 / ms_median,
+    })
+}
+
+/// The stages `bench --stage` knows.
+pub const STAGES: &[&str] = &["depth_to_points"];
+
+/// Run one named stage.
+pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
+    match stage {
+        "depth_to_points" => bench_depth_to_points(backend, width, height, iters),
+        other => Err(crate::Error::Config(format!(
+            "unknown stage {other:?}; known stages: {}",
+            STAGES.join(", ")
+        ))),
+    }
+}

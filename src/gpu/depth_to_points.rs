@@ -1,0 +1,243 @@
+//! Host side of `shaders/depth_to_points.wgsl` (CPU twin: `src/cpu/depth_to_points.rs`).
+//!
+//! Bindings (= shader order = CPU argument order): 0 params (uniform),
+//! 1 depth (u16 pairs packed in u32), 2 rays, 3 points (out).
+//! [`DepthToPoints`] is built once per device; [`DepthToPointsBuffers`] once
+//! per frame size and reused frame after frame.
+
+use glam::Vec4;
+
+use crate::calib::RayTable;
+use crate::error::{Error, Result};
+use crate::gpu::context::{grid_1d, GpuContext};
+use crate::layout::DepthToPointsParams;
+
+/// The compiled kernel and its bind-group layout.
+pub struct DepthToPoints {
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+}
+
+/// Buffers for one frame size.
+pub struct DepthToPointsBuffers {
+    pub width: u32,
+    pub height: u32,
+    params: wgpu::Buffer,
+    depth: wgpu::Buffer,
+    rays: wgpu::Buffer,
+    /// The organised cloud, `width * height` vec4, left on the GPU for later stages.
+    pub points: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+}
+
+fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
+    wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage { read_only },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    }
+}
+
+impl DepthToPoints {
+    /// Compile the kernel.
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        let module = ctx.shader("depth_to_points")?;
+        ctx.scoped("creating the depth_to_points pipeline", || {
+            let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+                label: Some("depth_to_points"),
+                entries: &[
+                    wgpu::BindGroupLayoutEntry {
+                        binding: 0,
+                        visibility: wgpu::ShaderStages::COMPUTE,
+                        ty: wgpu::BindingType::Buffer {
+                            ty: wgpu::BufferBindingType::Uniform,
+                            has_dynamic_offset: false,
+                            min_binding_size: None,
+                        },
+                        count: None,
+                    },
+                    storage_entry(1, true),
+                    storage_entry(2, true),
+                    storage_entry(3, false),
+                ],
+            });
+            let pl = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: Some("depth_to_points"),
+                bind_group_layouts: &[Some(&layout)],
+                immediate_size: 0,
+            });
+            let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some("depth_to_points"),
+                layout: Some(&pl),
+                module: &module,
+                entry_point: Some("main"),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            DepthToPoints { pipeline, layout }
+        })
+    }
+
+    /// Buffers for frames of `width x height`.
+    pub fn buffers(&self, ctx: &GpuContext, width: u32, height: u32) -> Result<DepthToPointsBuffers> {
+        let n = width as u64 * height as u64;
+        if n == 0 {
+            return Err(Error::Frame(format!("depth_to_points: empty frame {width}x{height}")));
+        }
+        let point_bytes = n * 16;
+        if point_bytes > ctx.device.limits().max_storage_buffer_binding_size as u64 {
+            return Err(Error::Gpu(format!(
+                "depth_to_points: a {width}x{height} cloud ({point_bytes} bytes) exceeds the adapter's storage binding limit"
+            )));
+        }
+        let dev = &ctx.device;
+        ctx.scoped("allocating depth_to_points buffers", || {
+            let mk = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+                dev.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size,
+                    usage,
+                    mapped_at_creation: false,
+                })
+            };
+            use wgpu::BufferUsages as U;
+            let params = mk(
+                "d2p params",
+                std::mem::size_of::<DepthToPointsParams>() as u64,
+                U::UNIFORM | U::COPY_DST,
+            );
+            let depth = mk("d2p depth", n.div_ceil(2) * 4, U::STORAGE | U::COPY_DST);
+            let rays = mk("d2p rays", point_bytes, U::STORAGE | U::COPY_DST);
+            let points = mk("d2p points", point_bytes, U::STORAGE | U::COPY_SRC);
+            let staging = mk("d2p staging", point_bytes, U::MAP_READ | U::COPY_DST);
+            let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+                label: Some("depth_to_points"),
+                layout: &self.layout,
+                entries: &[
+                    wgpu::BindGroupEntry {
+                        binding: 0,
+                        resource: params.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 1,
+                        resource: depth.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 2,
+                        resource: rays.as_entire_binding(),
+                    },
+                    wgpu::BindGroupEntry {
+                        binding: 3,
+                        resource: points.as_entire_binding(),
+                    },
+                ],
+            });
+            DepthToPointsBuffers {
+                width,
+                height,
+                params,
+                depth,
+                rays,
+                points,
+                staging,
+                bind_group,
+            }
+        })
+    }
+
+    /// Record the kernel into `encoder`.
+    pub fn dispatch(&self, encoder: &mut wgpu::CommandEncoder, bufs: &DepthToPointsBuffers) {
+        let (x, y) = grid_1d(bufs.width * bufs.height);
+        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some("depth_to_points"),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(&self.pipeline);
+        pass.set_bind_group(0, &bufs.bind_group, &[]);
+        pass.dispatch_workgroups(x, y, 1);
+    }
+
+    /// Upload one frame, run the kernel, wait, and read the cloud back.
+    /// For tests and one-shot commands; the pipeline keeps points on the GPU.
+    pub fn run(
+        &self,
+        ctx: &GpuContext,
+        bufs: &DepthToPointsBuffers,
+        params: &DepthToPointsParams,
+        depth: &[u16],
+    ) -> Result<Vec<Vec4>> {
+        bufs.write_params(ctx, params)?;
+        bufs.write_depth(ctx, depth)?;
+        let n = bufs.len();
+        ctx.scoped("running depth_to_points", || {
+            let mut enc = ctx.device.create_command_encoder(&Default::default());
+            self.dispatch(&mut enc, bufs);
+            enc.copy_buffer_to_buffer(&bufs.points, 0, &bufs.staging, 0, (n * 16) as u64);
+            ctx.queue.submit([enc.finish()]);
+        })?;
+        ctx.read_mapped::<Vec4>(&bufs.staging, n)
+    }
+}
+
+impl DepthToPointsBuffers {
+    /// Pixels per frame.
+    pub fn len(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// True for a zero-pixel frame (never: `buffers` refuses them).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Upload the uniform; its size must match these buffers.
+    pub fn write_params(&self, ctx: &GpuContext, params: &DepthToPointsParams) -> Result<()> {
+        if (params.width, params.height) != (self.width, self.height) {
+            return Err(Error::Frame(format!(
+                "depth_to_points: params for {}x{} given to buffers of {}x{}",
+                params.width, params.height, self.width, self.height
+            )));
+        }
+        ctx.queue.write_buffer(&self.params, 0, bytemuck::bytes_of(params));
+        Ok(())
+    }
+
+    /// Upload the ray table (once per calibration).
+    pub fn write_rays(&self, ctx: &GpuContext, rays: &RayTable) -> Result<()> {
+        if (rays.width, rays.height) != (self.width, self.height) {
+            return Err(Error::Frame(format!(
+                "depth_to_points: ray table of {}x{} given to buffers of {}x{}",
+                rays.width, rays.height, self.width, self.height
+            )));
+        }
+        ctx.queue.write_buffer(&self.rays, 0, bytemuck::cast_slice(&rays.rays));
+        Ok(())
+    }
+
+    /// Upload one depth frame (no allocation: an odd last sample is padded in place).
+    pub fn write_depth(&self, ctx: &GpuContext, depth: &[u16]) -> Result<()> {
+        if depth.len() != self.len() {
+            return Err(Error::Frame(format!(
+                "depth_to_points: {} depth samples given to buffers of {}x{}",
+                depth.len(),
+                self.width,
+                self.height
+            )));
+        }
+        let even = depth.len() & !1;
+        if even > 0 {
+            ctx.queue.write_buffer(&self.depth, 0, bytemuck::cast_slice(&depth[..even]));
+        }
+        if even < depth.len() {
+            let last = [depth[even], 0u16];
+            ctx.queue.write_buffer(&self.depth, (even * 2) as u64, bytemuck::cast_slice(&last));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,59 @@
+//! The WGSL sources, embedded in the binary, and the tiny `#import` step that
+//! pulls shared files (`shaders/common.wgsl`) into a kernel.
+//!
+//! A line `#import NAME` is replaced by the text of `shaders/NAME.wgsl`, once
+//! per kernel however often it is imported (imports may nest).
+
+use crate::error::{Error, Result};
+
+/// Every shader file, by name (file stem). `kernels_tests/shaders.rs` checks
+/// this list against the `shaders/` folder and validates each with naga.
+pub const SOURCES: &[(&str, &str)] = &[
+    ("common", include_str!("../../shaders/common.wgsl")),
+    ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
+];
+
+/// The raw text of a shader file.
+pub fn raw(name: &str) -> Result<&'static str> {
+    SOURCES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, s)| *s)
+        .ok_or_else(|| Error::Gpu(format!("no shader named {name:?} (shaders/{name}.wgsl)")))
+}
+
+/// A shader with its `#import`s resolved.
+pub fn source(name: &str) -> Result<String> {
+    let mut out = String::new();
+    let mut seen = Vec::new();
+    expand(name, &mut out, &mut seen)?;
+    Ok(out)
+}
+
+fn expand(name: &str, out: &mut String, seen: &mut Vec<String>) -> Result<()> {
+    if seen.iter().any(|s| s == name) {
+        return Ok(());
+    }
+    seen.push(name.to_string());
+    for line in raw(name)?.lines() {
+        match line.trim().strip_prefix("#import") {
+            Some(dep) => expand(dep.trim(), out, seen)?,
+            None => {
+                out.push_str(line);
+                out.push('\n');
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn imports_are_resolved_once() {
+        let s = super::source("depth_to_points").unwrap();
+        assert!(!s.contains("#import"));
+        assert_eq!(s.matches("const WG_SIZE").count(), 1);
+        assert!(super::source("no_such_kernel").is_err());
+    }
+}

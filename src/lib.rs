@@ -1,0 +1,24 @@
+//! asparagus-vision: a perception engine for selective robotic harvesting of
+//! green asparagus, after M. Peebles' PhD thesis (AHR-1 and AHR-2 harvesters).
+//!
+//! Every heavy stage is a WGSL compute shader run through wgpu ([`gpu`]) with
+//! a CPU twin of the same maths ([`cpu`]) that is both the test oracle and
+//! the backend where no GPU exists. See `DESIGN.md`-style notes in the README.
+
+pub mod bench;
+pub mod calib;
+pub mod config;
+pub mod cpu;
+pub mod error;
+pub mod frame;
+pub mod gpu;
+pub mod io;
+pub mod layout;
+pub mod pipeline;
+pub mod rng;
+
+pub use calib::CameraCalibration;
+pub use config::Config;
+pub use error::{Error, Result};
+pub use frame::{DepthFrame, OrganisedCloud, RgbFrame};
+pub use pipeline::{Backend, BackendChoice, CloudStage};

@@ -1,0 +1,205 @@
+//! The `asparagus-vision` command line: every figure a user or a check needs.
+//! Each command takes `--json` for one JSON object on stdout.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use asparagus_vision::{
+    bench,
+    config::Config,
+    gpu::context::{describe, list_adapters},
+    io::{depth_image, pcd},
+    Backend, BackendChoice, CameraCalibration, CloudStage,
+};
+use clap::{Parser, Subcommand};
+use serde_json::json;
+
+#[derive(Parser)]
+#[command(name = "asparagus-vision", version, about = "Perception engine for selective asparagus harvesting")]
+struct Cli {
+    /// Configuration file (TOML); every field has a default.
+    #[arg(long, global = true)]
+    config: Option<PathBuf>,
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Depth image (16-bit PNG/TIFF) → organised point cloud.
+    Cloud {
+        #[arg(long)]
+        depth: PathBuf,
+        #[arg(long)]
+        calib: PathBuf,
+        #[arg(long, value_enum, default_value = "auto")]
+        backend: BackendChoice,
+        /// Write the cloud as binary PCD.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Override the valid range, metres.
+        #[arg(long)]
+        z_min: Option<f32>,
+        #[arg(long)]
+        z_max: Option<f32>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Per-stage timings on the CPU and GPU backends.
+    Bench {
+        /// Stage to time (default: all).
+        #[arg(long)]
+        stage: Option<String>,
+        /// Comma-separated backends.
+        #[arg(long, default_value = "cpu,gpu", value_delimiter = ',')]
+        backend: Vec<String>,
+        /// Frame size WxH (repeatable, comma-separated).
+        #[arg(long, default_value = "512x424", value_delimiter = ',')]
+        size: Vec<String>,
+        /// Timed iterations per row.
+        #[arg(long, default_value_t = 50)]
+        iterations: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// List the GPU adapters wgpu can see.
+    Adapters {
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = s.split_once(['x', 'X']).with_context(|| format!("size {s:?} is not WxH"))?;
+    let (w, h): (u32, u32) = (w.parse()?, h.parse()?);
+    if w == 0 || h == 0 {
+        bail!("size {s:?} must be positive");
+    }
+    Ok((w, h))
+}
+
+fn main() -> anyhow::Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let cfg = match &cli.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    match cli.cmd {
+        Cmd::Cloud {
+            depth,
+            calib,
+            backend,
+            out,
+            z_min,
+            z_max,
+            json,
+        } => {
+            let calib = CameraCalibration::load(&calib)?;
+            let frame = depth_image::read_depth_for(&depth, &calib)?;
+            let mut cloud_cfg = cfg.cloud.clone();
+            if let Some(z) = z_min {
+                cloud_cfg.z_min = z;
+            }
+            if let Some(z) = z_max {
+                cloud_cfg.z_max = z;
+            }
+            let backend = Backend::select(backend, &cfg.gpu)?;
+            let mut stage = CloudStage::new(&backend, &calib, &cloud_cfg)?;
+            let cloud = stage.run(&frame)?;
+            if let Some(out) = &out {
+                pcd::write_pcd_binary(out, &cloud)?;
+            }
+            let (lo, hi) = cloud.bbox().map_or((None, None), |(a, b)| (Some(a), Some(b)));
+            let report = json!({
+                "depth": depth,
+                "width": cloud.width,
+                "height": cloud.height,
+                "valid_points": cloud.valid_count(),
+                "bbox_min": lo,
+                "bbox_max": hi,
+                "backend": backend.name(),
+                "adapter": backend.adapter(),
+                "out": out,
+            });
+            if json {
+                println!("{report}");
+            } else {
+                println!("{}x{} depth → {} valid points", cloud.width, cloud.height, cloud.valid_count());
+                println!("bbox min {:?}  max {:?} (m, camera frame)", lo, hi);
+                println!("backend {} on {}", backend.name(), backend.adapter());
+            }
+        }
+        Cmd::Bench {
+            stage,
+            backend,
+            size,
+            iterations,
+            json,
+        } => {
+            let stages: Vec<String> = match stage {
+                Some(s) => vec![s],
+                None => bench::STAGES.iter().map(|s| s.to_string()).collect(),
+            };
+            let sizes = size.iter().map(|s| parse_size(s)).collect::<anyhow::Result<Vec<_>>>()?;
+            let mut backends = Vec::new();
+            for b in &backend {
+                let choice = match b.as_str() {
+                    "cpu" => BackendChoice::Cpu,
+                    "gpu" => BackendChoice::Gpu,
+                    other => bail!("unknown backend {other:?} (cpu, gpu)"),
+                };
+                backends.push(Backend::select(choice, &cfg.gpu)?);
+            }
+            let mut rows = Vec::new();
+            for st in &stages {
+                for &(w, h) in &sizes {
+                    for b in &backends {
+                        eprintln!("bench {st} {w}x{h} on {} ({})…", b.name(), b.adapter());
+                        rows.push(bench::bench_stage(st, b, w, h, iterations)?);
+                    }
+                }
+            }
+            if json {
+                println!("{}", json!({ "rows": rows }));
+            } else {
+                println!(
+                    "{:<18} {:<7} {:<34} {:>10} {:>10} {:>10} {:>10}",
+                    "stage", "backend", "adapter", "size", "ms_median", "ms_min", "fps"
+                );
+                for r in &rows {
+                    println!(
+                        "{:<18} {:<7} {:<34} {:>10} {:>10.3} {:>10.3} {:>10.1}",
+                        r.stage,
+                        r.backend,
+                        r.adapter,
+                        format!("{}x{}", r.width, r.height),
+                        r.ms_median,
+                        r.ms_min,
+                        r.fps
+                    );
+                }
+            }
+        }
+        Cmd::Adapters { json } => {
+            let list = list_adapters();
+            if json {
+                let v: Vec<_> = list
+                    .iter()
+                    .map(|i| json!({"name": i.name, "device_type": format!("{:?}", i.device_type), "backend": format!("{:?}", i.backend), "driver": i.driver}))
+                    .collect();
+                println!("{}", json!({ "adapters": v }));
+            } else if list.is_empty() {
+                println!("no adapters; {}", asparagus_vision::gpu::context::LAVAPIPE_HINT);
+            } else {
+                for i in &list {
+                    println!("{}", describe(i));
+                }
+            }
+        }
+    }
+    Ok(())
+}
