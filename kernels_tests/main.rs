@@ -1,1 +1,9 @@
+//! GPU kernels against their CPU twins, on whatever adapter wgpu finds
+//! (lavapipe in CI), plus the shader-level checks: every `.wgsl` validates
+//! with naga and every shared struct matches its WGSL twin's layout.
+//! One module per kernel, named as its shader.
 
+mod common;
+mod depth_to_points;
+mod layout;
+mod shaders;

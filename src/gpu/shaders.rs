@@ -52,7 +52,7 @@ mod tests {
     #[test]
     fn imports_are_resolved_once() {
         let s = super::source("depth_to_points").unwrap();
-        assert!(!s.contains("#import"));
+        assert!(!s.lines().any(|l| l.trim_start().starts_with("#import")));
         assert_eq!(s.matches("const WG_SIZE").count(), 1);
         assert!(super::source("no_such_kernel").is_err());
     }

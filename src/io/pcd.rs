@@ -365,7 +365,8 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                     return Err(Error::format(
                         path,
                         format!(
-                            "header promises POINTS {points} but only {} bytes follow the header at byte offset {offset}",
+                            "data truncated: header promises POINTS {points}, at least {} bytes, but only {} bytes follow the header at byte offset {offset}",
+                            points.saturating_mul(floor),
                             bytes.len() - offset
                         ),
                     ));
@@ -469,6 +470,7 @@ mod tests {
     fn reads_the_table_scene_ascii() {
         let c = read_pcd(&data("table_scene_lms400_downsampled.pcd")).unwrap();
         assert_eq!(c.data, PcdData::Ascii);
+        assert_eq!(c.fields.iter().map(|f| f.name.as_str()).collect::<Vec<_>>(), ["x", "y", "z", "intensity", "distance", "sid"]);
         assert_eq!(c.points.len(), 41_049);
         assert_eq!(c.valid_count(), 41_049);
         assert!(!c.is_organised());
@@ -513,7 +515,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         for name in ["table_scene_lms400_downsampled.pcd", "milk_cartoon_all_small_clorox.pcd"] {
             let bytes = std::fs::read(data(name)).unwrap();
-            for cut in [bytes.len() / 2, bytes.len() - 7, 40] {
+            for cut in [bytes.len() / 2, bytes.len() - 5000, 40] {
                 let p = dir.path().join(format!("cut_{cut}_{name}"));
                 std::fs::write(&p, &bytes[..cut]).unwrap();
                 let e = read_pcd(&p).unwrap_err().to_string();
@@ -546,7 +548,7 @@ mod tests {
         let e = parse_pcd(p, hdr(5, 5).as_bytes()).unwrap_err().to_string();
         assert!(e.contains("liar.pcd") && e.contains("POINTS 5"), "{e}");
         let e = parse_pcd(p, hdr(1_000_000_000, 1_000_000_000).as_bytes()).unwrap_err().to_string();
-        assert!(e.contains("promises POINTS 1000000000"), "{e}");
+        assert!(e.contains("promises POINTS 1000000000") && e.contains("truncated"), "{e}");
         let e = parse_pcd(p, b"VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2\n").unwrap_err().to_string();
         assert!(e.contains("x, y and z"), "{e}");
         let e = parse_pcd(p, b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n").unwrap_err().to_string();

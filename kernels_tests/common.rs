@@ -1,0 +1,56 @@
+//! Shared test rig: one GPU context for the whole test binary, seeded
+//! inputs, and a dump of both outputs when a comparison fails.
+
+use std::path::PathBuf;
+use std::sync::OnceLock;
+
+use asparagus_vision::gpu::{context::LAVAPIPE_HINT, GpuContext, GpuOptions};
+
+/// The shared context. A missing adapter fails the test (never a silent pass).
+pub fn gpu() -> &'static GpuContext {
+    static CTX: OnceLock<Result<GpuContext, String>> = OnceLock::new();
+    let r = CTX.get_or_init(|| {
+        GpuContext::new(&GpuOptions {
+            adapter: None,
+            allow_software: true,
+        })
+        .map_err(|e| e.to_string())
+    });
+    match r {
+        Ok(ctx) => ctx,
+        Err(e) => panic!("GPU kernel tests need a Vulkan adapter: {e}\nTo run them on the CPU, {LAVAPIPE_HINT}."),
+    }
+}
+
+/// Small seeded generator for test inputs (xorshift64*).
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Self {
+        Rng(seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+    /// Uniform in [lo, hi).
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+    /// Uniform integer in [0, n).
+    pub fn below(&mut self, n: u64) -> u64 {
+        self.next_u64() % n.max(1)
+    }
+}
+
+/// Write both outputs of a failed comparison to `kernels_tests/failures/`
+/// (ignored by git) and return the folder, for the failure message.
+pub fn dump(name: &str, gpu: &[u8], cpu: &[u8]) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("kernels_tests/failures");
+    let _ = std::fs::create_dir_all(&dir);
+    let _ = std::fs::write(dir.join(format!("{name}.gpu.bin")), gpu);
+    let _ = std::fs::write(dir.join(format!("{name}.cpu.bin")), cpu);
+    dir
+}
