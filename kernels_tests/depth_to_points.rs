@@ -80,9 +80,8 @@ fn cases() -> Vec<Case> {
         let (w, h) = sizes[i % sizes.len()];
         let distorted = i % 3 != 0;
         let calib = camera(&mut rng, w, h, distorted);
-        let crop = (i % 4 == 1).then(|| {
-            CropBox::from_mount(0.95, 45.0, [-1.0, -0.3, -0.05], [rng.range(0.5, 3.0) as f32, 0.3, 0.4])
-        });
+        let crop = (i % 4 == 1)
+            .then(|| CropBox::from_mount(0.95, 45.0, [-1.0, -0.3, -0.05], [rng.range(0.5, 3.0) as f32, 0.3, 0.4]));
         let cfg = CloudConfig {
             z_min: rng.range(0.0, 0.6) as f32,
             z_max: rng.range(2.0, 9.0) as f32,
@@ -90,7 +89,11 @@ fn cases() -> Vec<Case> {
         };
         let depth = depth(&mut rng, (w * h) as usize);
         out.push(Case {
-            name: format!("seeded_{i}_{w}x{h}{}{}", if distorted { "_dist" } else { "" }, if i % 4 == 1 { "_crop" } else { "" }),
+            name: format!(
+                "seeded_{i}_{w}x{h}{}{}",
+                if distorted { "_dist" } else { "" },
+                if i % 4 == 1 { "_crop" } else { "" }
+            ),
             calib,
             cfg,
             depth,
@@ -233,7 +236,10 @@ fn crop_box_keeps_only_points_inside_the_bed_box() {
     let kernel = DepthToPoints::new(ctx).unwrap();
     let bufs = kernel.buffers(ctx, 64, 48).unwrap();
     bufs.write_rays(ctx, &rays).unwrap();
-    assert_eq!(kernel.run(ctx, &bufs, &p, &lifted).unwrap(), cpu_points(&p, &lifted, &rays));
+    assert_eq!(
+        kernel.run(ctx, &bufs, &p, &lifted).unwrap(),
+        cpu_points(&p, &lifted, &rays)
+    );
 }
 
 #[test]

@@ -38,7 +38,12 @@ pub fn check(s: &StructLayout) -> Result<(), String> {
     if errs.is_empty() {
         Ok(())
     } else {
-        Err(format!("{} (shaders/{}.wgsl) drifted:\n  {}", s.name, s.shader, errs.join("\n  ")))
+        Err(format!(
+            "{} (shaders/{}.wgsl) drifted:\n  {}",
+            s.name,
+            s.shader,
+            errs.join("\n  ")
+        ))
     }
 }
 
@@ -79,7 +84,20 @@ fn a_drifted_struct_is_caught() {
         name: "DepthToPointsParams",
         shader: "depth_to_points",
         size: std::mem::size_of::<DriftedParams>(),
-        fields: f!(width, height, crop_enabled, depth_scale, z_min, z_max, _pad1, bed_row0, bed_row1, bed_row2, crop_min, crop_max),
+        fields: f!(
+            width,
+            height,
+            crop_enabled,
+            depth_scale,
+            z_min,
+            z_max,
+            _pad1,
+            bed_row0,
+            bed_row1,
+            bed_row2,
+            crop_min,
+            crop_max
+        ),
     };
     let e = check(&drifted).expect_err("a missing padding word must be caught");
     assert!(e.contains("depth_scale @ 12") && e.contains("field count"), "{e}");

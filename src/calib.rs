@@ -201,7 +201,10 @@ mod tests {
                 let (x, y) = (-0.7 + 0.07 * i as f64, -0.6 + 0.06 * j as f64);
                 let (xd, yd) = d.distort(x, y);
                 let (ux, uy) = d.undistort(xd, yd).expect("converges");
-                assert!((ux - x).abs() < 1e-9 && (uy - y).abs() < 1e-9, "({x},{y}) -> ({ux},{uy})");
+                assert!(
+                    (ux - x).abs() < 1e-9 && (uy - y).abs() < 1e-9,
+                    "({x},{y}) -> ({ux},{uy})"
+                );
             }
         }
     }
@@ -221,14 +224,26 @@ mod tests {
         };
         let t = c.ray_table();
         let r = t.rays[100 * 640 + 20];
-        assert_eq!(r, Vec4::new(((20.0 - 320.0) / 525.0) as f32, ((100.0 - 240.0) / 525.0) as f32, 1.0, 1.0));
+        assert_eq!(
+            r,
+            Vec4::new(
+                ((20.0 - 320.0) / 525.0) as f32,
+                ((100.0 - 240.0) / 525.0) as f32,
+                1.0,
+                1.0
+            )
+        );
     }
 
     #[test]
     fn bad_calibration_values_are_errors() {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("bad.toml");
-        std::fs::write(&p, "[depth]\nwidth = 10\nheight = 10\nfx = -1.0\nfy = 1.0\ncx = 5.0\ncy = 5.0\n").unwrap();
+        std::fs::write(
+            &p,
+            "[depth]\nwidth = 10\nheight = 10\nfx = -1.0\nfy = 1.0\ncx = 5.0\ncy = 5.0\n",
+        )
+        .unwrap();
         let e = CameraCalibration::load(&p).unwrap_err().to_string();
         assert!(e.contains("bad.toml") && e.contains("fx"), "{e}");
         std::fs::write(&p, "[depth]\nwidth = 10\n").unwrap();

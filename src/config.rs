@@ -21,7 +21,9 @@ impl Config {
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let cfg: Config = toml::from_str(&text).map_err(|e| Error::format(path, format!("config TOML: {e}")))?;
-        cfg.cloud.validate().map_err(|w| Error::format(path, format!("[cloud]: {w}")))?;
+        cfg.cloud
+            .validate()
+            .map_err(|w| Error::format(path, format!("[cloud]: {w}")))?;
         Ok(cfg)
     }
 }
@@ -94,7 +96,13 @@ impl CropBox {
     }
 
     fn validate(&self) -> std::result::Result<(), String> {
-        let finite = self.bed_from_camera.iter().flatten().chain(&self.min).chain(&self.max).all(|v| v.is_finite());
+        let finite = self
+            .bed_from_camera
+            .iter()
+            .flatten()
+            .chain(&self.min)
+            .chain(&self.max)
+            .all(|v| v.is_finite());
         if !finite {
             return Err("crop box values must be finite".into());
         }
@@ -123,7 +131,10 @@ mod tests {
         // A camera 0.95 m up at 45°: the optical axis meets the soil at range 0.95 * sqrt(2).
         let b = CropBox::from_mount(0.95, 45.0, [0.0; 3], [0.0; 3]);
         let p = [0.0f32, 0.0, 0.95 * 2f32.sqrt()];
-        let z = b.bed_from_camera[2][0] * p[0] + b.bed_from_camera[2][1] * p[1] + b.bed_from_camera[2][2] * p[2] + b.bed_from_camera[2][3];
+        let z = b.bed_from_camera[2][0] * p[0]
+            + b.bed_from_camera[2][1] * p[1]
+            + b.bed_from_camera[2][2] * p[2]
+            + b.bed_from_camera[2][3];
         assert!(z.abs() < 1e-6, "{z}");
     }
 

@@ -15,7 +15,11 @@ use clap::{Parser, Subcommand};
 use serde_json::json;
 
 #[derive(Parser)]
-#[command(name = "asparagus-vision", version, about = "Perception engine for selective asparagus harvesting")]
+#[command(
+    name = "asparagus-vision",
+    version,
+    about = "Perception engine for selective asparagus harvesting"
+)]
 struct Cli {
     /// Configuration file (TOML); every field has a default.
     #[arg(long, global = true)]
@@ -70,7 +74,9 @@ enum Cmd {
 }
 
 fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
-    let (w, h) = s.split_once(['x', 'X']).with_context(|| format!("size {s:?} is not WxH"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .with_context(|| format!("size {s:?} is not WxH"))?;
     let (w, h): (u32, u32) = (w.parse()?, h.parse()?);
     if w == 0 || h == 0 {
         bail!("size {s:?} must be positive");
@@ -128,7 +134,12 @@ fn main() -> anyhow::Result<()> {
             if json {
                 println!("{report}");
             } else {
-                println!("{}x{} depth → {} valid points", cloud.width, cloud.height, cloud.valid_count());
+                println!(
+                    "{}x{} depth → {} valid points",
+                    cloud.width,
+                    cloud.height,
+                    cloud.valid_count()
+                );
                 println!("bbox min {:?}  max {:?} (m, camera frame)", lo, hi);
                 println!("backend {} on {}", backend.name(), backend.adapter());
             }

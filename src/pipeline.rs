@@ -148,7 +148,9 @@ impl CloudStage {
     pub fn run_in_place(&mut self, frame: &DepthFrame) -> Result<()> {
         self.check(frame)?;
         match &mut self.imp {
-            CloudImpl::Cpu(out) => cpu::depth_to_points::depth_to_points(&self.params, &frame.data, &self.rays.rays, out),
+            CloudImpl::Cpu(out) => {
+                cpu::depth_to_points::depth_to_points(&self.params, &frame.data, &self.rays.rays, out)
+            }
             CloudImpl::Gpu { ctx, kernel, bufs } => {
                 bufs.write_depth(ctx, &frame.data)?;
                 let mut enc = ctx.device.create_command_encoder(&Default::default());

@@ -21,7 +21,8 @@ pub const WG_SIZE: u32 = 256;
 pub const MAX_GROUPS_PER_DIM: u32 = 65_535;
 
 /// How to install the software adapter our tests and CI use.
-pub const LAVAPIPE_HINT: &str = "install lavapipe (software Vulkan) with `apt-get install -y mesa-vulkan-drivers libvulkan1`, \
+pub const LAVAPIPE_HINT: &str =
+    "install lavapipe (software Vulkan) with `apt-get install -y mesa-vulkan-drivers libvulkan1`, \
      or run with `--backend cpu`";
 
 /// How to pick an adapter.
@@ -67,7 +68,10 @@ pub fn list_adapters() -> Vec<wgpu::AdapterInfo> {
 
 /// A one-line description of an adapter.
 pub fn describe(info: &wgpu::AdapterInfo) -> String {
-    format!("{} ({:?}, {:?}, driver {})", info.name, info.device_type, info.backend, info.driver)
+    format!(
+        "{} ({:?}, {:?}, driver {})",
+        info.name, info.device_type, info.backend, info.driver
+    )
 }
 
 fn type_rank(t: wgpu::DeviceType) -> u32 {
@@ -115,8 +119,14 @@ impl GpuContext {
                     .filter(|a| opts.allow_software || a.get_info().device_type != wgpu::DeviceType::Cpu)
                     .collect();
                 if hits.is_empty() {
-                    let what = if opts.allow_software { "no GPU adapter" } else { "no hardware GPU adapter" };
-                    return Err(Error::Gpu(format!("{what} found (adapters: {listing}); {LAVAPIPE_HINT}")));
+                    let what = if opts.allow_software {
+                        "no GPU adapter"
+                    } else {
+                        "no hardware GPU adapter"
+                    };
+                    return Err(Error::Gpu(format!(
+                        "{what} found (adapters: {listing}); {LAVAPIPE_HINT}"
+                    )));
                 }
                 hits
             }

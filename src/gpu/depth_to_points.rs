@@ -91,7 +91,7 @@ impl DepthToPoints {
             return Err(Error::Frame(format!("depth_to_points: empty frame {width}x{height}")));
         }
         let point_bytes = n * 16;
-        if point_bytes > ctx.device.limits().max_storage_buffer_binding_size as u64 {
+        if point_bytes > ctx.device.limits().max_storage_buffer_binding_size {
             return Err(Error::Gpu(format!(
                 "depth_to_points: a {width}x{height} cloud ({point_bytes} bytes) exceeds the adapter's storage binding limit"
             )));
@@ -232,11 +232,13 @@ impl DepthToPointsBuffers {
         }
         let even = depth.len() & !1;
         if even > 0 {
-            ctx.queue.write_buffer(&self.depth, 0, bytemuck::cast_slice(&depth[..even]));
+            ctx.queue
+                .write_buffer(&self.depth, 0, bytemuck::cast_slice(&depth[..even]));
         }
         if even < depth.len() {
             let last = [depth[even], 0u16];
-            ctx.queue.write_buffer(&self.depth, (even * 2) as u64, bytemuck::cast_slice(&last));
+            ctx.queue
+                .write_buffer(&self.depth, (even * 2) as u64, bytemuck::cast_slice(&last));
         }
         Ok(())
     }

@@ -35,7 +35,11 @@ pub fn read_depth_for(path: &Path, calib: &CameraCalibration) -> Result<DepthFra
                 "depth image is {}x{} but the calibration{} is for {}x{}",
                 f.width,
                 f.height,
-                if calib.name.is_empty() { String::new() } else { format!(" '{}'", calib.name) },
+                if calib.name.is_empty() {
+                    String::new()
+                } else {
+                    format!(" '{}'", calib.name)
+                },
                 calib.width,
                 calib.height
             ),
@@ -47,7 +51,9 @@ pub fn read_depth_for(path: &Path, calib: &CameraCalibration) -> Result<DepthFra
 fn read_png16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
     let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(png::Transformations::IDENTITY);
-    let mut reader = dec.read_info().map_err(|e| Error::format(path, format!("PNG header: {e}")))?;
+    let mut reader = dec
+        .read_info()
+        .map_err(|e| Error::format(path, format!("PNG header: {e}")))?;
     let info = reader.info();
     let (w, h) = (info.width, info.height);
     if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
@@ -76,7 +82,8 @@ fn read_png16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
 
 fn read_tiff16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
     use tiff::decoder::{Decoder, DecodingResult};
-    let mut dec = Decoder::new(std::io::Cursor::new(bytes)).map_err(|e| Error::format(path, format!("TIFF header: {e}")))?;
+    let mut dec =
+        Decoder::new(std::io::Cursor::new(bytes)).map_err(|e| Error::format(path, format!("TIFF header: {e}")))?;
     let (w, h) = dec
         .dimensions()
         .map_err(|e| Error::format(path, format!("TIFF dimensions: {e}")))?;
@@ -89,7 +96,10 @@ fn read_tiff16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
             format!("TIFF is {ct:?}; a depth image must be 16-bit greyscale (Gray(16))"),
         ));
     }
-    match dec.read_image().map_err(|e| Error::format(path, format!("TIFF data: {e}")))? {
+    match dec
+        .read_image()
+        .map_err(|e| Error::format(path, format!("TIFF data: {e}")))?
+    {
         DecodingResult::U16(data) => DepthFrame::new(w, h, data).map_err(|e| Error::format(path, e.to_string())),
         _ => Err(Error::format(path, "TIFF data is not 16-bit")),
     }
@@ -101,7 +111,9 @@ pub fn write_png16(path: &Path, frame: &DepthFrame) -> Result<()> {
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), frame.width, frame.height);
     enc.set_color(png::ColorType::Grayscale);
     enc.set_depth(png::BitDepth::Sixteen);
-    let mut w = enc.write_header().map_err(|e| Error::format(path, format!("PNG: {e}")))?;
+    let mut w = enc
+        .write_header()
+        .map_err(|e| Error::format(path, format!("PNG: {e}")))?;
     let bytes: Vec<u8> = frame.data.iter().flat_map(|d| d.to_be_bytes()).collect();
     w.write_image_data(&bytes)
         .map_err(|e| Error::format(path, format!("PNG: {e}")))
@@ -112,7 +124,8 @@ mod tests {
     use super::*;
 
     fn frame_path() -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/depth_frames/pcl_openni_2012/frame_20121214T142256.332395_depth.tiff")
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/depth_frames/pcl_openni_2012/frame_20121214T142256.332395_depth.tiff")
     }
 
     #[test]
@@ -145,8 +158,13 @@ mod tests {
             distortion: Default::default(),
         };
         let e = read_depth_for(&frame_path(), &calib).unwrap_err().to_string();
-        assert!(e.contains("332395_depth.tiff") && e.contains("640x480") && e.contains("512x424"), "{e}");
-        let e = read_depth_image(Path::new("/no/such/depth.png")).unwrap_err().to_string();
+        assert!(
+            e.contains("332395_depth.tiff") && e.contains("640x480") && e.contains("512x424"),
+            "{e}"
+        );
+        let e = read_depth_image(Path::new("/no/such/depth.png"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("/no/such/depth.png"), "{e}");
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("junk.png");

@@ -149,8 +149,15 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<PcdCloud> {
                     ),
                 ));
             }
-            let raw = lzf_decompress(&body[8..8 + csize], usize_)
-                .map_err(|e| Error::format(path, format!("binary_compressed: LZF data starting at byte offset {}: {e}", h.data_offset + 8)))?;
+            let raw = lzf_decompress(&body[8..8 + csize], usize_).map_err(|e| {
+                Error::format(
+                    path,
+                    format!(
+                        "binary_compressed: LZF data starting at byte offset {}: {e}",
+                        h.data_offset + 8
+                    ),
+                )
+            })?;
             // Field-major layout: all points' values of field 0, then field 1, …
             let mut start = vec![0usize; h.fields.len()];
             let mut acc = 0;
@@ -213,8 +220,15 @@ fn value(f: &PcdField, b: &[u8]) -> f64 {
 }
 
 fn read_ascii(path: &Path, bytes: &[u8], h: &Header, xyz: [usize; 3], points: &mut [Vec4]) -> Result<()> {
-    let text = std::str::from_utf8(&bytes[h.data_offset..])
-        .map_err(|e| Error::format(path, format!("ascii data is not UTF-8 near byte offset {}", h.data_offset + e.valid_up_to())))?;
+    let text = std::str::from_utf8(&bytes[h.data_offset..]).map_err(|e| {
+        Error::format(
+            path,
+            format!(
+                "ascii data is not UTF-8 near byte offset {}",
+                h.data_offset + e.valid_up_to()
+            ),
+        )
+    })?;
     // Token position of each field's first element.
     let mut pos = Vec::with_capacity(h.fields.len());
     let mut acc = 0;
@@ -229,16 +243,27 @@ fn read_ascii(path: &Path, bytes: &[u8], h: &Header, xyz: [usize; 3], points: &m
         let Some((ln, line)) = lines.next() else {
             return Err(Error::format(
                 path,
-                format!("ascii data truncated: POINTS {} promised, only {i} point lines found", h.points),
+                format!(
+                    "ascii data truncated: POINTS {} promised, only {i} point lines found",
+                    h.points
+                ),
             ));
         };
         let toks: Vec<&str> = line.split_ascii_whitespace().collect();
         if toks.len() != per_line {
             let last = i + 1 == points.len() || !text.ends_with('\n') && text.trim_end().ends_with(line.trim_end());
-            let what = if last && toks.len() < per_line { "ascii data truncated at " } else { "" };
+            let what = if last && toks.len() < per_line {
+                "ascii data truncated at "
+            } else {
+                ""
+            };
             return Err(Error::format(
                 path,
-                format!("{what}line {}: expected {per_line} values, found {}", header_lines + ln + 1, toks.len()),
+                format!(
+                    "{what}line {}: expected {per_line} values, found {}",
+                    header_lines + ln + 1,
+                    toks.len()
+                ),
             ));
         }
         let mut v = [0.0f64; 3];
@@ -249,7 +274,11 @@ fn read_ascii(path: &Path, bytes: &[u8], h: &Header, xyz: [usize; 3], points: &m
                 _ => t.parse::<f64>().map_err(|_| {
                     Error::format(
                         path,
-                        format!("line {}: field {}: {t:?} is not a number", header_lines + ln + 1, h.fields[f].name),
+                        format!(
+                            "line {}: field {}: {t:?} is not a number",
+                            header_lines + ln + 1,
+                            h.fields[f].name
+                        ),
                     )
                 })?,
             };
@@ -271,7 +300,11 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
         if offset >= bytes.len() {
             return Err(Error::format(path, "header ends before a DATA line"));
         }
-        let end = bytes[offset..].iter().position(|&b| b == b'\n').map(|p| offset + p + 1).unwrap_or(bytes.len());
+        let end = bytes[offset..]
+            .iter()
+            .position(|&b| b == b'\n')
+            .map(|p| offset + p + 1)
+            .unwrap_or(bytes.len());
         line_no += 1;
         let line = std::str::from_utf8(&bytes[offset..end])
             .map_err(|_| Error::format(path, format!("header line {line_no} is not text")))?
@@ -286,7 +319,10 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
         let bad = |what: String| Error::format(path, format!("header line {line_no} ({key}): {what}"));
         let nums = |rest: &[&str]| -> Result<Vec<usize>> {
             rest.iter()
-                .map(|t| t.parse::<usize>().map_err(|_| bad(format!("{t:?} is not a non-negative integer"))))
+                .map(|t| {
+                    t.parse::<usize>()
+                        .map_err(|_| bad(format!("{t:?} is not a non-negative integer")))
+                })
                 .collect()
         };
         match key.as_str() {
@@ -327,7 +363,10 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                 let counts = counts.unwrap_or_else(|| vec![1; n]);
                 for (what, len) in [("SIZE", sizes.len()), ("TYPE", kinds.len()), ("COUNT", counts.len())] {
                     if len != n {
-                        return Err(Error::format(path, format!("header {what} has {len} entries but FIELDS has {n}")));
+                        return Err(Error::format(
+                            path,
+                            format!("header {what} has {len} entries but FIELDS has {n}"),
+                        ));
                     }
                 }
                 let mut fields = Vec::with_capacity(n);
@@ -339,7 +378,10 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                     if !ok || counts[k] == 0 {
                         return Err(Error::format(
                             path,
-                            format!("header field {}: TYPE {} SIZE {} COUNT {} is not a valid combination", names[k], kinds[k], sizes[k], counts[k]),
+                            format!(
+                                "header field {}: TYPE {} SIZE {} COUNT {} is not a valid combination",
+                                names[k], kinds[k], sizes[k], counts[k]
+                            ),
                         ));
                     }
                     fields.push(PcdField {
@@ -399,7 +441,10 @@ pub fn lzf_decompress(input: &[u8], expected: usize) -> std::result::Result<Vec<
         if ctrl < 32 {
             let len = ctrl + 1;
             if ip + len > input.len() {
-                return Err(format!("literal run of {len} bytes at input offset {} runs past the end", ip - 1));
+                return Err(format!(
+                    "literal run of {len} bytes at input offset {} runs past the end",
+                    ip - 1
+                ));
             }
             if out.len() + len > expected {
                 return Err(format!("output exceeds the expected {expected} bytes"));
@@ -421,7 +466,10 @@ pub fn lzf_decompress(input: &[u8], expected: usize) -> std::result::Result<Vec<
             ip += 1;
             let back = ((ctrl & 0x1f) << 8) + lo as usize + 1;
             if back > out.len() {
-                return Err(format!("back reference {back} bytes before output offset {} points before the start", out.len()));
+                return Err(format!(
+                    "back reference {back} bytes before output offset {} points before the start",
+                    out.len()
+                ));
             }
             len += 2;
             if out.len() + len > expected {
@@ -463,14 +511,19 @@ mod tests {
     use super::*;
 
     fn data(name: &str) -> std::path::PathBuf {
-        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/pcl_tutorial_scans").join(name)
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/pcl_tutorial_scans")
+            .join(name)
     }
 
     #[test]
     fn reads_the_table_scene_ascii() {
         let c = read_pcd(&data("table_scene_lms400_downsampled.pcd")).unwrap();
         assert_eq!(c.data, PcdData::Ascii);
-        assert_eq!(c.fields.iter().map(|f| f.name.as_str()).collect::<Vec<_>>(), ["x", "y", "z", "intensity", "distance", "sid"]);
+        assert_eq!(
+            c.fields.iter().map(|f| f.name.as_str()).collect::<Vec<_>>(),
+            ["x", "y", "z", "intensity", "distance", "sid"]
+        );
         assert_eq!(c.points.len(), 41_049);
         assert_eq!(c.valid_count(), 41_049);
         assert!(!c.is_organised());
@@ -513,14 +566,20 @@ mod tests {
     #[test]
     fn truncated_files_are_errors_naming_the_file() {
         let dir = tempfile::tempdir().unwrap();
-        for name in ["table_scene_lms400_downsampled.pcd", "milk_cartoon_all_small_clorox.pcd"] {
+        for name in [
+            "table_scene_lms400_downsampled.pcd",
+            "milk_cartoon_all_small_clorox.pcd",
+        ] {
             let bytes = std::fs::read(data(name)).unwrap();
             for cut in [bytes.len() / 2, bytes.len() - 5000, 40] {
                 let p = dir.path().join(format!("cut_{cut}_{name}"));
                 std::fs::write(&p, &bytes[..cut]).unwrap();
                 let e = read_pcd(&p).unwrap_err().to_string();
                 assert!(e.contains(&format!("cut_{cut}_")), "{e}");
-                assert!(e.contains("truncated") || e.contains("DATA") || e.contains("promises") || e.contains("LZF"), "{e}");
+                assert!(
+                    e.contains("truncated") || e.contains("DATA") || e.contains("promises") || e.contains("LZF"),
+                    "{e}"
+                );
             }
         }
         // A binary file cut short.
@@ -534,7 +593,10 @@ mod tests {
         let bytes = std::fs::read(&p).unwrap();
         std::fs::write(&p, &bytes[..bytes.len() - 5]).unwrap();
         let e = read_pcd(&p).unwrap_err().to_string();
-        assert!(e.contains("short.pcd") && e.contains("truncated") && e.contains("36"), "{e}");
+        assert!(
+            e.contains("short.pcd") && e.contains("truncated") && e.contains("36"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -547,16 +609,37 @@ mod tests {
         assert!(e.contains("liar.pcd") && e.contains("POINTS 3"), "{e}");
         let e = parse_pcd(p, hdr(5, 5).as_bytes()).unwrap_err().to_string();
         assert!(e.contains("liar.pcd") && e.contains("POINTS 5"), "{e}");
-        let e = parse_pcd(p, hdr(1_000_000_000, 1_000_000_000).as_bytes()).unwrap_err().to_string();
-        assert!(e.contains("promises POINTS 1000000000") && e.contains("truncated"), "{e}");
-        let e = parse_pcd(p, b"VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2\n").unwrap_err().to_string();
+        let e = parse_pcd(p, hdr(1_000_000_000, 1_000_000_000).as_bytes())
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("promises POINTS 1000000000") && e.contains("truncated"),
+            "{e}"
+        );
+        let e = parse_pcd(
+            p,
+            b"VERSION 0.7\nFIELDS x y\nSIZE 4 4\nTYPE F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2\n",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("x, y and z"), "{e}");
-        let e = parse_pcd(p, b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n").unwrap_err().to_string();
+        let e = parse_pcd(
+            p,
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 3\n",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("SIZE has 2 entries"), "{e}");
-        let e = parse_pcd(p, b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 zz\n").unwrap_err().to_string();
+        let e = parse_pcd(
+            p,
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA ascii\n1 2 zz\n",
+        )
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("line 8") && e.contains("zz"), "{e}");
         // binary_compressed with a lying compressed size
-        let mut b = b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA binary_compressed\n".to_vec();
+        let mut b =
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 1\nPOINTS 1\nDATA binary_compressed\n".to_vec();
         b.extend_from_slice(&1000u32.to_le_bytes());
         b.extend_from_slice(&12u32.to_le_bytes());
         b.extend_from_slice(&[0u8; 4]);
@@ -566,7 +649,9 @@ mod tests {
 
     #[test]
     fn missing_file_is_an_error_naming_it() {
-        let e = read_pcd(Path::new("/nonexistent/dir/cloud.pcd")).unwrap_err().to_string();
+        let e = read_pcd(Path::new("/nonexistent/dir/cloud.pcd"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("/nonexistent/dir/cloud.pcd"), "{e}");
     }
 

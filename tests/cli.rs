@@ -1,0 +1,126 @@
+//! The command line as a contract: `cloud` and `bench` with `--json`, on both
+//! backends, and clear errors for bad input.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+const FRAME: &str = "data/depth_frames/pcl_openni_2012/frame_20121214T142256.332395_depth.tiff";
+
+fn run(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(args: &[&str]) -> Value {
+    let (ok, out, err) = run(args);
+    assert!(ok, "{args:?} failed: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("{args:?}: not JSON ({e}): {out}"))
+}
+
+#[test]
+fn cloud_on_the_openni_frame_both_backends() {
+    let mut boxes = Vec::new();
+    for backend in ["cpu", "gpu"] {
+        let v = json(&[
+            "cloud",
+            "--depth",
+            FRAME,
+            "--calib",
+            "calibration/openni_525.toml",
+            "--backend",
+            backend,
+            "--json",
+        ]);
+        assert_eq!(v["valid_points"], 271_328, "{backend}: {v}");
+        assert_eq!(v["backend"], backend);
+        assert!(v["adapter"].as_str().is_some_and(|s| !s.is_empty()));
+        let (zlo, zhi) = (v["bbox_min"][2].as_f64().unwrap(), v["bbox_max"][2].as_f64().unwrap());
+        assert!(
+            zlo >= 0.665 && zhi <= 1.73 && zlo < zhi,
+            "{backend}: z in [{zlo}, {zhi}]"
+        );
+        boxes.push((v["bbox_min"].clone(), v["bbox_max"].clone()));
+    }
+    assert_eq!(boxes[0], boxes[1], "both backends give the same bounding box");
+}
+
+#[test]
+fn cloud_writes_a_pcd_that_reads_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cloud.pcd");
+    let v = json(&[
+        "cloud",
+        "--depth",
+        FRAME,
+        "--calib",
+        "calibration/openni_525.toml",
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    let back = asparagus_vision::io::pcd::read_pcd(&out).unwrap();
+    assert_eq!((back.width, back.height), (640, 480));
+    assert_eq!(back.valid_count() as u64, v["valid_points"].as_u64().unwrap());
+}
+
+#[test]
+fn bad_inputs_are_clear_errors() {
+    let (ok, _, err) = run(&[
+        "cloud",
+        "--depth",
+        FRAME,
+        "--calib",
+        "calibration/kinect_v2.toml",
+        "--json",
+    ]);
+    assert!(
+        !ok && err.contains("640x480") && err.contains("512x424") && err.contains("332395_depth.tiff"),
+        "{err}"
+    );
+    let (ok, _, err) = run(&[
+        "cloud",
+        "--depth",
+        "no/such/frame.png",
+        "--calib",
+        "calibration/openni_525.toml",
+    ]);
+    assert!(!ok && err.contains("no/such/frame.png"), "{err}");
+    let (ok, _, err) = run(&["cloud", "--depth", FRAME, "--calib", "no/such/calib.toml"]);
+    assert!(!ok && err.contains("no/such/calib.toml"), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn bench_prints_cpu_and_gpu_rows_with_the_adapter() {
+    let v = json(&[
+        "bench",
+        "--stage",
+        "depth_to_points",
+        "--size",
+        "64x48",
+        "--iterations",
+        "3",
+        "--json",
+    ]);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{v}");
+    for (row, backend) in rows.iter().zip(["cpu", "gpu"]) {
+        assert_eq!(row["stage"], "depth_to_points");
+        assert_eq!(row["backend"], backend);
+        assert!(row["adapter"].as_str().is_some_and(|s| !s.is_empty()), "{row}");
+        for k in ["ms_median", "ms_min", "fps"] {
+            assert!(row[k].as_f64().is_some_and(|x| x > 0.0), "{k} in {row}");
+        }
+    }
+}
