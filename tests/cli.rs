@@ -124,3 +124,28 @@ fn bench_prints_cpu_and_gpu_rows_with_the_adapter() {
         }
     }
 }
+
+#[test]
+fn an_unmatched_adapter_name_lists_the_adapters() {
+    let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args([
+            "cloud",
+            "--depth",
+            FRAME,
+            "--calib",
+            "calibration/openni_525.toml",
+            "--backend",
+            "gpu",
+        ])
+        .env("ASPARAGUS_ADAPTER", "no-such-gpu-xyz")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        err.contains("no-such-gpu-xyz") && err.contains("adapters found:"),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
