@@ -103,13 +103,38 @@ pub fn bench_depth_to_points(backend: &Backend, width: u32, height: u32, iters: 
     })
 }
 
+/// Time the simulator: one 512x424 depth frame (with ToF effects) plus one
+/// 576x360 RGB frame of `field-nz` per call (`width`/`height` are ignored).
+pub fn bench_sim(iters: usize) -> Result<BenchRow> {
+    let profile = crate::sim::Profile::parse("field-nz")?;
+    let sim = crate::sim::Simulator::new(profile, crate::sim::TofConfig::default(), 1, iters + 3)?;
+    let mut k = 0;
+    let (ms_median, ms_min) = time_ms(3, iters, || {
+        std::hint::black_box(sim.frame(k));
+        k += 1;
+        Ok(())
+    })?;
+    Ok(BenchRow {
+        stage: "sim".into(),
+        backend: "cpu".into(),
+        adapter: format!("cpu ({} threads)", rayon::current_num_threads()),
+        width: 512,
+        height: 424,
+        iterations: iters,
+        ms_median,
+        ms_min,
+        fps: 1e3 / ms_median,
+    })
+}
+
 /// The stages `bench --stage` knows.
-pub const STAGES: &[&str] = &["depth_to_points"];
+pub const STAGES: &[&str] = &["depth_to_points", "sim"];
 
 /// Run one named stage.
 pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
     match stage {
         "depth_to_points" => bench_depth_to_points(backend, width, height, iters),
+        "sim" => bench_sim(iters),
         other => Err(crate::Error::Config(format!(
             "unknown stage {other:?}; known stages: {}",
             STAGES.join(", ")

@@ -16,6 +16,7 @@ pub mod io;
 pub mod layout;
 pub mod pipeline;
 pub mod rng;
+pub mod sim;
 
 pub use calib::CameraCalibration;
 pub use config::Config;

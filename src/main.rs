@@ -9,6 +9,7 @@ use asparagus_vision::{
     config::Config,
     gpu::context::{describe, list_adapters},
     io::{depth_image, pcd},
+    sim::{self, Profile, Simulator, TofConfig},
     Backend, BackendChoice, CameraCalibration, CloudStage,
 };
 use clap::{Parser, Subcommand};
@@ -63,6 +64,27 @@ enum Cmd {
         /// Timed iterations per row.
         #[arg(long, default_value_t = 50)]
         iterations: usize,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Render simulated frames with ground truth.
+    Sim {
+        /// Profile, with optional overrides: `field-nz`, `field-ca`,
+        /// `lab-sandbox:theta=45,cl=6`, `dowel-grid:pos=12`.
+        #[arg(long, default_value = "field-nz")]
+        profile: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value_t = 1)]
+        frames: usize,
+        #[arg(long)]
+        out: PathBuf,
+        /// Also write DIR/preview.png (frame 0: false-colour depth beside RGB with boxes).
+        #[arg(long)]
+        preview: bool,
+        /// Render without ToF effects (clean, quantised depth).
+        #[arg(long)]
+        clean: bool,
         #[arg(long)]
         json: bool,
     },
@@ -193,6 +215,40 @@ fn main() -> anyhow::Result<()> {
                         r.fps
                     );
                 }
+            }
+        }
+        Cmd::Sim {
+            profile,
+            seed,
+            frames,
+            out,
+            preview,
+            clean,
+            json,
+        } => {
+            let tof = if clean { TofConfig::off() } else { TofConfig::default() };
+            let sim = Simulator::new(Profile::parse(&profile)?, tof, seed, frames)?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let mut spears = 0;
+            for k in 0..frames {
+                let f = sim.frame(k);
+                sim::truth::write_frame(&out, &f)?;
+                if preview && k == 0 {
+                    sim::truth::write_preview(&out.join("preview.png"), &f)?;
+                }
+                spears += f.truth.spears.len();
+                if frames > 1 {
+                    eprint!("\rsim {profile}: frame {}/{frames}", k + 1);
+                }
+            }
+            if frames > 1 {
+                eprintln!();
+            }
+            let report = json!({"frames": frames, "out": out, "profile": profile, "seed": seed, "spears_in_view": spears});
+            if json {
+                println!("{report}");
+            } else {
+                println!("wrote {frames} frames of {profile} (seed {seed}) to {}", out.display());
             }
         }
         Cmd::Adapters { json } => {

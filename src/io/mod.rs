@@ -3,3 +3,4 @@
 
 pub mod depth_image;
 pub mod pcd;
+pub mod source;

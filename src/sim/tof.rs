@@ -1,0 +1,224 @@
+//! Time-of-flight effects applied to a clean depth render, each with a
+//! parameter and a switch: range noise (growing with distance and incidence
+//! angle; thesis line ~2770: about 10 mm on its Kinect), flying pixels at
+//! depth discontinuities (a mix of foreground and background depth along the
+//! ray, redrawn every frame — thesis Figure 3.7), dropouts at grazing angles
+//! and low reflectance, optional multipath bias and sunlight.
+
+use serde::{Deserialize, Serialize};
+
+use super::render::CleanDepth;
+use crate::rng;
+
+/// Bit set in a depth label pixel when the pixel is a flying pixel.
+pub const FLYING_BIT: u16 = 0x8000;
+
+/// ToF effect parameters.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TofConfig {
+    /// Range noise on/off.
+    pub noise: bool,
+    /// Range σ at 1 m and normal incidence, metres (default 0.010).
+    pub sigma_1m: f64,
+    /// σ grows as (range / 1 m)^distance_exponent (default 1.5).
+    pub distance_exponent: f64,
+    /// σ grows as 1 / cos(incidence)^incidence_exponent (default 0.5), cos floored at 0.2.
+    pub incidence_exponent: f64,
+    /// Flying pixels on/off.
+    pub flying: bool,
+    /// Probability that a pixel at a depth discontinuity becomes a flying pixel (default 0.3).
+    pub flying_rate: f64,
+    /// Depth jump between 4-neighbours that makes a discontinuity, metres (default 0.03).
+    pub flying_jump: f64,
+    /// Dropouts on/off.
+    pub dropouts: bool,
+    /// Incidence angle where grazing dropouts start and where every pixel drops, degrees.
+    pub grazing_deg: (f64, f64),
+    /// Returns weaker than this (albedo · cos / range²) may drop (default 0.02).
+    pub min_signal: f64,
+    /// Multipath bias on soil next to spears, metres (0 = off; default 0).
+    pub multipath_bias: f64,
+    /// Sunlight level 0..1: σ x (1 + 2 s) and extra random dropouts 4 % x s (default 0).
+    pub sunlight: f64,
+}
+
+impl Default for TofConfig {
+    fn default() -> Self {
+        TofConfig {
+            noise: true,
+            sigma_1m: 0.010,
+            distance_exponent: 1.5,
+            incidence_exponent: 0.5,
+            flying: true,
+            flying_rate: 0.3,
+            flying_jump: 0.03,
+            dropouts: true,
+            grazing_deg: (78.0, 88.0),
+            min_signal: 0.02,
+            multipath_bias: 0.0,
+            sunlight: 0.0,
+        }
+    }
+}
+
+impl TofConfig {
+    /// Every effect off: the clean render, quantised.
+    pub fn off() -> Self {
+        TofConfig {
+            noise: false,
+            flying: false,
+            dropouts: false,
+            multipath_bias: 0.0,
+            sunlight: 0.0,
+            ..Default::default()
+        }
+    }
+
+    /// The configured range σ at `range` metres and incidence cosine `cos_inc`.
+    pub fn sigma(&self, range: f64, cos_inc: f64) -> f64 {
+        self.sigma_1m * pow_fast(range, self.distance_exponent) / pow_fast(cos_inc.max(0.2), self.incidence_exponent)
+            * (1.0 + 2.0 * self.sunlight)
+    }
+}
+
+/// x^e with fast paths for the common exponents (same value as `powf` up to rounding).
+#[inline]
+fn pow_fast(x: f64, e: f64) -> f64 {
+    if e == 0.0 {
+        1.0
+    } else if e == 0.5 {
+        x.sqrt()
+    } else if e == 1.0 {
+        x
+    } else if e == 1.5 {
+        x * x.sqrt()
+    } else if e == 2.0 {
+        x * x
+    } else {
+        x.powf(e)
+    }
+}
+
+/// A standard normal draw from two counter-based uniforms (Box-Muller).
+#[inline]
+pub fn gaussian(seed: u64, counter: u64) -> f64 {
+    let u1 = rng::uniform(seed, 2 * counter).max(1e-300);
+    let u2 = rng::uniform(seed, 2 * counter + 1);
+    (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
+/// The measured frame: depth in metres (0 = no return) and the flying mask.
+pub struct Measured {
+    pub z: Vec<f32>,
+    pub flying: Vec<bool>,
+}
+
+/// Apply the effects. `ray_len[i]` is |(x/z, y/z, 1)| of pixel i (range = z · ray_len).
+pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize, seed: u64) -> Measured {
+    use rayon::prelude::*;
+    let n = clean.z.len();
+    let h = n / width.max(1);
+    let zc = &clean.z;
+    let (cos_g0, cos_g1) = (cfg.grazing_deg.0.to_radians().cos(), cfg.grazing_deg.1.to_radians().cos());
+    let mut z = vec![0f32; n];
+    let mut flying = vec![false; n];
+    z.par_chunks_mut(width)
+        .zip(flying.par_chunks_mut(width))
+        .enumerate()
+        .for_each(|(v, (zr, fr))| {
+            for u in 0..width {
+                let i = v * width + u;
+                let z0 = zc[i] as f64;
+                if z0 <= 0.0 {
+                    continue;
+                }
+                let key = i as u64 * 8;
+                let mut zi = z0;
+                // Flying pixel: mix with the neighbour across the largest jump.
+                if cfg.flying {
+                    let (jump, zn) = discontinuity(zc, width, h, u, v);
+                    if jump > cfg.flying_jump && rng::uniform(seed ^ 0xF1F1, key) < cfg.flying_rate {
+                        let alpha = 0.15 + 0.7 * rng::uniform(seed ^ 0xF1F1, key + 1);
+                        zi = z0 + alpha * (zn - z0);
+                        fr[u] = true;
+                    }
+                }
+                if cfg.multipath_bias > 0.0 && clean.label[i] == 1 && near_object(&clean.label, width, u, v, 3) {
+                    zi += cfg.multipath_bias;
+                }
+                let range = zi * ray_len[i] as f64;
+                let cos = clean.cos_inc[i] as f64;
+                if cfg.dropouts {
+                    let p_graze = if cos >= cos_g0 {
+                        0.0
+                    } else {
+                        let (g0, g1) = cfg.grazing_deg;
+                        let inc = cos.clamp(0.0, 1.0).acos().to_degrees();
+                        ((inc - g0) / (g1 - g0).max(1e-9)).clamp(0.0, 1.0)
+                    };
+                    let _ = cos_g1;
+                    let signal = clean.albedo[i] as f64 * cos / (range * range).max(1e-6);
+                    let p_weak = (1.0 - signal / cfg.min_signal).clamp(0.0, 1.0);
+                    let p_sun = 0.04 * cfg.sunlight;
+                    let p = 1.0 - (1.0 - p_graze) * (1.0 - p_weak) * (1.0 - p_sun);
+                    if rng::uniform(seed ^ 0xD0D0, key) < p {
+                        fr[u] = false;
+                        continue;
+                    }
+                }
+                let mut r = range;
+                if cfg.noise {
+                    r += cfg.sigma(range, cos) * gaussian(seed ^ 0x7015E, i as u64);
+                }
+                zr[u] = (r / ray_len[i] as f64).max(0.0) as f32;
+            }
+        });
+    Measured { z, flying }
+}
+
+/// Largest |depth jump| to a valid 4-neighbour, and that neighbour's depth.
+#[inline]
+pub fn discontinuity(z: &[f32], w: usize, h: usize, u: usize, v: usize) -> (f64, f64) {
+    let i = v * w + u;
+    let z0 = z[i] as f64;
+    let mut best = (0.0, z0);
+    let mut consider = |j: usize| {
+        let zj = z[j] as f64;
+        if zj > 0.0 && (zj - z0).abs() > best.0 {
+            best = ((zj - z0).abs(), zj);
+        }
+    };
+    if u > 0 {
+        consider(i - 1);
+    }
+    if u + 1 < w {
+        consider(i + 1);
+    }
+    if v > 0 {
+        consider(i - w);
+    }
+    if v + 1 < h {
+        consider(i + w);
+    }
+    best
+}
+
+fn near_object(label: &[u16], w: usize, u: usize, v: usize, r: usize) -> bool {
+    let row = &label[v * w..(v + 1) * w];
+    (u.saturating_sub(r)..(u + r + 1).min(w)).any(|x| row[x] >= 2)
+}
+
+/// Metres → raw depth units (rounded), 0 stays 0, clamped to u16.
+pub fn quantise(z: &[f32], depth_scale: f64) -> Vec<u16> {
+    use rayon::prelude::*;
+    z.par_iter()
+        .map(|&m| {
+            if m <= 0.0 {
+                0
+            } else {
+                (m as f64 / depth_scale).round().clamp(1.0, 65_535.0) as u16
+            }
+        })
+        .collect()
+}
