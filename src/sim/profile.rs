@@ -283,10 +283,8 @@ impl Profile {
                 let (i, j) = (position / 5, position % 5);
                 let x = self.start_x + self.camera_height - 0.4 + 0.1 * i as f64;
                 let y = 0.1 * (j as f64 - 2.0);
-                b.spear(x, y, 0.2, 0.02, 0.0, 0.0, 0.0, SpearFlags::default(), self.h_t, false);
-                if let Some(o) = b.scene.objects.last_mut() {
-                    o.class = ObjectClass::Dowel;
-                }
+                // Dowel height: not given in the thesis; 200 mm assumed.
+                b.dowel(x, y, 0.2, 0.02);
             }
             Layout::Sandbox { spears } => {
                 for k in 0..*spears as u64 {
@@ -297,8 +295,12 @@ impl Profile {
                 }
             }
             Layout::Row => {
-                let n = (self.spears_per_m * self.length).round() as u64;
-                for k in 0..n {
+                // Spears per metre counts every spear: primaries, pair partners and hidden ones.
+                let n = (self.spears_per_m * self.length).round() as usize;
+                for k in 0u64.. {
+                    if b.scene.spears.len() >= n {
+                        break;
+                    }
                     let x = self.start_x + 0.3 + (self.length - 0.3) * u(1, k);
                     let y = self.spread_y * super::tof::gaussian(seed ^ 0x5EED, k).clamp(-3.0, 3.0);
                     let tilt = self.max_tilt_deg * u(3, k).powi(2);
@@ -312,7 +314,7 @@ impl Profile {
                     };
                     let h = height(k);
                     b.spear(x, y, h, diameter(k), tilt, az, bend, flags, self.h_t, fallen);
-                    if u(8, k) < self.p_pair {
+                    if u(8, k) < self.p_pair && b.scene.spears.len() < n {
                         let a = u(9, k) * std::f64::consts::TAU;
                         let gap = 0.015 + 0.015 * u(10, k) + diameter(k);
                         let flags = SpearFlags {
@@ -324,7 +326,7 @@ impl Profile {
                             s.flags.pair = true;
                         }
                     }
-                    if u(14, k) < self.p_hidden && h > 0.12 {
+                    if u(14, k) < self.p_hidden && h > 0.12 && b.scene.spears.len() < n {
                         // Behind along the view (larger x), shorter: occluded by this one (CE1).
                         let flags = SpearFlags {
                             hidden: true,

@@ -173,7 +173,8 @@ impl<'a> Binned<'a> {
                             }
                         }
                     }
-                    Shape::Sphere(sp) => sphere_rect(cam.to_camera(sp.c), sp.r),
+                        Shape::Sphere(sp) => sphere_rect(cam.to_camera(sp.c), sp.r),
+                    Shape::Disc(sp) => sphere_rect(cam.to_camera(sp.c), sp.r),
                 };
                 rect.map(|r| (k as u32, r))
             })

@@ -76,7 +76,7 @@ pub fn shade(hit: &RayHit, eye: DVec3, lighting: Lighting, seed: u64, noise_key:
     let light = match lighting {
         Lighting::Day => {
             let sun = DVec3::new(0.3, 0.4, 0.87).normalize();
-            DVec3::splat(0.35) + DVec3::new(1.0, 0.97, 0.9) * n.dot(sun).max(0.0) * 0.85
+            DVec3::splat(0.5) + DVec3::new(1.0, 0.97, 0.9) * n.dot(sun).max(0.0) * 0.7
         }
         Lighting::Twilight => {
             let sun = DVec3::new(0.85, 0.2, 0.25).normalize();

@@ -315,11 +315,40 @@ impl Sphere {
     }
 }
 
+/// A flat disc (the cap of a cylinder).
+#[derive(Clone, Copy, Debug)]
+pub struct Disc {
+    pub c: DVec3,
+    /// Unit normal.
+    pub n: DVec3,
+    pub r: f64,
+}
+
+impl Disc {
+    #[inline]
+    pub fn intersect(&self, o: DVec3, d: DVec3, t_min: f64, t_max: f64) -> Option<Hit> {
+        let dn = d.dot(self.n);
+        if dn.abs() < 1e-15 {
+            return None;
+        }
+        let t = (self.c - o).dot(self.n) / dn;
+        if t <= t_min || t >= t_max || (o + d * t - self.c).length_squared() > self.r * self.r {
+            return None;
+        }
+        Some(Hit {
+            t,
+            normal: if dn < 0.0 { self.n } else { -self.n },
+            s: 1.0,
+        })
+    }
+}
+
 /// One exact primitive of an object.
 #[derive(Clone, Copy, Debug)]
 pub enum Shape {
     Cone(Cone),
     Sphere(Sphere),
+    Disc(Disc),
 }
 
 impl Shape {
@@ -328,6 +357,7 @@ impl Shape {
         match self {
             Shape::Cone(c) => c.intersect(o, d, t_min, t_max),
             Shape::Sphere(s) => s.intersect(o, d, t_min, t_max),
+            Shape::Disc(s) => s.intersect(o, d, t_min, t_max),
         }
     }
 
@@ -339,6 +369,7 @@ impl Shape {
                 (m, (c.p1 - c.p0).length() * 0.5 + c.r0.max(c.r1))
             }
             Shape::Sphere(s) => (s.c, s.r),
+            Shape::Disc(s) => (s.c, s.r),
         }
     }
 }
@@ -548,6 +579,42 @@ impl SceneBuilder {
             flags,
             eligible,
             axis: axis[1..].to_vec(),
+        });
+        label
+    }
+
+    /// A dowel (thesis section 3.5.4): a flat-topped vertical cylinder standing
+    /// on the soil at (x, y), recorded in `spears` (as class `Dowel`) for its truth.
+    pub fn dowel(&mut self, x: f64, y: f64, height: f64, diameter: f64) -> u16 {
+        let ground = self.scene.bed.height(x, y);
+        let base = DVec3::new(x, y, ground);
+        let top = base + DVec3::Z * height;
+        let r = diameter / 2.0;
+        let shapes = [
+            Shape::Cone(Cone {
+                p0: base - DVec3::Z * 0.01,
+                p1: top,
+                r0: r,
+                r1: r,
+            }),
+            Shape::Disc(Disc { c: top, n: DVec3::Z, r }),
+        ];
+        let label = self.add(ObjectClass::Dowel, Material::Matte { grey: 0.6 }, &shapes);
+        let idx = self.scene.spears.len();
+        if let Some(o) = self.scene.objects.last_mut() {
+            o.spear = Some(idx);
+        }
+        self.scene.spears.push(Spear {
+            label,
+            base,
+            tip: top,
+            z_height: height,
+            length: height,
+            diameter,
+            tilt_deg: 0.0,
+            flags: SpearFlags::default(),
+            eligible: false,
+            axis: vec![base, top],
         });
         label
     }
