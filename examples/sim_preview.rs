@@ -14,7 +14,13 @@ fn main() -> anyhow::Result<()> {
     let out = args.next().unwrap_or_else(|| "target/sim_preview.png".into());
     let t = Instant::now();
     let sim = Simulator::new(Profile::parse(&profile)?, TofConfig::default(), 1, 100)?;
-    println!("scene: {} objects, {} primitives, {} spears, built in {:.1} ms", sim.scene.objects.len(), sim.scene.primitives.len(), sim.scene.spears.len(), t.elapsed().as_secs_f64() * 1e3);
+    println!(
+        "scene: {} objects, {} primitives, {} spears, built in {:.1} ms",
+        sim.scene.objects.len(),
+        sim.scene.primitives.len(),
+        sim.scene.spears.len(),
+        t.elapsed().as_secs_f64() * 1e3
+    );
     let mut f = sim.frame(0);
     for k in 1..11 {
         let t = Instant::now();

@@ -244,7 +244,8 @@ fn main() -> anyhow::Result<()> {
             if frames > 1 {
                 eprintln!();
             }
-            let report = json!({"frames": frames, "out": out, "profile": profile, "seed": seed, "spears_in_view": spears});
+            let report =
+                json!({"frames": frames, "out": out, "profile": profile, "seed": seed, "spears_in_view": spears});
             if json {
                 println!("{report}");
             } else {

@@ -34,7 +34,10 @@ fn files(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
         .unwrap()
         .map(|e| {
             let p = e.unwrap().path();
-            (p.file_name().unwrap().to_string_lossy().into_owned(), std::fs::read(&p).unwrap())
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
         })
         .collect();
     v.sort();
@@ -77,7 +80,10 @@ fn a_plane_renders_at_the_analytic_ray_plane_depth() {
             }
             assert!((z as f64 - t).abs() < 1e-4, "pixel {i}: rendered {z}, analytic {t}");
             let mm = f.depth.data[i] as f64 / 1000.0;
-            assert!((mm - t).abs() <= 0.0005 + 1e-6, "pixel {i}: quantised {mm}, analytic {t}");
+            assert!(
+                (mm - t).abs() <= 0.0005 + 1e-6,
+                "pixel {i}: quantised {mm}, analytic {t}"
+            );
             n += 1;
         }
         assert!(n > 100_000, "{n} soil pixels checked");
@@ -114,7 +120,11 @@ fn a_vertical_cylinder_renders_at_the_analytic_ray_cylinder_depth() {
             assert!((p.x - c.x).powi(2) + (p.y - c.y).powi(2) <= r * r + 1e-12);
             caps += 1;
         }
-        assert!((f.clean_z[i] as f64 - t).abs() < 1e-4, "pixel {i}: rendered {}, analytic {t}", f.clean_z[i]);
+        assert!(
+            (f.clean_z[i] as f64 - t).abs() < 1e-4,
+            "pixel {i}: rendered {}, analytic {t}",
+            f.clean_z[i]
+        );
         n += 1;
     }
     assert!(n > 200 && caps > 20, "{n} cylinder pixels checked, {caps} on the top");
@@ -150,7 +160,10 @@ fn range_noise_matches_the_configured_model_at_1_and_1_5_m() {
         }
         let (measured, expected) = ((sum2 / n).sqrt(), (expected2 / n).sqrt());
         let err = (measured / expected - 1.0).abs();
-        println!("height {height} m: measured sigma {measured:.5} m, model {expected:.5} m ({:.1} %)", err * 100.0);
+        println!(
+            "height {height} m: measured sigma {measured:.5} m, model {expected:.5} m ({:.1} %)",
+            err * 100.0
+        );
         assert!(err < 0.10, "at {height} m: measured {measured}, model {expected}");
     }
 }
@@ -180,7 +193,10 @@ fn flying_pixels_along_spear_edges_occur_at_the_configured_rate() {
         }
     }
     let rate = flying as f64 / edges as f64;
-    println!("spear edge pixels {edges}, flying {flying}: rate {rate:.3} (configured {})", tof.flying_rate);
+    println!(
+        "spear edge pixels {edges}, flying {flying}: rate {rate:.3} (configured {})",
+        tof.flying_rate
+    );
     assert!(edges > 1000, "{edges} spear edge pixels");
     assert!((rate / tof.flying_rate - 1.0).abs() < 0.10, "rate {rate}");
 }
@@ -203,19 +219,27 @@ fn pixels_labelled_spear_k_lie_on_spear_k() {
             let p = cam.to_world(ray * z);
             let sigma = tof.sigma(z * ray.length(), 1.0);
             // Distance to the nearest cone axis of object `l`, against that cone's radius there.
-            let inside = s.scene.primitives.iter().filter(|q| q.label == l).any(|q| match q.shape {
-                Shape::Cone(c) => {
-                    let (dist, radius) = c.axis_distance(p);
-                    dist <= radius + 3.0 * sigma + 0.0005
-                }
-                Shape::Sphere(_) | Shape::Disc(_) => false,
-            });
+            let inside = s
+                .scene
+                .primitives
+                .iter()
+                .filter(|q| q.label == l)
+                .any(|q| match q.shape {
+                    Shape::Cone(c) => {
+                        let (dist, radius) = c.axis_distance(p);
+                        dist <= radius + 3.0 * sigma + 0.0005
+                    }
+                    Shape::Sphere(_) | Shape::Disc(_) => false,
+                });
             total += 1;
             ok += inside as usize;
         }
     }
     let frac = ok as f64 / total as f64;
-    println!("{ok} of {total} spear pixels within radius + 3 sigma of their spear's axis ({:.2} %)", frac * 100.0);
+    println!(
+        "{ok} of {total} spear pixels within radius + 3 sigma of their spear's axis ({:.2} %)",
+        frac * 100.0
+    );
     assert!(total > 1000 && frac >= 0.99, "{ok}/{total}");
 }
 
@@ -246,15 +270,67 @@ fn field_rows_have_the_thesis_density_and_eligibility() {
     let hidden = s.scene.spears.iter().filter(|x| x.flags.hidden).count();
     assert!(pairs > 10 && hidden > 5, "{pairs} paired, {hidden} hidden");
     let eligible = s.scene.spears.iter().filter(|x| x.eligible).count() as f64 / s.scene.spears.len() as f64;
-    println!("{per_m:.2} spears/m ({pairs} paired, {hidden} hidden), {:.1} % eligible", eligible * 100.0);
+    println!(
+        "{per_m:.2} spears/m ({pairs} paired, {hidden} hidden), {:.1} % eligible",
+        eligible * 100.0
+    );
     assert!((per_m - 12.7).abs() < 0.05);
     assert!((eligible - 0.37).abs() < 0.06, "{eligible}");
 }
 
 #[test]
 fn bad_profiles_are_errors() {
-    for bad in ["field-xx", "lab-sandbox:cl=9", "dowel-grid:pos=45", "field-nz:speed=fast", "field-nz:foo=1"] {
+    for bad in [
+        "field-xx",
+        "lab-sandbox:cl=9",
+        "dowel-grid:pos=45",
+        "field-nz:speed=fast",
+        "field-nz:foo=1",
+    ] {
         assert!(Profile::parse(bad).is_err(), "{bad}");
     }
     assert_eq!(Profile::parse("lab-sandbox:theta=55,cl=6").unwrap().clutter, 6);
+}
+
+#[test]
+fn optional_effects_do_what_they_say() {
+    let base = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::off(), 4, 1).unwrap();
+    let clean = base.frame(0);
+    // Multipath: soil next to objects reads farther by the configured bias.
+    let mp = TofConfig {
+        multipath_bias: 0.02,
+        ..TofConfig::off()
+    };
+    let s = Simulator::new(Profile::parse("field-nz").unwrap(), mp, 4, 1).unwrap();
+    let f = s.frame(0);
+    let biased = f
+        .measured_z
+        .iter()
+        .zip(&clean.measured_z)
+        .filter(|(a, b)| (**a - **b - 0.02).abs() < 1e-6)
+        .count();
+    assert!(biased > 50, "{biased} soil pixels carry the bias");
+    // Sunlight: more noise and more dropouts.
+    let noisy = |sun: f64| {
+        let t = TofConfig {
+            sunlight: sun,
+            ..TofConfig::default()
+        };
+        let f = Simulator::new(Profile::parse("field-nz").unwrap(), t, 4, 1)
+            .unwrap()
+            .frame(0);
+        let err: f64 = f
+            .measured_z
+            .iter()
+            .zip(&f.clean_z)
+            .filter(|(m, _)| **m > 0.0)
+            .map(|(m, c)| (*m as f64 - *c as f64).powi(2))
+            .sum();
+        (err, f.depth.data.iter().filter(|&&d| d == 0).count())
+    };
+    let ((e0, d0), (e1, d1)) = (noisy(0.0), noisy(1.0));
+    assert!(
+        e1 > 4.0 * e0 && d1 > d0,
+        "sun: error {e0} -> {e1}, dropouts {d0} -> {d1}"
+    );
 }

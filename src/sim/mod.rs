@@ -28,7 +28,8 @@ pub use truth::FrameTruth;
 
 /// The nominal Kinect v2 calibration shipped in `calibration/kinect_v2.toml`.
 pub fn kinect_v2() -> CameraCalibration {
-    let file: std::result::Result<CalibrationFile, _> = toml::from_str(include_str!("../../calibration/kinect_v2.toml"));
+    let file: std::result::Result<CalibrationFile, _> =
+        toml::from_str(include_str!("../../calibration/kinect_v2.toml"));
     match file {
         Ok(f) => f.depth,
         // ok: the file is compiled in and parsed by a test; this arm is unreachable in a built binary.
@@ -264,10 +265,21 @@ pub fn fit_homography(pairs: &[PointPair]) -> Option<[[f64; 3]; 3]> {
     let norm = |pts: &mut dyn Iterator<Item = (f64, f64)>| {
         let v: Vec<(f64, f64)> = pts.collect();
         let n = v.len() as f64;
-        let (mx, my) = (v.iter().map(|p| p.0).sum::<f64>() / n, v.iter().map(|p| p.1).sum::<f64>() / n);
-        let md = v.iter().map(|p| ((p.0 - mx).powi(2) + (p.1 - my).powi(2)).sqrt()).sum::<f64>() / n;
+        let (mx, my) = (
+            v.iter().map(|p| p.0).sum::<f64>() / n,
+            v.iter().map(|p| p.1).sum::<f64>() / n,
+        );
+        let md = v
+            .iter()
+            .map(|p| ((p.0 - mx).powi(2) + (p.1 - my).powi(2)).sqrt())
+            .sum::<f64>()
+            / n;
         let s = if md > 0.0 { std::f64::consts::SQRT_2 / md } else { 1.0 };
-        DMat3::from_cols(DVec3::new(s, 0.0, 0.0), DVec3::new(0.0, s, 0.0), DVec3::new(-s * mx, -s * my, 1.0))
+        DMat3::from_cols(
+            DVec3::new(s, 0.0, 0.0),
+            DVec3::new(0.0, s, 0.0),
+            DVec3::new(-s * mx, -s * my, 1.0),
+        )
     };
     let ta = norm(&mut pairs.iter().map(|p| p.0));
     let tb = norm(&mut pairs.iter().map(|p| p.1));

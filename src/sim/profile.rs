@@ -291,7 +291,18 @@ impl Profile {
                     let x = self.start_x + 0.5 + 1.6 * u(1, k);
                     let y = (u(2, k) - 0.5) * 2.0 * (self.half_width - 0.08);
                     let tilt = self.max_tilt_deg * 0.5 * u(3, k);
-                    b.spear(x, y, height(k), diameter(k), tilt, u(4, k) * std::f64::consts::TAU, 0.0, SpearFlags::default(), self.h_t, false);
+                    b.spear(
+                        x,
+                        y,
+                        height(k),
+                        diameter(k),
+                        tilt,
+                        u(4, k) * std::f64::consts::TAU,
+                        0.0,
+                        SpearFlags::default(),
+                        self.h_t,
+                        false,
+                    );
                 }
             }
             Layout::Row => {
@@ -321,7 +332,18 @@ impl Profile {
                             pair: true,
                             ..Default::default()
                         };
-                        b.spear(x + gap * a.cos(), y + gap * a.sin(), height(k + 7_000_000), diameter(k + 7_000_000), tilt * 0.5, az + 0.5, 0.0, flags, self.h_t, false);
+                        b.spear(
+                            x + gap * a.cos(),
+                            y + gap * a.sin(),
+                            height(k + 7_000_000),
+                            diameter(k + 7_000_000),
+                            tilt * 0.5,
+                            az + 0.5,
+                            0.0,
+                            flags,
+                            self.h_t,
+                            false,
+                        );
                         if let Some(s) = b.scene.spears.iter_mut().rev().nth(1) {
                             s.flags.pair = true;
                         }
@@ -332,7 +354,18 @@ impl Profile {
                             hidden: true,
                             ..Default::default()
                         };
-                        b.spear(x + 0.05 + 0.05 * u(15, k), y + 0.005 * (u(16, k) - 0.5), h * (0.4 + 0.4 * u(17, k)), diameter(k), 0.0, 0.0, 0.0, flags, self.h_t, false);
+                        b.spear(
+                            x + 0.05 + 0.05 * u(15, k),
+                            y + 0.005 * (u(16, k) - 0.5),
+                            h * (0.4 + 0.4 * u(17, k)),
+                            diameter(k),
+                            0.0,
+                            0.0,
+                            0.0,
+                            flags,
+                            self.h_t,
+                            false,
+                        );
                     }
                 }
             }
@@ -347,8 +380,16 @@ impl Profile {
         };
         for k in 0..count(self.weeds_per_m2) {
             let (x, y) = pos(20, k);
-            let blades = self.weed_blades.0 + (u(22, k) * (self.weed_blades.1 - self.weed_blades.0 + 1) as f64) as usize;
-            b.weed(seed ^ (k + 1).wrapping_mul(0xABCD), x, y, blades, self.weed_length, u(23, k));
+            let blades =
+                self.weed_blades.0 + (u(22, k) * (self.weed_blades.1 - self.weed_blades.0 + 1) as f64) as usize;
+            b.weed(
+                seed ^ (k + 1).wrapping_mul(0xABCD),
+                x,
+                y,
+                blades,
+                self.weed_length,
+                u(23, k),
+            );
         }
         for k in 0..count(self.clods_per_m2) {
             let (x, y) = pos(30, k);

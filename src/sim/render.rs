@@ -36,7 +36,11 @@ pub struct PosedCamera {
 pub fn mount_rotation(tilt_deg: f64) -> DMat3 {
     let t = tilt_deg.to_radians();
     let (s, c) = (t.sin(), t.cos());
-    DMat3::from_cols(DVec3::new(0.0, -1.0, 0.0), DVec3::new(-s, 0.0, -c), DVec3::new(c, 0.0, -s))
+    DMat3::from_cols(
+        DVec3::new(0.0, -1.0, 0.0),
+        DVec3::new(-s, 0.0, -c),
+        DVec3::new(c, 0.0, -s),
+    )
 }
 
 impl PosedCamera {
@@ -49,7 +53,8 @@ impl PosedCamera {
             .collect();
         let (w, h) = (calib.width as usize, calib.height as usize);
         let (tiles_x, tiles_y) = (w.div_ceil(TILE), h.div_ceil(TILE));
-        let mut tile_rect = vec![[f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY]; tiles_x * tiles_y];
+        let mut tile_rect =
+            vec![[f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY]; tiles_x * tiles_y];
         for v in 0..h {
             for u in 0..w {
                 if let Some(r) = rays[v * w + u] {
@@ -173,7 +178,7 @@ impl<'a> Binned<'a> {
                             }
                         }
                     }
-                        Shape::Sphere(sp) => sphere_rect(cam.to_camera(sp.c), sp.r),
+                    Shape::Sphere(sp) => sphere_rect(cam.to_camera(sp.c), sp.r),
                     Shape::Disc(sp) => sphere_rect(cam.to_camera(sp.c), sp.r),
                 };
                 rect.map(|r| (k as u32, r))
@@ -186,7 +191,12 @@ impl<'a> Binned<'a> {
                 }
             }
         });
-        Binned { scene, cam, tiles, t_max }
+        Binned {
+            scene,
+            cam,
+            tiles,
+            t_max,
+        }
     }
 
     /// Cast pixel (u, v).
@@ -317,5 +327,10 @@ pub fn render_depth(binned: &Binned) -> CleanDepth {
                 }
             }
         });
-    CleanDepth { z, label, cos_inc, albedo }
+    CleanDepth {
+        z,
+        label,
+        cos_inc,
+        albedo,
+    }
 }

@@ -35,7 +35,11 @@ fn albedo(hit: &RayHit, seed: u64) -> DVec3 {
     match hit.material {
         Material::Soil => {
             // Grains (one value per 3 mm cell) over smooth 30 mm variation.
-            let grain = rng::uniform(seed ^ 0x5011, ((p.x / 0.003).floor() as i64 as u64) << 32 ^ ((p.y / 0.003).floor() as i64 as u64)) * 2.0 - 1.0;
+            let grain = rng::uniform(
+                seed ^ 0x5011,
+                ((p.x / 0.003).floor() as i64 as u64) << 32 ^ ((p.y / 0.003).floor() as i64 as u64),
+            ) * 2.0
+                - 1.0;
             let n2 = value_noise(seed ^ 0x5012, p.x, p.y, 0.03);
             let k = 0.8 + 0.08 * grain + 0.1 * n2;
             DVec3::new(0.46, 0.34, 0.24) * k

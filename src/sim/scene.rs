@@ -17,7 +17,11 @@ pub enum BedShape {
     Flat,
     /// Californian rolled bed (thesis Figure 5.1): a flat top of `top_width`
     /// raised `height` above the furrows, sides sloping at `slope_deg`.
-    Trapezoid { top_width: f64, height: f64, slope_deg: f64 },
+    Trapezoid {
+        top_width: f64,
+        height: f64,
+        slope_deg: f64,
+    },
 }
 
 /// The soil surface z = h(x, y), sampled on a regular grid and interpolated
@@ -73,7 +77,8 @@ pub fn value_noise(seed: u64, x: f64, y: f64, scale: f64) -> f64 {
     let (fx, fy) = (gx - ix, gy - iy);
     let (sx, sy) = (fx * fx * (3.0 - 2.0 * fx), fy * fy * (3.0 - 2.0 * fy));
     let corner = |dx: i64, dy: i64| {
-        let k = ((ix as i64 + dx) as u64).wrapping_mul(0x0100_0000_01B3) ^ ((iy as i64 + dy) as u64).wrapping_mul(0x9E37_79B9);
+        let k = ((ix as i64 + dx) as u64).wrapping_mul(0x0100_0000_01B3)
+            ^ ((iy as i64 + dy) as u64).wrapping_mul(0x9E37_79B9);
         rng::uniform(seed, k) * 2.0 - 1.0
     };
     let a = corner(0, 0) + (corner(1, 0) - corner(0, 0)) * sx;
@@ -130,7 +135,8 @@ impl BedSpec {
                 };
                 if self.roughness > 0.0 {
                     z += self.roughness
-                        * (0.6 * value_noise(seed ^ 0x50_11, x, y, 0.025) + 0.4 * value_noise(seed ^ 0x50_12, x, y, 0.08));
+                        * (0.6 * value_noise(seed ^ 0x50_11, x, y, 0.025)
+                            + 0.4 * value_noise(seed ^ 0x50_12, x, y, 0.08));
                 }
                 *v = z as f32;
             }
@@ -178,10 +184,18 @@ pub enum ObjectClass {
 pub enum Material {
     Soil,
     /// Spear green with bracts; `purple` tints the tip.
-    Spear { purple: f64 },
-    Leaf { tint: f64 },
-    Stone { grey: f64 },
-    Matte { grey: f64 },
+    Spear {
+        purple: f64,
+    },
+    Leaf {
+        tint: f64,
+    },
+    Stone {
+        grey: f64,
+    },
+    Matte {
+        grey: f64,
+    },
 }
 
 impl Material {
@@ -280,7 +294,11 @@ impl Cone {
     pub fn axis_distance(&self, p: DVec3) -> (f64, f64) {
         let axis = self.p1 - self.p0;
         let len2 = axis.length_squared();
-        let s = if len2 > 0.0 { ((p - self.p0).dot(axis) / len2).clamp(0.0, 1.0) } else { 0.0 };
+        let s = if len2 > 0.0 {
+            ((p - self.p0).dot(axis) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         let q = self.p0 + axis * s;
         ((p - q).length(), self.r0 + (self.r1 - self.r0) * s)
     }
@@ -308,7 +326,11 @@ impl Sphere {
         for t in [(-b - sq) / a, (-b + sq) / a] {
             if t > t_min && t < t_max {
                 let n = (o + d * t - self.c) / self.r;
-                return Some(Hit { t, normal: n, s: n.z * 0.5 + 0.5 });
+                return Some(Hit {
+                    t,
+                    normal: n,
+                    s: n.z * 0.5 + 0.5,
+                });
             }
         }
         None
@@ -530,7 +552,12 @@ impl SceneBuilder {
                 r0 + (r_top - r0) * (k + 1) as f64 / n_seg as f64,
             );
             if body > 0.0 {
-                shapes.push(Shape::Cone(Cone { p0: p, p1: q, r0: ra, r1: rb }));
+                shapes.push(Shape::Cone(Cone {
+                    p0: p,
+                    p1: q,
+                    r0: ra,
+                    r1: rb,
+                }));
             }
             p = q;
             axis.push(p);
@@ -559,7 +586,11 @@ impl SceneBuilder {
                 }));
             }
         }
-        let class = if fallen { ObjectClass::FallenSpear } else { ObjectClass::Spear };
+        let class = if fallen {
+            ObjectClass::FallenSpear
+        } else {
+            ObjectClass::Spear
+        };
         let label = self.add(class, Material::Spear { purple: 0.3 }, &shapes);
         let length = axis.windows(2).skip(1).map(|w| (w[1] - w[0]).length()).sum();
         let z_height = tip.z - ground;

@@ -120,7 +120,10 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
     let n = clean.z.len();
     let h = n / width.max(1);
     let zc = &clean.z;
-    let (cos_g0, cos_g1) = (cfg.grazing_deg.0.to_radians().cos(), cfg.grazing_deg.1.to_radians().cos());
+    let (cos_g0, cos_g1) = (
+        cfg.grazing_deg.0.to_radians().cos(),
+        cfg.grazing_deg.1.to_radians().cos(),
+    );
     let mut z = vec![0f32; n];
     let mut flying = vec![false; n];
     z.par_chunks_mut(width)

@@ -144,7 +144,11 @@ pub fn frame_truth(
         .filter(|s| dcount[s.label as usize] > 0 || rcount[s.label as usize] > 0)
         .map(|s| {
             let l = s.label as usize;
-            let fallen = sim.scene.objects.get(l - 2).is_some_and(|o| o.class == ObjectClass::FallenSpear);
+            let fallen = sim
+                .scene
+                .objects
+                .get(l - 2)
+                .is_some_and(|o| o.class == ObjectClass::FallenSpear);
             let b = (rcount[l] > 0).then_some(rbox[l]);
             SpearTruth {
                 label: s.label,
@@ -233,8 +237,11 @@ fn write_png(path: &Path, w: u32, h: u32, color: png::ColorType, depth: png::Bit
     let mut enc = png::Encoder::new(std::io::BufWriter::new(file), w, h);
     enc.set_color(color);
     enc.set_depth(depth);
-    let mut wr = enc.write_header().map_err(|e| Error::format(path, format!("PNG: {e}")))?;
-    wr.write_image_data(data).map_err(|e| Error::format(path, format!("PNG: {e}")))
+    let mut wr = enc
+        .write_header()
+        .map_err(|e| Error::format(path, format!("PNG: {e}")))?;
+    wr.write_image_data(data)
+        .map_err(|e| Error::format(path, format!("PNG: {e}")))
 }
 
 fn u16_be(v: &[u16]) -> Vec<u8> {
@@ -249,10 +256,38 @@ pub fn write_frame(dir: &Path, f: &SimFrame) -> Result<()> {
     let p = |s: &str| dir.join(format!("{stem}{s}"));
     let (dw, dh) = (f.depth.width, f.depth.height);
     let (rw, rh) = (f.rgb.width, f.rgb.height);
-    write_png(&p("_depth.png"), dw, dh, png::ColorType::Grayscale, png::BitDepth::Sixteen, &u16_be(&f.depth.data))?;
-    write_png(&p("_depth_labels.png"), dw, dh, png::ColorType::Grayscale, png::BitDepth::Sixteen, &u16_be(&f.depth_labels))?;
-    write_png(&p("_rgb.png"), rw, rh, png::ColorType::Rgb, png::BitDepth::Eight, &f.rgb.data)?;
-    write_png(&p("_rgb_labels.png"), rw, rh, png::ColorType::Grayscale, png::BitDepth::Sixteen, &u16_be(&f.rgb_labels))?;
+    write_png(
+        &p("_depth.png"),
+        dw,
+        dh,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &u16_be(&f.depth.data),
+    )?;
+    write_png(
+        &p("_depth_labels.png"),
+        dw,
+        dh,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &u16_be(&f.depth_labels),
+    )?;
+    write_png(
+        &p("_rgb.png"),
+        rw,
+        rh,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &f.rgb.data,
+    )?;
+    write_png(
+        &p("_rgb_labels.png"),
+        rw,
+        rh,
+        png::ColorType::Grayscale,
+        png::BitDepth::Sixteen,
+        &u16_be(&f.rgb_labels),
+    )?;
     let xml = voc_xml(&format!("{stem}_rgb.png"), rw, rh, &f.truth);
     std::fs::write(p(".xml"), xml).map_err(|e| Error::io(&p(".xml"), e))?;
     let json = serde_json::to_string_pretty(&f.truth).map_err(|e| Error::format(&p(".json"), e.to_string()))?;
@@ -318,5 +353,12 @@ pub fn write_preview(path: &Path, f: &SimFrame) -> Result<()> {
             put(b[2], y);
         }
     }
-    write_png(path, w as u32, h as u32, png::ColorType::Rgb, png::BitDepth::Eight, &img)
+    write_png(
+        path,
+        w as u32,
+        h as u32,
+        png::ColorType::Rgb,
+        png::BitDepth::Eight,
+        &img,
+    )
 }
