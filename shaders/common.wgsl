@@ -9,3 +9,19 @@ const WG_SIZE: u32 = 256u;
 fn linear_index(gid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return gid.x + gid.y * nwg.x * WG_SIZE;
 }
+
+/// lowbias32 integer hash (keep in sync with `src/rng.rs::hash_u32`).
+fn hash_u32(v: u32) -> u32 {
+    var x = v;
+    x = x ^ (x >> 16u);
+    x = x * 0x7feb352du;
+    x = x ^ (x >> 15u);
+    x = x * 0x846ca68bu;
+    x = x ^ (x >> 16u);
+    return x;
+}
+
+/// Counter-based draw of (seed, a, b) (keep in sync with `src/rng.rs::hash3`).
+fn hash3(seed: u32, a: u32, b: u32) -> u32 {
+    return hash_u32(seed ^ hash_u32(a ^ hash_u32(b + 0x9e3779b9u)));
+}

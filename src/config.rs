@@ -13,6 +13,7 @@ use crate::error::{Error, Result};
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     pub cloud: CloudConfig,
+    pub soil: crate::soil::SoilConfig,
     pub gpu: GpuConfig,
 }
 

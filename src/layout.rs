@@ -77,7 +77,15 @@ shader_struct!(DepthToPointsParams in "depth_to_points" {
 
 /// Every shared struct, for the layout test.
 pub fn all() -> Vec<StructLayout> {
-    vec![DepthToPointsParams::layout()]
+    vec![
+        DepthToPointsParams::layout(),
+        Hypothesis::layout(),
+        RansacParams::layout(),
+        Moments::layout(),
+        PlaneFitParams::layout(),
+        PlaneFilterParams::layout(),
+        MhmParams::layout(),
+    ]
 }
 
 impl DepthToPointsParams {
@@ -101,5 +109,151 @@ impl DepthToPointsParams {
             crop_max: [hi[0], hi[1], hi[2], 0.0],
             ..Default::default()
         }
+    }
+}
+
+/// A plane in point-normal form: `n` of any length, `p0` on the plane and
+/// `t2nn` = threshold² · |n|², so that a point p is an inlier when
+/// (n · (p − p0))² ≤ t2nn — a test with no square root or division, exact
+/// and identical on both backends. `cost_scale` = 65535 / t2nn quantises the
+/// MSAC cost. Keep in sync with `shaders/common.wgsl::Hypothesis`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Hypothesis {
+    pub n: [f32; 3],
+    /// 1 when the sample was not degenerate.
+    pub valid: u32,
+    pub p0: [f32; 3],
+    pub t2nn: f32,
+    pub cost_scale: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+shader_struct!(Hypothesis in "common" { n, valid, p0, t2nn, cost_scale, _pad0, _pad1, _pad2 });
+
+impl Hypothesis {
+    /// A unit-normal plane (a, b, c, d) with inlier threshold `t`.
+    pub fn from_plane(plane: [f32; 4], t: f32) -> Self {
+        let n = [plane[0], plane[1], plane[2]];
+        let nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
+        let s = if nn > 0.0 { -plane[3] / nn } else { 0.0 };
+        let t2nn = t * t * nn;
+        Hypothesis {
+            n,
+            valid: (nn > 0.0) as u32,
+            p0: [n[0] * s, n[1] * s, n[2] * s],
+            t2nn,
+            cost_scale: if t2nn > 0.0 { 65535.0 / t2nn } else { 0.0 },
+            ..Default::default()
+        }
+    }
+}
+
+/// Uniform of `ransac_hypotheses` and `ransac_score` (keep in sync with their shaders).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RansacParams {
+    /// Points in the compacted list.
+    pub n_points: u32,
+    pub n_hypotheses: u32,
+    /// Points each hypothesis is scored on: the first `n_points` when this is
+    /// 0 or at least `n_points`, else a seeded draw of this many.
+    pub n_samples: u32,
+    pub seed: u32,
+    /// Inlier threshold ψ5, metres.
+    pub threshold: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+shader_struct!(RansacParams in "ransac_score" { n_points, n_hypotheses, n_samples, seed, threshold, _pad0, _pad1, _pad2 });
+
+impl RansacParams {
+    /// How many points a hypothesis is scored on.
+    pub fn scored_points(&self) -> u32 {
+        if self.n_samples == 0 || self.n_samples >= self.n_points {
+            self.n_points
+        } else {
+            self.n_samples
+        }
+    }
+}
+
+/// Partial moments of the inliers of one workgroup's points, relative to the
+/// plane's `p0` (keep in sync with `shaders/plane_fit.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct Moments {
+    pub count: u32,
+    pub sx: f32,
+    pub sy: f32,
+    pub sz: f32,
+    pub sxx: f32,
+    pub sxy: f32,
+    pub sxz: f32,
+    pub syy: f32,
+    pub syz: f32,
+    pub szz: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+shader_struct!(Moments in "plane_fit" { count, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz, _pad0, _pad1 });
+
+/// Uniform of `plane_fit`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct PlaneFitParams {
+    pub n_points: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+shader_struct!(PlaneFitParams in "plane_fit" { n_points, _pad0, _pad1, _pad2 });
+
+/// Uniform of `plane_filter`: keep valid points outside the soil band
+/// −below ≤ a x + b y + c z + d ≤ above of a unit-normal plane (`mode` 1),
+/// or every valid point (`mode` 0).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct PlaneFilterParams {
+    pub plane: [f32; 4],
+    pub below: f32,
+    pub above: f32,
+    pub mode: u32,
+    pub n_points: u32,
+}
+shader_struct!(PlaneFilterParams in "plane_filter" { plane, below, above, mode, n_points });
+
+/// Uniform of `mhm_normals` and `mhm_group` (keep in sync with their shaders).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MhmParams {
+    pub width: u32,
+    pub height: u32,
+    /// Sample spacing along a row (columns), α.
+    pub alpha: u32,
+    /// Sample spacing along a column (rows), β.
+    pub beta: u32,
+    /// Window lengths of the k1 (down a column) and k2 (along a row) line fits, pixels.
+    pub win_rows: u32,
+    pub win_cols: u32,
+    /// Fewest valid points a window needs.
+    pub min_points: u32,
+    pub n_cols: u32,
+    pub n_rows: u32,
+    /// ψ1 (cosine) and ψ2 (metres).
+    pub psi1: f32,
+    pub psi2: f32,
+    pub _pad0: u32,
+}
+shader_struct!(MhmParams in "mhm_normals" {
+    width, height, alpha, beta, win_rows, win_cols, min_points, n_cols, n_rows, psi1, psi2, _pad0
+});
+
+impl MhmParams {
+    /// Number of grid samples.
+    pub fn n_samples(&self) -> u32 {
+        self.n_cols * self.n_rows
     }
 }

@@ -17,6 +17,7 @@ pub mod layout;
 pub mod pipeline;
 pub mod rng;
 pub mod sim;
+pub mod soil;
 
 pub use calib::CameraCalibration;
 pub use config::Config;

@@ -10,6 +10,7 @@ use asparagus_vision::{
     gpu::context::{describe, list_adapters},
     io::{depth_image, pcd},
     sim::{self, Profile, Simulator, TofConfig},
+    soil::{self, PlaneMethod},
     Backend, BackendChoice, CameraCalibration, CloudStage,
 };
 use clap::{Parser, Subcommand};
@@ -67,6 +68,28 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Dominant plane of a cloud (PCD) or depth image (with --calib).
+    Plane {
+        #[arg(long)]
+        input: PathBuf,
+        /// Calibration of a depth-image input.
+        #[arg(long)]
+        calib: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "ransac")]
+        method: PlaneMethod,
+        /// Inlier distance, metres (RANSAC ψ5; MHM's inlier count).
+        #[arg(long)]
+        threshold: Option<f32>,
+        /// RANSAC hypotheses.
+        #[arg(long)]
+        iterations: Option<u32>,
+        #[arg(long)]
+        seed: Option<u32>,
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+        #[arg(long)]
+        json: bool,
+    },
     /// Render simulated frames with ground truth.
     Sim {
         /// Profile, with optional overrides: `field-nz`, `field-ca`,
@@ -104,6 +127,22 @@ fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
         bail!("size {s:?} must be positive");
     }
     Ok((w, h))
+}
+
+/// A cloud from a PCD file, or from a depth image with its calibration.
+fn load_cloud(
+    input: &std::path::Path,
+    calib: Option<&std::path::Path>,
+    backend: &Backend,
+    cfg: &Config,
+) -> anyhow::Result<asparagus_vision::OrganisedCloud> {
+    if input.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd")) {
+        return Ok(pcd::read_pcd(input)?.into_cloud());
+    }
+    let calib = calib.with_context(|| format!("{}: a depth image needs --calib", input.display()))?;
+    let calib = CameraCalibration::load(calib)?;
+    let frame = depth_image::read_depth_for(input, &calib)?;
+    Ok(CloudStage::new(backend, &calib, &cfg.cloud)?.run(&frame)?)
 }
 
 fn main() -> anyhow::Result<()> {
@@ -214,6 +253,57 @@ fn main() -> anyhow::Result<()> {
                         r.ms_min,
                         r.fps
                     );
+                }
+            }
+        }
+        Cmd::Plane {
+            input,
+            calib,
+            method,
+            threshold,
+            iterations,
+            seed,
+            backend,
+            json,
+        } => {
+            let backend = Backend::select(backend, &cfg.gpu)?;
+            let cloud = load_cloud(&input, calib.as_deref(), &backend, &cfg)?;
+            let mut soil = cfg.soil.clone();
+            if let Some(t) = threshold {
+                soil.ransac.threshold = t;
+                soil.mhm.threshold = t;
+            }
+            if let Some(n) = iterations {
+                soil.ransac.hypotheses = n;
+            }
+            if let Some(s) = seed {
+                soil.ransac.seed = s;
+            }
+            let t0 = std::time::Instant::now();
+            let fit = soil::fit_plane(&backend, method, &soil, &cloud)?;
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            let report = json!({
+                "input": input,
+                "method": method,
+                "plane": fit.plane,
+                "inliers": fit.inliers,
+                "points": cloud.valid_count(),
+                "hypothesis": fit.hypothesis,
+                "group_size": fit.group_size,
+                "ms": ms,
+                "backend": backend.name(),
+                "adapter": backend.adapter(),
+                "convention": "a x + b y + c z + d = 0, unit normal towards the sensor origin (d >= 0)",
+            });
+            if json {
+                println!("{report}");
+            } else {
+                match fit.plane {
+                    Some(p) => println!(
+                        "plane {:.5} {:.5} {:.5} {:.5}  inliers {} of {}  ({ms:.1} ms, {} on {})",
+                        p[0], p[1], p[2], p[3], fit.inliers, cloud.valid_count(), backend.name(), backend.adapter()
+                    ),
+                    None => println!("no plane ({} valid points)", cloud.valid_count()),
                 }
             }
         }

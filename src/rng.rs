@@ -13,3 +13,32 @@ pub fn hash64(seed: u64, counter: u64) -> u64 {
 pub fn uniform(seed: u64, counter: u64) -> f64 {
     (hash64(seed, counter) >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
 }
+
+/// 32-bit integer hash (lowbias32 by C. Wellons): the same bits in Rust and
+/// in WGSL (`hash_u32` in `shaders/common.wgsl`).
+#[inline]
+pub fn hash_u32(mut x: u32) -> u32 {
+    x ^= x >> 16;
+    x = x.wrapping_mul(0x7feb_352d);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x846c_a68b);
+    x ^= x >> 16;
+    x
+}
+
+/// Counter-based draw of (seed, a, b) (keep in sync with `hash3` in `shaders/common.wgsl`).
+#[inline]
+pub fn hash3(seed: u32, a: u32, b: u32) -> u32 {
+    hash_u32(seed ^ hash_u32(a ^ hash_u32(b.wrapping_add(0x9e37_79b9))))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn hash_u32_known_values() {
+        // Reference values of lowbias32.
+        assert_eq!(super::hash_u32(0), 0);
+        assert_eq!(super::hash_u32(1), 0x6889_90c0);
+        assert_ne!(super::hash3(1, 2, 3), super::hash3(1, 3, 2));
+    }
+}

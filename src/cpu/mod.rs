@@ -2,3 +2,9 @@
 //! adapter exists. One module per kernel, named as its shader.
 
 pub mod depth_to_points;
+pub mod mhm_group;
+pub mod mhm_normals;
+pub mod plane_filter;
+pub mod plane_fit;
+pub mod ransac_hypotheses;
+pub mod ransac_score;

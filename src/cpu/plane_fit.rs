@@ -1,0 +1,252 @@
+//! CPU twin of `shaders/plane_fit.wgsl`, and the least-squares plane solve
+//! both backends share.
+//!
+//! The kernel reduces the inliers of a plane (in [`Hypothesis`] form) to
+//! moments about the plane's point `p0`, one [`Moments`] per workgroup of
+//! 256 points (f32). The solve sums them in f64, forms the covariance about
+//! the centroid and takes the eigenvector of its smallest eigenvalue as the
+//! normal (total least squares: the thesis' "least squares regression" of
+//! the refined model m̂, section 3.3.5, and of MHM's l_max, section 3.3.4).
+//! The plane is returned as [a, b, c, d] with a unit normal oriented towards
+//! the origin (the camera), so d ≥ 0.
+//!
+//! Argument order = binding order: (params, plane, points, partials).
+
+use glam::Vec4;
+use rayon::prelude::*;
+
+use crate::cpu::ransac_score::test;
+use crate::layout::{Hypothesis, Moments};
+
+/// Points per partial (the shader's workgroup size).
+pub const CHUNK: usize = 256;
+
+/// Moments summed in f64.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MomentSums {
+    pub count: u64,
+    /// Σx, Σy, Σz about `origin`.
+    pub s: [f64; 3],
+    /// Σxx, Σxy, Σxz, Σyy, Σyz, Σzz about `origin`.
+    pub ss: [f64; 6],
+    pub origin: [f64; 3],
+}
+
+impl MomentSums {
+    fn add(&mut self, d: [f64; 3]) {
+        self.count += 1;
+        for k in 0..3 {
+            self.s[k] += d[k];
+        }
+        self.ss[0] += d[0] * d[0];
+        self.ss[1] += d[0] * d[1];
+        self.ss[2] += d[0] * d[2];
+        self.ss[3] += d[1] * d[1];
+        self.ss[4] += d[1] * d[2];
+        self.ss[5] += d[2] * d[2];
+    }
+
+    fn merge(mut self, o: MomentSums) -> MomentSums {
+        self.count += o.count;
+        for k in 0..3 {
+            self.s[k] += o.s[k];
+        }
+        for k in 0..6 {
+            self.ss[k] += o.ss[k];
+        }
+        self
+    }
+
+    /// Sum the GPU's (or the twin's) f32 partials in f64.
+    pub fn from_partials(partials: &[Moments], origin: [f32; 3]) -> MomentSums {
+        let mut m = MomentSums {
+            origin: origin.map(|v| v as f64),
+            ..Default::default()
+        };
+        for p in partials {
+            m.count += p.count as u64;
+            for (k, v) in [p.sx, p.sy, p.sz].into_iter().enumerate() {
+                m.s[k] += v as f64;
+            }
+            for (k, v) in [p.sxx, p.sxy, p.sxz, p.syy, p.syz, p.szz].into_iter().enumerate() {
+                m.ss[k] += v as f64;
+            }
+        }
+        m
+    }
+
+    /// The least-squares plane, `None` with fewer than 3 points or when they are collinear.
+    pub fn solve(&self) -> Option<[f64; 4]> {
+        if self.count < 3 {
+            return None;
+        }
+        let n = self.count as f64;
+        let c = [self.s[0] / n, self.s[1] / n, self.s[2] / n];
+        let cov = [
+            [self.ss[0] / n - c[0] * c[0], self.ss[1] / n - c[0] * c[1], self.ss[2] / n - c[0] * c[2]],
+            [0.0, self.ss[3] / n - c[1] * c[1], self.ss[4] / n - c[1] * c[2]],
+            [0.0, 0.0, self.ss[5] / n - c[2] * c[2]],
+        ];
+        let cov = [
+            cov[0],
+            [cov[0][1], cov[1][1], cov[1][2]],
+            [cov[0][2], cov[1][2], cov[2][2]],
+        ];
+        let (vals, vecs) = sym3_eigen(cov);
+        // vals ascending; the middle one must be clearly positive (not collinear).
+        let scale = vals[2].abs().max(1e-30);
+        if !(vals[1] > 1e-9 * scale) || !vals.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let nrm = vecs[0];
+        let centroid = [c[0] + self.origin[0], c[1] + self.origin[1], c[2] + self.origin[2]];
+        let mut plane = [nrm[0], nrm[1], nrm[2], -(nrm[0] * centroid[0] + nrm[1] * centroid[1] + nrm[2] * centroid[2])];
+        if plane[3] < 0.0 {
+            plane = plane.map(|v| -v);
+        }
+        Some(plane)
+    }
+}
+
+/// Eigenvalues (ascending) and unit eigenvectors of a symmetric 3x3 matrix, by Jacobi rotations.
+pub fn sym3_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut a = m;
+    let mut v = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]];
+    for _ in 0..50 {
+        let off = a[0][1].abs() + a[0][2].abs() + a[1][2].abs();
+        if off < 1e-300 {
+            break;
+        }
+        for (p, q) in [(0, 1), (0, 2), (1, 2)] {
+            if a[p][q].abs() < 1e-300 {
+                continue;
+            }
+            let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
+            let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
+            let t = if theta == 0.0 { 1.0 } else { t };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            for k in 0..3 {
+                let (akp, akq) = (a[k][p], a[k][q]);
+                a[k][p] = c * akp - s * akq;
+                a[k][q] = s * akp + c * akq;
+            }
+            for k in 0..3 {
+                let (apk, aqk) = (a[p][k], a[q][k]);
+                a[p][k] = c * apk - s * aqk;
+                a[q][k] = s * apk + c * aqk;
+            }
+            for row in v.iter_mut() {
+                let (vp, vq) = (row[p], row[q]);
+                row[p] = c * vp - s * vq;
+                row[q] = s * vp + c * vq;
+            }
+        }
+    }
+    let mut idx = [0usize, 1, 2];
+    idx.sort_by(|&i, &j| a[i][i].total_cmp(&a[j][j]));
+    let vals = idx.map(|i| a[i][i]);
+    let vecs = idx.map(|i| {
+        let e = [v[0][i], v[1][i], v[2][i]];
+        let l = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+        e.map(|x| x / l)
+    });
+    (vals, vecs)
+}
+
+/// The kernel's partials: one [`Moments`] per 256 points, f32 sums of the
+/// inliers' offsets from `plane.p0`.
+pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments>) {
+    partials.clear();
+    partials.extend(points.par_chunks(CHUNK).map(|chunk| {
+        let mut m = Moments::default();
+        for p in chunk {
+            if test(plane, p.x, p.y, p.z).0 {
+                let d = [p.x - plane.p0[0], p.y - plane.p0[1], p.z - plane.p0[2]];
+                m.count += 1;
+                m.sx += d[0];
+                m.sy += d[1];
+                m.sz += d[2];
+                m.sxx += d[0] * d[0];
+                m.sxy += d[0] * d[1];
+                m.sxz += d[0] * d[2];
+                m.syy += d[1] * d[1];
+                m.syz += d[1] * d[2];
+                m.szz += d[2] * d[2];
+            }
+        }
+        m
+    }).collect::<Vec<_>>());
+}
+
+/// The CPU backend's reduction, in f64 throughout (more accurate than the partials).
+pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
+    let origin = plane.p0.map(|v| v as f64);
+    points
+        .par_chunks(8192)
+        .map(|chunk| {
+            let mut m = MomentSums {
+                origin,
+                ..Default::default()
+            };
+            for p in chunk {
+                if test(plane, p.x, p.y, p.z).0 {
+                    m.add([p.x as f64 - origin[0], p.y as f64 - origin[1], p.z as f64 - origin[2]]);
+                }
+            }
+            m
+        })
+        .reduce(
+            || MomentSums {
+                origin,
+                ..Default::default()
+            },
+            MomentSums::merge,
+        )
+}
+
+/// Least-squares plane of a set of points (MHM's group members).
+pub fn fit_points(points: impl Iterator<Item = Vec4>, origin: [f32; 3]) -> MomentSums {
+    let o = origin.map(|v| v as f64);
+    let mut m = MomentSums {
+        origin: o,
+        ..Default::default()
+    };
+    for p in points {
+        m.add([p.x as f64 - o[0], p.y as f64 - o[1], p.z as f64 - o[2]]);
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn eigen_of_a_known_matrix() {
+        let (vals, vecs) = sym3_eigen([[2.0, 1.0, 0.0], [1.0, 2.0, 0.0], [0.0, 0.0, 5.0]]);
+        assert!((vals[0] - 1.0).abs() < 1e-12 && (vals[1] - 3.0).abs() < 1e-12 && (vals[2] - 5.0).abs() < 1e-12);
+        let v = vecs[0];
+        assert!((v[0].abs() - 0.5f64.sqrt()).abs() < 1e-12 && (v[0] + v[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn fits_a_tilted_plane_and_refuses_a_line() {
+        // z = 0.1 x + 0.2 y + 1 (camera 1 m above looking down -> d > 0 orientation).
+        let pts: Vec<Vec4> = (0..100)
+            .map(|i| {
+                let (x, y) = ((i % 10) as f32 * 0.1, (i / 10) as f32 * 0.1);
+                Vec4::new(x, y, 0.1 * x + 0.2 * y + 1.0, 1.0)
+            })
+            .collect();
+        let p = fit_points(pts.iter().copied(), [0.0; 3]).solve().unwrap();
+        let k = (0.1f64 * 0.1 + 0.2 * 0.2 + 1.0).sqrt();
+        let want = [0.1 / k, 0.2 / k, -1.0 / k, 1.0 / k];
+        for i in 0..4 {
+            assert!((p[i] - want[i]).abs() < 1e-6, "{p:?} vs {want:?}");
+        }
+        let line: Vec<Vec4> = (0..10).map(|i| Vec4::new(i as f32, 2.0 * i as f32, 1.0, 1.0)).collect();
+        assert!(fit_points(line.into_iter(), [0.0; 3]).solve().is_none());
+        assert!(fit_points(pts[..2].iter().copied(), [0.0; 3]).solve().is_none());
+    }
+}

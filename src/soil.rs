@@ -1,0 +1,312 @@
+//! Soil plane stage: find the dominant plane with RANSAC or the modified
+//! Hyun's method (thesis sections 3.3.4-3.3.5) and remove its band.
+//!
+//! Planes are [a, b, c, d] with a unit normal pointing towards the camera
+//! (the origin of the cloud's frame), so d ≥ 0 is the camera's height above
+//! the plane. Both methods run on either backend; the CPU path here is the
+//! reference, the GPU path (`gpu::soil`) runs the same kernels' twins.
+
+use glam::Vec4;
+use serde::{Deserialize, Serialize};
+
+use crate::cpu;
+use crate::error::{Error, Result};
+use crate::layout::{Hypothesis, MhmParams, PlaneFilterParams, RansacParams};
+
+/// Which plane finder.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum PlaneMethod {
+    Ransac,
+    Mhm,
+}
+
+/// RANSAC settings (thesis ψ5, ψ6, n4).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RansacConfig {
+    /// Inlier distance ψ5, metres (default 0.01).
+    pub threshold: f32,
+    /// Hypotheses n4, all drawn and scored at once (default 1024).
+    pub hypotheses: u32,
+    /// Points each hypothesis is scored on: a seeded subsample of this many,
+    /// or all points when 0 (default 8192).
+    pub sample_points: u32,
+    /// Least-squares refinement rounds on the winner's inliers (default 3).
+    pub refine_rounds: u32,
+    /// ψ6: the winner needs at least this fraction of the scored points as inliers (default 0.05).
+    pub min_inlier_fraction: f32,
+    /// Seed of the counter-based draws (default 1).
+    pub seed: u32,
+}
+
+impl Default for RansacConfig {
+    fn default() -> Self {
+        RansacConfig {
+            threshold: 0.01,
+            hypotheses: 1024,
+            sample_points: 8192,
+            refine_rounds: 3,
+            min_inlier_fraction: 0.05,
+            seed: 1,
+        }
+    }
+}
+
+/// Modified Hyun's method settings (thesis α, β, ψ1, ψ2).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MhmConfig {
+    /// Sample spacing along rows (α) and columns (β), pixels (default 16, 16).
+    pub alpha: u32,
+    pub beta: u32,
+    /// Line-fit window lengths down a column and along a row, pixels (default 32, 32).
+    pub window_rows: u32,
+    pub window_cols: u32,
+    /// Fewest valid points per window (default 8).
+    pub min_points: u32,
+    /// Parallelity ψ1 as the cosine of the largest angle between normals (default cos 10°).
+    pub psi1: f32,
+    /// Orthogonality ψ2: largest distance of a member from the candidate's plane, metres (default 0.03).
+    pub psi2: f32,
+    /// Distance at which cloud points count as inliers of the result, metres (default 0.01).
+    pub threshold: f32,
+}
+
+impl Default for MhmConfig {
+    fn default() -> Self {
+        MhmConfig {
+            alpha: 16,
+            beta: 16,
+            window_rows: 32,
+            window_cols: 32,
+            min_points: 8,
+            psi1: 10f32.to_radians().cos(),
+            psi2: 0.03,
+            threshold: 0.01,
+        }
+    }
+}
+
+/// The soil stage's settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SoilConfig {
+    pub method: PlaneMethod,
+    pub ransac: RansacConfig,
+    pub mhm: MhmConfig,
+    /// Soil band removed by `plane_filter`: below and above the plane, metres (default 0.01, 0.01).
+    pub band_below: f32,
+    pub band_above: f32,
+}
+
+impl Default for SoilConfig {
+    fn default() -> Self {
+        SoilConfig {
+            method: PlaneMethod::Ransac,
+            ransac: RansacConfig::default(),
+            mhm: MhmConfig::default(),
+            band_below: 0.01,
+            band_above: 0.01,
+        }
+    }
+}
+
+/// What a plane finder found.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct PlaneFit {
+    /// `None`: no plane (too few points, all collinear, or no consensus).
+    pub plane: Option<[f64; 4]>,
+    /// Cloud points within the threshold of the plane.
+    pub inliers: u64,
+    /// RANSAC: the winning hypothesis and its inliers among the scored points.
+    pub hypothesis: Option<u32>,
+    pub hypothesis_inliers: u32,
+    /// MHM: the chosen group l_max and its size.
+    pub group: Option<u32>,
+    pub group_size: u32,
+}
+
+/// The RANSAC uniform for `n` valid points.
+pub fn ransac_params(cfg: &RansacConfig, n: usize) -> RansacParams {
+    RansacParams {
+        n_points: n as u32,
+        n_hypotheses: cfg.hypotheses,
+        n_samples: cfg.sample_points,
+        seed: cfg.seed,
+        threshold: cfg.threshold,
+        ..Default::default()
+    }
+}
+
+/// The MHM uniform for a `width x height` cloud.
+pub fn mhm_params(cfg: &MhmConfig, width: u32, height: u32) -> MhmParams {
+    let (n_cols, n_rows) = cpu::mhm_normals::grid(width, height, cfg.alpha, cfg.beta);
+    MhmParams {
+        width,
+        height,
+        alpha: cfg.alpha.max(1),
+        beta: cfg.beta.max(1),
+        win_rows: cfg.window_rows,
+        win_cols: cfg.window_cols,
+        min_points: cfg.min_points.max(2),
+        n_cols,
+        n_rows,
+        psi1: cfg.psi1,
+        psi2: cfg.psi2,
+        _pad0: 0,
+    }
+}
+
+/// The valid points of a cloud, in order (`plane_filter` in mode 0).
+pub fn valid_points(points: &[Vec4]) -> Vec<Vec4> {
+    let params = PlaneFilterParams {
+        mode: 0,
+        n_points: points.len() as u32,
+        ..Default::default()
+    };
+    let (mut out, mut idx) = (Vec::new(), Vec::new());
+    cpu::plane_filter::plane_filter(&params, points, &mut out, &mut idx);
+    out
+}
+
+/// Does the winner have consensus (ψ6)?
+pub fn has_consensus(cfg: &RansacConfig, count: u32, scored: u32) -> bool {
+    count >= 3 && count as f32 >= cfg.min_inlier_fraction * scored as f32
+}
+
+/// Least-squares refinement: `rounds` times, fit the inliers of `plane` and take the fit.
+/// Returns the refined plane and its inlier count (`None` when a fit degenerates at once).
+pub fn refine(
+    cfg: &RansacConfig,
+    start: Hypothesis,
+    points: &[Vec4],
+    mut moments: impl FnMut(&Hypothesis) -> Result<cpu::plane_fit::MomentSums>,
+) -> Result<Option<([f64; 4], u64)>> {
+    let mut h = start;
+    let mut plane = None;
+    for _ in 0..cfg.refine_rounds.max(1) {
+        match moments(&h)?.solve() {
+            Some(p) => {
+                plane = Some(p);
+                h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
+            }
+            None => break,
+        }
+    }
+    let _ = points;
+    match plane {
+        Some(p) => Ok(Some((p, moments(&h)?.count))),
+        None => Ok(None),
+    }
+}
+
+/// RANSAC on the CPU backend over the valid points of a cloud.
+pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
+    let pts = valid_points(points);
+    let params = ransac_params(cfg, pts.len());
+    if pts.len() < 3 || cfg.hypotheses == 0 {
+        return PlaneFit::default();
+    }
+    let mut hyps = vec![Hypothesis::default(); cfg.hypotheses as usize];
+    cpu::ransac_hypotheses::ransac_hypotheses(&params, &pts, &mut hyps);
+    let (mut counts, mut costs) = (vec![0u32; hyps.len()], vec![0u32; hyps.len()]);
+    cpu::ransac_score::ransac_score(&params, &pts, &hyps, &mut counts, &mut costs);
+    let Some(best) = cpu::ransac_score::select(&hyps, &counts, &costs) else {
+        return PlaneFit::default();
+    };
+    let count = counts[best as usize];
+    if !has_consensus(cfg, count, params.scored_points()) {
+        return PlaneFit {
+            hypothesis: Some(best),
+            hypothesis_inliers: count,
+            ..Default::default()
+        };
+    }
+    let refined = refine(cfg, hyps[best as usize], &pts, |h| Ok(cpu::plane_fit::inlier_moments(h, &pts)));
+    let (plane, inliers) = match refined {
+        Ok(Some((p, n))) => (Some(p), n),
+        _ => (None, 0),
+    };
+    PlaneFit {
+        plane,
+        inliers,
+        hypothesis: Some(best),
+        hypothesis_inliers: count,
+        ..Default::default()
+    }
+}
+
+/// The modified Hyun's method on the CPU backend. Needs an organised cloud.
+pub fn mhm_cpu(cfg: &MhmConfig, width: u32, height: u32, cloud: &[Vec4]) -> Result<PlaneFit> {
+    if width as usize * height as usize != cloud.len() || height < 2 {
+        return Err(Error::Frame(format!(
+            "MHM needs an organised cloud; got {} points for {width}x{height}",
+            cloud.len()
+        )));
+    }
+    let params = mhm_params(cfg, width, height);
+    let ns = params.n_samples() as usize;
+    let (mut normals, mut samples) = (vec![Vec4::ZERO; ns], vec![Vec4::ZERO; ns]);
+    cpu::mhm_normals::mhm_normals(&params, cloud, &mut normals, &mut samples);
+    let mut counts = vec![0u32; ns];
+    cpu::mhm_group::mhm_group(&params, &normals, &samples, &mut counts);
+    Ok(mhm_finish(cfg, &params, &normals, &samples, &counts, cloud))
+}
+
+/// MHM after the group counts: l_max, its least-squares plane, the inlier count.
+pub fn mhm_finish(
+    cfg: &MhmConfig,
+    params: &MhmParams,
+    normals: &[Vec4],
+    samples: &[Vec4],
+    counts: &[u32],
+    cloud: &[Vec4],
+) -> PlaneFit {
+    let Some(best) = cpu::mhm_group::select(counts) else {
+        return PlaneFit::default();
+    };
+    let members = cpu::mhm_group::members(params, normals, samples, best);
+    let s0 = samples[best as usize];
+    let fit = cpu::plane_fit::fit_points(members.iter().map(|&m| samples[m as usize]), [s0.x, s0.y, s0.z]);
+    let plane = fit.solve();
+    let inliers = plane.map_or(0, |p| {
+        let h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
+        cloud.iter().filter(|q| q.w > 0.0 && cpu::ransac_score::test(&h, q.x, q.y, q.z).0).count() as u64
+    });
+    PlaneFit {
+        plane,
+        inliers,
+        group: Some(best),
+        group_size: counts[best as usize],
+        ..Default::default()
+    }
+}
+
+/// Remove the soil band of `plane` and compact the rest (CPU backend).
+pub fn remove_plane_cpu(plane: [f64; 4], below: f32, above: f32, points: &[Vec4]) -> (Vec<Vec4>, Vec<u32>) {
+    let params = PlaneFilterParams {
+        plane: plane.map(|v| v as f32),
+        below,
+        above,
+        mode: 1,
+        n_points: points.len() as u32,
+    };
+    let (mut out, mut idx) = (Vec::new(), Vec::new());
+    cpu::plane_filter::plane_filter(&params, points, &mut out, &mut idx);
+    (out, idx)
+}
+
+/// Fit the dominant plane of a cloud on a backend.
+pub fn fit_plane(
+    backend: &crate::pipeline::Backend,
+    method: PlaneMethod,
+    cfg: &SoilConfig,
+    cloud: &crate::frame::OrganisedCloud,
+) -> Result<PlaneFit> {
+    match (backend, method) {
+        (crate::pipeline::Backend::Cpu, PlaneMethod::Ransac) => Ok(ransac_cpu(&cfg.ransac, &cloud.points)),
+        (crate::pipeline::Backend::Cpu, PlaneMethod::Mhm) => mhm_cpu(&cfg.mhm, cloud.width, cloud.height, &cloud.points),
+        (crate::pipeline::Backend::Gpu(_), _) => Err(Error::Gpu("TEMP".into())),
+    }
+}
