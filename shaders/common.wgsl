@@ -25,3 +25,16 @@ fn hash_u32(v: u32) -> u32 {
 fn hash3(seed: u32, a: u32, b: u32) -> u32 {
     return hash_u32(seed ^ hash_u32(a ^ hash_u32(b + 0x9e3779b9u)));
 }
+
+/// A plane in point-normal form (keep in sync with src/layout.rs::Hypothesis):
+/// p is an inlier when (n·(p − p0))² ≤ t2nn.
+struct Hypothesis {
+    n: vec3<f32>,
+    valid: u32,
+    p0: vec3<f32>,
+    t2nn: f32,
+    cost_scale: f32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}

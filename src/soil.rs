@@ -307,6 +307,9 @@ pub fn fit_plane(
     match (backend, method) {
         (crate::pipeline::Backend::Cpu, PlaneMethod::Ransac) => Ok(ransac_cpu(&cfg.ransac, &cloud.points)),
         (crate::pipeline::Backend::Cpu, PlaneMethod::Mhm) => mhm_cpu(&cfg.mhm, cloud.width, cloud.height, &cloud.points),
-        (crate::pipeline::Backend::Gpu(_), _) => Err(Error::Gpu("TEMP".into())),
+        (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Ransac) => crate::gpu::soil::ransac(ctx, &cfg.ransac, &cloud.points),
+        (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Mhm) => {
+            crate::gpu::soil::mhm(ctx, &cfg.mhm, cloud.width, cloud.height, &cloud.points)
+        }
     }
 }

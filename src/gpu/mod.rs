@@ -3,6 +3,14 @@
 
 pub mod context;
 pub mod depth_to_points;
+pub mod kernel;
+pub mod mhm_group;
+pub mod mhm_normals;
+pub mod plane_filter;
+pub mod plane_fit;
+pub mod ransac_hypotheses;
+pub mod ransac_score;
 pub mod shaders;
+pub mod soil;
 
 pub use context::{GpuContext, GpuOptions};

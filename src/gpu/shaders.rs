@@ -11,6 +11,14 @@ use crate::error::{Error, Result};
 pub const SOURCES: &[(&str, &str)] = &[
     ("common", include_str!("../../shaders/common.wgsl")),
     ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
+    ("mhm_common", include_str!("../../shaders/mhm_common.wgsl")),
+    ("mhm_group", include_str!("../../shaders/mhm_group.wgsl")),
+    ("mhm_normals", include_str!("../../shaders/mhm_normals.wgsl")),
+    ("plane_filter", include_str!("../../shaders/plane_filter.wgsl")),
+    ("plane_fit", include_str!("../../shaders/plane_fit.wgsl")),
+    ("ransac_common", include_str!("../../shaders/ransac_common.wgsl")),
+    ("ransac_hypotheses", include_str!("../../shaders/ransac_hypotheses.wgsl")),
+    ("ransac_score", include_str!("../../shaders/ransac_score.wgsl")),
 ];
 
 /// The raw text of a shader file.
