@@ -54,3 +54,26 @@ pub fn dump(name: &str, gpu: &[u8], cpu: &[u8]) -> PathBuf {
     let _ = std::fs::write(dir.join(format!("{name}.cpu.bin")), cpu);
     dir
 }
+
+/// Organised clouds of simulated frames (Kinect v2, ToF effects on), seeded:
+/// `n` frames cycling through field and lab profiles.
+pub fn sim_clouds(n: usize, seed: u64) -> Vec<asparagus_vision::OrganisedCloud> {
+    use asparagus_vision::sim::{Profile, Simulator, TofConfig};
+    let profiles = [
+        "field-nz",
+        "lab-sandbox:theta=35,cl=3",
+        "field-ca",
+        "lab-sandbox:theta=55,cl=6",
+        "dowel-grid:pos=7",
+    ];
+    let calib = asparagus_vision::sim::kinect_v2();
+    let mut stage =
+        asparagus_vision::CloudStage::new(&asparagus_vision::Backend::Cpu, &calib, &Default::default()).unwrap();
+    (0..n)
+        .map(|i| {
+            let p = Profile::parse(profiles[i % profiles.len()]).unwrap();
+            let sim = Simulator::new(p, TofConfig::default(), seed + i as u64, 2).unwrap();
+            stage.run(&sim.frame(i % 2).depth).unwrap()
+        })
+        .collect()
+}

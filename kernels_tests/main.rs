@@ -6,4 +6,10 @@
 mod common;
 mod depth_to_points;
 mod layout;
+mod mhm_group;
+mod mhm_normals;
+mod plane_filter;
+mod plane_fit;
+mod ransac_hypotheses;
+mod ransac_score;
 mod shaders;

@@ -301,7 +301,14 @@ fn main() -> anyhow::Result<()> {
                 match fit.plane {
                     Some(p) => println!(
                         "plane {:.5} {:.5} {:.5} {:.5}  inliers {} of {}  ({ms:.1} ms, {} on {})",
-                        p[0], p[1], p[2], p[3], fit.inliers, cloud.valid_count(), backend.name(), backend.adapter()
+                        p[0],
+                        p[1],
+                        p[2],
+                        p[3],
+                        fit.inliers,
+                        cloud.valid_count(),
+                        backend.name(),
+                        backend.adapter()
                     ),
                     None => println!("no plane ({} valid points)", cloud.valid_count()),
                 }

@@ -223,7 +223,9 @@ pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
             ..Default::default()
         };
     }
-    let refined = refine(cfg, hyps[best as usize], &pts, |h| Ok(cpu::plane_fit::inlier_moments(h, &pts)));
+    let refined = refine(cfg, hyps[best as usize], &pts, |h| {
+        Ok(cpu::plane_fit::inlier_moments(h, &pts))
+    });
     let (plane, inliers) = match refined {
         Ok(Some((p, n))) => (Some(p), n),
         _ => (None, 0),
@@ -272,7 +274,10 @@ pub fn mhm_finish(
     let plane = fit.solve();
     let inliers = plane.map_or(0, |p| {
         let h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
-        cloud.iter().filter(|q| q.w > 0.0 && cpu::ransac_score::test(&h, q.x, q.y, q.z).0).count() as u64
+        cloud
+            .iter()
+            .filter(|q| q.w > 0.0 && cpu::ransac_score::test(&h, q.x, q.y, q.z).0)
+            .count() as u64
     });
     PlaneFit {
         plane,
@@ -306,8 +311,12 @@ pub fn fit_plane(
 ) -> Result<PlaneFit> {
     match (backend, method) {
         (crate::pipeline::Backend::Cpu, PlaneMethod::Ransac) => Ok(ransac_cpu(&cfg.ransac, &cloud.points)),
-        (crate::pipeline::Backend::Cpu, PlaneMethod::Mhm) => mhm_cpu(&cfg.mhm, cloud.width, cloud.height, &cloud.points),
-        (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Ransac) => crate::gpu::soil::ransac(ctx, &cfg.ransac, &cloud.points),
+        (crate::pipeline::Backend::Cpu, PlaneMethod::Mhm) => {
+            mhm_cpu(&cfg.mhm, cloud.width, cloud.height, &cloud.points)
+        }
+        (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Ransac) => {
+            crate::gpu::soil::ransac(ctx, &cfg.ransac, &cloud.points)
+        }
         (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Mhm) => {
             crate::gpu::soil::mhm(ctx, &cfg.mhm, cloud.width, cloud.height, &cloud.points)
         }

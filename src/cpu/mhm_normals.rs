@@ -70,7 +70,11 @@ pub fn sample(params: &MhmParams, cloud: &[Vec4], k: u32) -> (Vec4, Vec4) {
     let (Some(a), Some(b)) = (k1, k2) else {
         return (Vec4::ZERO, s);
     };
-    let mut n = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]];
+    let mut n = [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ];
     let nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
     if !(nn > 0.0) {
         return (Vec4::ZERO, s);

@@ -83,7 +83,11 @@ impl MomentSums {
         let n = self.count as f64;
         let c = [self.s[0] / n, self.s[1] / n, self.s[2] / n];
         let cov = [
-            [self.ss[0] / n - c[0] * c[0], self.ss[1] / n - c[0] * c[1], self.ss[2] / n - c[0] * c[2]],
+            [
+                self.ss[0] / n - c[0] * c[0],
+                self.ss[1] / n - c[0] * c[1],
+                self.ss[2] / n - c[0] * c[2],
+            ],
             [0.0, self.ss[3] / n - c[1] * c[1], self.ss[4] / n - c[1] * c[2]],
             [0.0, 0.0, self.ss[5] / n - c[2] * c[2]],
         ];
@@ -100,7 +104,12 @@ impl MomentSums {
         }
         let nrm = vecs[0];
         let centroid = [c[0] + self.origin[0], c[1] + self.origin[1], c[2] + self.origin[2]];
-        let mut plane = [nrm[0], nrm[1], nrm[2], -(nrm[0] * centroid[0] + nrm[1] * centroid[1] + nrm[2] * centroid[2])];
+        let mut plane = [
+            nrm[0],
+            nrm[1],
+            nrm[2],
+            -(nrm[0] * centroid[0] + nrm[1] * centroid[1] + nrm[2] * centroid[2]),
+        ];
         if plane[3] < 0.0 {
             plane = plane.map(|v| -v);
         }
@@ -158,25 +167,30 @@ pub fn sym3_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 /// inliers' offsets from `plane.p0`.
 pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments>) {
     partials.clear();
-    partials.extend(points.par_chunks(CHUNK).map(|chunk| {
-        let mut m = Moments::default();
-        for p in chunk {
-            if test(plane, p.x, p.y, p.z).0 {
-                let d = [p.x - plane.p0[0], p.y - plane.p0[1], p.z - plane.p0[2]];
-                m.count += 1;
-                m.sx += d[0];
-                m.sy += d[1];
-                m.sz += d[2];
-                m.sxx += d[0] * d[0];
-                m.sxy += d[0] * d[1];
-                m.sxz += d[0] * d[2];
-                m.syy += d[1] * d[1];
-                m.syz += d[1] * d[2];
-                m.szz += d[2] * d[2];
-            }
-        }
-        m
-    }).collect::<Vec<_>>());
+    partials.extend(
+        points
+            .par_chunks(CHUNK)
+            .map(|chunk| {
+                let mut m = Moments::default();
+                for p in chunk {
+                    if test(plane, p.x, p.y, p.z).0 {
+                        let d = [p.x - plane.p0[0], p.y - plane.p0[1], p.z - plane.p0[2]];
+                        m.count += 1;
+                        m.sx += d[0];
+                        m.sy += d[1];
+                        m.sz += d[2];
+                        m.sxx += d[0] * d[0];
+                        m.sxy += d[0] * d[1];
+                        m.sxz += d[0] * d[2];
+                        m.syy += d[1] * d[1];
+                        m.syz += d[1] * d[2];
+                        m.szz += d[2] * d[2];
+                    }
+                }
+                m
+            })
+            .collect::<Vec<_>>(),
+    );
 }
 
 /// The CPU backend's reduction, in f64 throughout (more accurate than the partials).

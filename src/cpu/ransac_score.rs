@@ -44,7 +44,11 @@ pub fn ransac_score(
 ) {
     let m = params.scored_points();
     // Gather the scored points once, structure-of-arrays, so the inner loop vectorises.
-    let (mut xs, mut ys, mut zs) = (Vec::with_capacity(m as usize), Vec::with_capacity(m as usize), Vec::with_capacity(m as usize));
+    let (mut xs, mut ys, mut zs) = (
+        Vec::with_capacity(m as usize),
+        Vec::with_capacity(m as usize),
+        Vec::with_capacity(m as usize),
+    );
     for j in 0..m {
         let p = points[sample_index(params, j) as usize];
         xs.push(p.x);

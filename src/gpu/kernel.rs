@@ -66,7 +66,11 @@ impl Kernel {
                     (e, p)
                 })
                 .collect();
-            Kernel { name, layout, pipelines }
+            Kernel {
+                name,
+                layout,
+                pipelines,
+            }
         })
     }
 
@@ -88,7 +92,13 @@ impl Kernel {
     }
 
     /// Record entry point `entry` over a `groups` grid.
-    pub fn dispatch(&self, enc: &mut wgpu::CommandEncoder, entry: &str, bg: &wgpu::BindGroup, groups: (u32, u32, u32)) -> Result<()> {
+    pub fn dispatch(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        entry: &str,
+        bg: &wgpu::BindGroup,
+        groups: (u32, u32, u32),
+    ) -> Result<()> {
         let p = self
             .pipelines
             .iter()

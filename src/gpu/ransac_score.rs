@@ -24,8 +24,15 @@ impl RansacScore {
 
     /// Record scoring (x: scored points, y: hypotheses) then selection. The
     /// host zeroes counts and costs first (`CommandEncoder::clear_buffer`).
-    pub fn dispatch(&self, enc: &mut wgpu::CommandEncoder, bg: &wgpu::BindGroup, scored: u32, n_hypotheses: u32) -> Result<()> {
-        self.kernel.dispatch(enc, "score", bg, (scored.div_ceil(WG_SIZE), n_hypotheses, 1))?;
+    pub fn dispatch(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        bg: &wgpu::BindGroup,
+        scored: u32,
+        n_hypotheses: u32,
+    ) -> Result<()> {
+        self.kernel
+            .dispatch(enc, "score", bg, (scored.div_ceil(WG_SIZE), n_hypotheses, 1))?;
         self.kernel.dispatch(enc, "select_best", bg, (1, 1, 1))
     }
 }

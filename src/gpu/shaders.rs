@@ -17,7 +17,10 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("plane_filter", include_str!("../../shaders/plane_filter.wgsl")),
     ("plane_fit", include_str!("../../shaders/plane_fit.wgsl")),
     ("ransac_common", include_str!("../../shaders/ransac_common.wgsl")),
-    ("ransac_hypotheses", include_str!("../../shaders/ransac_hypotheses.wgsl")),
+    (
+        "ransac_hypotheses",
+        include_str!("../../shaders/ransac_hypotheses.wgsl"),
+    ),
     ("ransac_score", include_str!("../../shaders/ransac_score.wgsl")),
 ];
 

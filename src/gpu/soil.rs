@@ -54,7 +54,12 @@ impl SoilKernels {
     }
 
     /// Compact the valid points of `points` on the GPU: (buffer, count).
-    pub fn compact_valid(&self, ctx: &GpuContext, points: &wgpu::Buffer, n: u32) -> Result<(plane_filter::PlaneFilterBuffers, u32)> {
+    pub fn compact_valid(
+        &self,
+        ctx: &GpuContext,
+        points: &wgpu::Buffer,
+        n: u32,
+    ) -> Result<(plane_filter::PlaneFilterBuffers, u32)> {
         let params = PlaneFilterParams {
             mode: 0,
             n_points: n,
@@ -89,11 +94,15 @@ impl SoilKernels {
         let best = storage(ctx, "ransac best", 16);
         let plane = storage(ctx, "ransac plane", 48);
         let bg_h = self.hypotheses.kernel.bind_group(ctx, &[&pbuf, points, &hyps]);
-        let bg_s = self.score.kernel.bind_group(ctx, &[&pbuf, points, &hyps, &counts, &costs, &best, &plane]);
+        let bg_s = self
+            .score
+            .kernel
+            .bind_group(ctx, &[&pbuf, points, &hyps, &counts, &costs, &best, &plane]);
         let mut enc = new_encoder(ctx);
         ctx.scoped("ransac", || -> Result<()> {
             self.hypotheses.dispatch(&mut enc, &bg_h, cfg.hypotheses)?;
-            self.score.dispatch(&mut enc, &bg_s, params.scored_points(), cfg.hypotheses)
+            self.score
+                .dispatch(&mut enc, &bg_s, params.scored_points(), cfg.hypotheses)
         })??;
         let b = submit_and_read::<u32>(ctx, enc, &best, 3)?;
         trace.best = [b[0], b[1], b[2]];
@@ -112,10 +121,14 @@ impl SoilKernels {
             return Ok((fit0, trace));
         }
         // Refinement rounds: moments of the inliers on the GPU, the solve here.
-        let fparams = uniform(ctx, "plane_fit params", &PlaneFitParams {
-            n_points: n,
-            ..Default::default()
-        });
+        let fparams = uniform(
+            ctx,
+            "plane_fit params",
+            &PlaneFitParams {
+                n_points: n,
+                ..Default::default()
+            },
+        );
         let n_partials = n.div_ceil(crate::gpu::context::WG_SIZE) as usize;
         let partials = storage(ctx, "plane_fit partials", n_partials as u64 * 48);
         let bg_f = self.fit.kernel.bind_group(ctx, &[&fparams, &plane, points, &partials]);
@@ -132,14 +145,7 @@ impl SoilKernels {
             Some((p, c)) => (Some(p), c),
             None => (None, 0),
         };
-        Ok((
-            PlaneFit {
-                plane,
-                inliers,
-                ..fit0
-            },
-            trace,
-        ))
+        Ok((PlaneFit { plane, inliers, ..fit0 }, trace))
     }
 
     /// MHM: normals and group counts on the GPU, l_max and the solve on the host.
@@ -163,7 +169,10 @@ impl SoilKernels {
         let normals = storage(ctx, "mhm normals", ns as u64 * 16);
         let samples = storage(ctx, "mhm samples", ns as u64 * 16);
         let counts = storage(ctx, "mhm counts", ns as u64 * 4);
-        let bg_n = self.normals.kernel.bind_group(ctx, &[&pbuf, &input, &normals, &samples]);
+        let bg_n = self
+            .normals
+            .kernel
+            .bind_group(ctx, &[&pbuf, &input, &normals, &samples]);
         let bg_g = self.group.kernel.bind_group(ctx, &[&pbuf, &normals, &samples, &counts]);
         let mut enc = new_encoder(ctx);
         ctx.scoped("mhm", || -> Result<()> {
