@@ -127,14 +127,120 @@ pub fn bench_sim(iters: usize) -> Result<BenchRow> {
     })
 }
 
+/// The cloud a plane benchmark runs on: 512x424 is a simulated `field-nz`
+/// frame (Kinect v2), 640x480 the vendored OpenNI frame (real data), any
+/// other size a synthetic floor.
+pub fn bench_cloud(width: u32, height: u32) -> Result<crate::frame::OrganisedCloud> {
+    let (calib, frame) = match (width, height) {
+        (512, 424) => {
+            let sim = crate::sim::Simulator::new(
+                crate::sim::Profile::parse("field-nz")?,
+                crate::sim::TofConfig::default(),
+                1,
+                1,
+            )?;
+            (crate::sim::kinect_v2(), sim.frame(0).depth)
+        }
+        (640, 480) => {
+            let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+            let calib = CameraCalibration::load(&root.join("calibration/openni_525.toml"))?;
+            let f = crate::io::depth_image::read_depth_for(
+                &root.join("data/depth_frames/pcl_openni_2012/frame_20121214T142256.332395_depth.tiff"),
+                &calib,
+            )?;
+            (calib, f)
+        }
+        _ => (synthetic_camera(width, height), synthetic_depth(width, height, 7)),
+    };
+    CloudStage::new(&Backend::Cpu, &calib, &CloudConfig::default())?.run(&frame)
+}
+
+/// Time a soil stage: `ransac`, `mhm` (whole finders) or `plane_filter`
+/// (remove the band of the RANSAC plane and compact the rest).
+pub fn bench_soil(stage: &str, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
+    bench_soil_on(stage, backend, &bench_cloud(width, height)?, iters)
+}
+
+/// [`bench_soil`] on a given cloud (the row's size is the cloud's).
+pub fn bench_soil_on(stage: &str, backend: &Backend, cloud: &crate::frame::OrganisedCloud, iters: usize) -> Result<BenchRow> {
+    use crate::soil::{self, PlaneMethod, SoilConfig};
+    let (width, height) = (cloud.width, cloud.height);
+    let cfg = SoilConfig::default();
+    let (ms_median, ms_min) = match stage {
+        "ransac" | "mhm" => {
+            let m = if stage == "ransac" {
+                PlaneMethod::Ransac
+            } else {
+                PlaneMethod::Mhm
+            };
+            match backend {
+                Backend::Cpu => time_ms(2, iters, || soil::fit_plane(backend, m, &cfg, &cloud).map(|_| ()))?,
+                Backend::Gpu(ctx) => {
+                    let k = crate::gpu::soil::SoilKernels::new(ctx)?;
+                    time_ms(2, iters, || match m {
+                        PlaneMethod::Ransac => k.ransac(ctx, &cfg.ransac, &cloud.points).map(|_| ()),
+                        PlaneMethod::Mhm => k
+                            .mhm(ctx, &cfg.mhm, cloud.width, cloud.height, &cloud.points)
+                            .map(|_| ()),
+                    })?
+                }
+            }
+        }
+        _ => {
+            let plane = soil::ransac_cpu(&cfg.ransac, &cloud.points)
+                .plane
+                .ok_or_else(|| crate::Error::Frame("bench cloud has no plane".into()))?;
+            let params = crate::layout::PlaneFilterParams {
+                plane: plane.map(|v| v as f32),
+                below: cfg.band_below,
+                above: cfg.band_above,
+                mode: 1,
+                n_points: cloud.points.len() as u32,
+            };
+            match backend {
+                Backend::Cpu => {
+                    let (mut p, mut i) = (Vec::new(), Vec::new());
+                    time_ms(2, iters, || {
+                        crate::cpu::plane_filter::plane_filter(&params, &cloud.points, &mut p, &mut i);
+                        Ok(())
+                    })?
+                }
+                Backend::Gpu(ctx) => {
+                    let k = crate::gpu::plane_filter::PlaneFilter::new(ctx)?;
+                    let input = crate::gpu::kernel::storage_init(ctx, "bench cloud", &cloud.points);
+                    let b = k.buffers(ctx, &params, &input);
+                    time_ms(2, iters, || {
+                        let mut enc = ctx.device.create_command_encoder(&Default::default());
+                        k.dispatch(&mut enc, &b)?;
+                        ctx.queue.submit([enc.finish()]);
+                        ctx.wait()
+                    })?
+                }
+            }
+        }
+    };
+    Ok(BenchRow {
+        stage: stage.into(),
+        backend: backend.name().into(),
+        adapter: backend.adapter(),
+        width,
+        height,
+        iterations: iters,
+        ms_median,
+        ms_min,
+        fps: 1e3 / ms_median,
+    })
+}
+
 /// The stages `bench --stage` knows.
-pub const STAGES: &[&str] = &["depth_to_points", "sim"];
+pub const STAGES: &[&str] = &["depth_to_points", "sim", "ransac", "mhm", "plane_filter"];
 
 /// Run one named stage.
 pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
     match stage {
         "depth_to_points" => bench_depth_to_points(backend, width, height, iters),
         "sim" => bench_sim(iters),
+        "ransac" | "mhm" | "plane_filter" => bench_soil(stage, backend, width, height, iters),
         other => Err(crate::Error::Config(format!(
             "unknown stage {other:?}; known stages: {}",
             STAGES.join(", ")

@@ -43,6 +43,9 @@ enum Cmd {
         /// Write the cloud as binary PCD.
         #[arg(long)]
         out: Option<PathBuf>,
+        /// With --out: write only the valid points, as an unorganised cloud.
+        #[arg(long)]
+        dense: bool,
         /// Override the valid range, metres.
         #[arg(long)]
         z_min: Option<f32>,
@@ -65,6 +68,11 @@ enum Cmd {
         /// Timed iterations per row.
         #[arg(long, default_value_t = 50)]
         iterations: usize,
+        /// Run the soil stages on this cloud (PCD, or depth image with --calib) instead of the size's frame.
+        #[arg(long)]
+        input: Option<PathBuf>,
+        #[arg(long)]
+        calib: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -161,6 +169,7 @@ fn main() -> anyhow::Result<()> {
             calib,
             backend,
             out,
+            dense,
             z_min,
             z_max,
             json,
@@ -178,7 +187,17 @@ fn main() -> anyhow::Result<()> {
             let mut stage = CloudStage::new(&backend, &calib, &cloud_cfg)?;
             let cloud = stage.run(&frame)?;
             if let Some(out) = &out {
-                pcd::write_pcd_binary(out, &cloud)?;
+                if dense {
+                    let pts: Vec<_> = cloud.points.iter().copied().filter(|p| p.w > 0.0).collect();
+                    let dense = asparagus_vision::OrganisedCloud {
+                        width: pts.len() as u32,
+                        height: 1,
+                        points: pts,
+                    };
+                    pcd::write_pcd_binary(out, &dense)?;
+                } else {
+                    pcd::write_pcd_binary(out, &cloud)?;
+                }
             }
             let (lo, hi) = cloud.bbox().map_or((None, None), |(a, b)| (Some(a), Some(b)));
             let report = json!({
@@ -210,8 +229,14 @@ fn main() -> anyhow::Result<()> {
             backend,
             size,
             iterations,
+            input,
+            calib,
             json,
         } => {
+            let input_cloud = match &input {
+                Some(p) => Some(load_cloud(p, calib.as_deref(), &Backend::Cpu, &cfg)?),
+                None => None,
+            };
             let stages: Vec<String> = match stage {
                 Some(s) => vec![s],
                 None => bench::STAGES.iter().map(|s| s.to_string()).collect(),
@@ -231,7 +256,11 @@ fn main() -> anyhow::Result<()> {
                 for &(w, h) in &sizes {
                     for b in &backends {
                         eprintln!("bench {st} {w}x{h} on {} ({})…", b.name(), b.adapter());
-                        rows.push(bench::bench_stage(st, b, w, h, iterations)?);
+                        let row = match (&input_cloud, st.as_str()) {
+                            (Some(c), "ransac" | "mhm" | "plane_filter") => bench::bench_soil_on(st, b, c, iterations)?,
+                            _ => bench::bench_stage(st, b, w, h, iterations)?,
+                        };
+                        rows.push(row);
                     }
                 }
             }

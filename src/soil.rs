@@ -210,12 +210,9 @@ pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
     }
     let mut hyps = vec![Hypothesis::default(); cfg.hypotheses as usize];
     cpu::ransac_hypotheses::ransac_hypotheses(&params, &pts, &mut hyps);
-    let (mut counts, mut costs) = (vec![0u32; hyps.len()], vec![0u32; hyps.len()]);
-    cpu::ransac_score::ransac_score(&params, &pts, &hyps, &mut counts, &mut costs);
-    let Some(best) = cpu::ransac_score::select(&hyps, &counts, &costs) else {
+    let Some((best, count)) = cpu::ransac_score::score_and_select(&params, &pts, &hyps) else {
         return PlaneFit::default();
     };
-    let count = counts[best as usize];
     if !has_consensus(cfg, count, params.scored_points()) {
         return PlaneFit {
             hypothesis: Some(best),
@@ -286,6 +283,24 @@ pub fn mhm_finish(
         group_size: counts[best as usize],
         ..Default::default()
     }
+}
+
+/// Valid points of `cloud` that are inliers of `h` (branch-free, vectorised, parallel).
+pub fn count_inliers(h: &Hypothesis, cloud: &[Vec4]) -> u64 {
+    use rayon::prelude::*;
+    let (nx, ny, nz) = (h.n[0], h.n[1], h.n[2]);
+    let (px, py, pz) = (h.p0[0], h.p0[1], h.p0[2]);
+    cloud
+        .par_chunks(16_384)
+        .map(|c| {
+            let mut k = 0u32;
+            for q in c {
+                let e = nx * (q.x - px) + ny * (q.y - py) + nz * (q.z - pz);
+                k += ((e * e <= h.t2nn) & (q.w > 0.0)) as u32;
+            }
+            k as u64
+        })
+        .sum()
 }
 
 /// Remove the soil band of `plane` and compact the rest (CPU backend).

@@ -30,19 +30,37 @@ pub fn is_member(params: &MhmParams, nc: Vec4, sc: Vec4, nm: Vec4, sm: Vec4) -> 
     e * e <= params.psi2 * params.psi2 * ncc
 }
 
-/// Group sizes of every candidate (0 for samples without a normal).
+/// Group sizes of every candidate (0 for samples without a normal): the
+/// same tests as [`is_member`], over structure-of-arrays copies so the inner
+/// loop vectorises.
 pub fn mhm_group(params: &MhmParams, normals: &[Vec4], samples: &[Vec4], counts: &mut [u32]) {
+    let col = |f: fn(&Vec4) -> f32, v: &[Vec4]| v.iter().map(f).collect::<Vec<f32>>();
+    let (nx, ny, nz, nw) = (
+        col(|v| v.x, normals),
+        col(|v| v.y, normals),
+        col(|v| v.z, normals),
+        col(|v| v.w, normals),
+    );
+    let nn: Vec<f32> = normals.iter().map(|n| n.x * n.x + n.y * n.y + n.z * n.z).collect();
+    let (sx, sy, sz) = (col(|v| v.x, samples), col(|v| v.y, samples), col(|v| v.z, samples));
+    let (p1, p2) = (params.psi1 * params.psi1, params.psi2 * params.psi2);
     counts.par_iter_mut().enumerate().for_each(|(c, out)| {
-        let (nc, sc) = (normals[c], samples[c]);
-        *out = if nc.w <= 0.0 {
-            0
-        } else {
-            normals
-                .iter()
-                .zip(samples)
-                .filter(|(nm, sm)| is_member(params, nc, sc, **nm, **sm))
-                .count() as u32
-        };
+        let nc = normals[c];
+        if nc.w <= 0.0 {
+            *out = 0;
+            return;
+        }
+        let sc = samples[c];
+        let ncc = nn[c];
+        let (k1, k2) = (p1 * ncc, p2 * ncc);
+        let mut k = 0u32;
+        for m in 0..nx.len() {
+            let dp = nc.x * nx[m] + nc.y * ny[m] + nc.z * nz[m];
+            let e = nc.x * (sx[m] - sc.x) + nc.y * (sy[m] - sc.y) + nc.z * (sz[m] - sc.z);
+            let parallel = (dp > 0.0) & (dp * dp >= k1 * nn[m]);
+            k += (parallel & (e * e <= k2) & (nw[m] > 0.0)) as u32;
+        }
+        *out = k;
     });
 }
 

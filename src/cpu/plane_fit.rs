@@ -46,17 +46,6 @@ impl MomentSums {
         self.ss[5] += d[2] * d[2];
     }
 
-    fn merge(mut self, o: MomentSums) -> MomentSums {
-        self.count += o.count;
-        for k in 0..3 {
-            self.s[k] += o.s[k];
-        }
-        for k in 0..6 {
-            self.ss[k] += o.ss[k];
-        }
-        self
-    }
-
     /// Sum the GPU's (or the twin's) f32 partials in f64.
     pub fn from_partials(partials: &[Moments], origin: [f32; 3]) -> MomentSums {
         let mut m = MomentSums {
@@ -167,56 +156,39 @@ pub fn sym3_eigen(m: [[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 /// inliers' offsets from `plane.p0`.
 pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments>) {
     partials.clear();
-    partials.extend(
-        points
-            .par_chunks(CHUNK)
-            .map(|chunk| {
-                let mut m = Moments::default();
-                for p in chunk {
-                    if test(plane, p.x, p.y, p.z).0 {
-                        let d = [p.x - plane.p0[0], p.y - plane.p0[1], p.z - plane.p0[2]];
-                        m.count += 1;
-                        m.sx += d[0];
-                        m.sy += d[1];
-                        m.sz += d[2];
-                        m.sxx += d[0] * d[0];
-                        m.sxy += d[0] * d[1];
-                        m.sxz += d[0] * d[2];
-                        m.syy += d[1] * d[1];
-                        m.syz += d[1] * d[2];
-                        m.szz += d[2] * d[2];
-                    }
-                }
-                m
-            })
-            .collect::<Vec<_>>(),
-    );
+    partials.par_extend(points.par_chunks(CHUNK).map(|chunk| {
+        let mut m = Moments::default();
+        let mut count = 0u32;
+        for p in chunk {
+            let (inl, _) = test(plane, p.x, p.y, p.z);
+            let w = inl as u32 as f32;
+            let d = [
+                (p.x - plane.p0[0]) * w,
+                (p.y - plane.p0[1]) * w,
+                (p.z - plane.p0[2]) * w,
+            ];
+            count += inl as u32;
+            m.sx += d[0];
+            m.sy += d[1];
+            m.sz += d[2];
+            m.sxx += d[0] * d[0];
+            m.sxy += d[0] * d[1];
+            m.sxz += d[0] * d[2];
+            m.syy += d[1] * d[1];
+            m.syz += d[1] * d[2];
+            m.szz += d[2] * d[2];
+        }
+        m.count = count;
+        m
+    }));
 }
 
-/// The CPU backend's reduction, in f64 throughout (more accurate than the partials).
+/// The CPU backend's reduction: the kernel's f32 partials (branch-free, per
+/// 256 points) summed in f64 — the same arithmetic as the GPU path.
 pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
-    let origin = plane.p0.map(|v| v as f64);
-    points
-        .par_chunks(8192)
-        .map(|chunk| {
-            let mut m = MomentSums {
-                origin,
-                ..Default::default()
-            };
-            for p in chunk {
-                if test(plane, p.x, p.y, p.z).0 {
-                    m.add([p.x as f64 - origin[0], p.y as f64 - origin[1], p.z as f64 - origin[2]]);
-                }
-            }
-            m
-        })
-        .reduce(
-            || MomentSums {
-                origin,
-                ..Default::default()
-            },
-            MomentSums::merge,
-        )
+    let mut parts = Vec::new();
+    plane_fit(plane, points, &mut parts);
+    MomentSums::from_partials(&parts, plane.p0)
 }
 
 /// Least-squares plane of a set of points (MHM's group members).

@@ -42,19 +42,7 @@ pub fn ransac_score(
     counts: &mut [u32],
     costs: &mut [u32],
 ) {
-    let m = params.scored_points();
-    // Gather the scored points once, structure-of-arrays, so the inner loop vectorises.
-    let (mut xs, mut ys, mut zs) = (
-        Vec::with_capacity(m as usize),
-        Vec::with_capacity(m as usize),
-        Vec::with_capacity(m as usize),
-    );
-    for j in 0..m {
-        let p = points[sample_index(params, j) as usize];
-        xs.push(p.x);
-        ys.push(p.y);
-        zs.push(p.z);
-    }
+    let sp = ScoredPoints::gather(params, points);
     counts
         .par_iter_mut()
         .zip(costs.par_iter_mut())
@@ -65,15 +53,80 @@ pub fn ransac_score(
                 *cost = u32::MAX;
                 return;
             }
-            let (mut c, mut s) = (0u32, 0u32);
-            for j in 0..xs.len() {
-                let (inl, q) = test(h, xs[j], ys[j], zs[j]);
-                c += inl as u32;
-                s = s.wrapping_add(q);
-            }
-            *count = c;
-            *cost = s;
+            *count = sp.count(h);
+            *cost = sp.cost(h);
         });
+}
+
+/// The scored points, gathered structure-of-arrays.
+pub struct ScoredPoints {
+    pub xs: Vec<f32>,
+    pub ys: Vec<f32>,
+    pub zs: Vec<f32>,
+}
+
+impl ScoredPoints {
+    pub fn gather(params: &RansacParams, points: &[Vec4]) -> Self {
+        let m = params.scored_points() as usize;
+        let (mut xs, mut ys, mut zs) = (Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m));
+        for j in 0..m as u32 {
+            let p = points[sample_index(params, j) as usize];
+            xs.push(p.x);
+            ys.push(p.y);
+            zs.push(p.z);
+        }
+        ScoredPoints { xs, ys, zs }
+    }
+
+    /// Inliers of `h` (the count of [`test`], in a loop the compiler vectorises).
+    pub fn count(&self, h: &Hypothesis) -> u32 {
+        let (nx, ny, nz) = (h.n[0], h.n[1], h.n[2]);
+        let (px, py, pz) = (h.p0[0], h.p0[1], h.p0[2]);
+        let t = h.t2nn;
+        let mut c = 0u32;
+        for ((&x, &y), &z) in self.xs.iter().zip(&self.ys).zip(&self.zs) {
+            let e = nx * (x - px) + ny * (y - py) + nz * (z - pz);
+            c += (e * e <= t) as u32;
+        }
+        c
+    }
+
+    /// MSAC cost of `h` (the sum of [`test`]'s costs).
+    pub fn cost(&self, h: &Hypothesis) -> u32 {
+        let mut s = 0u32;
+        for ((&x, &y), &z) in self.xs.iter().zip(&self.ys).zip(&self.zs) {
+            s = s.wrapping_add(test(h, x, y, z).1);
+        }
+        s
+    }
+}
+
+/// The CPU backend's selection: inlier counts of every hypothesis (vectorised),
+/// MSAC costs only where the best count is tied — the same winner as
+/// [`ransac_score`] + [`select`], computed faster. Returns (winner, its count).
+pub fn score_and_select(params: &RansacParams, points: &[Vec4], hypotheses: &[Hypothesis]) -> Option<(u32, u32)> {
+    let sp = ScoredPoints::gather(params, points);
+    let counts: Vec<u32> = hypotheses
+        .par_iter()
+        .map(|h| if h.valid == 0 { 0 } else { sp.count(h) })
+        .collect();
+    let top = hypotheses
+        .iter()
+        .zip(&counts)
+        .filter(|(h, _)| h.valid != 0)
+        .map(|(_, &c)| c)
+        .max()?;
+    let tied: Vec<u32> = (0..hypotheses.len() as u32)
+        .filter(|&h| hypotheses[h as usize].valid != 0 && counts[h as usize] == top)
+        .collect();
+    let best = if tied.len() == 1 {
+        tied[0]
+    } else {
+        let costs: Vec<u32> = tied.par_iter().map(|&h| sp.cost(&hypotheses[h as usize])).collect();
+        let k = (0..tied.len()).min_by_key(|&k| (costs[k], tied[k]))?;
+        tied[k]
+    };
+    Some((best, top))
 }
 
 /// The best hypothesis: most inliers, then lowest cost, then lowest index; `None` when none is valid.
