@@ -162,7 +162,12 @@ pub fn bench_soil(stage: &str, backend: &Backend, width: u32, height: u32, iters
 }
 
 /// [`bench_soil`] on a given cloud (the row's size is the cloud's).
-pub fn bench_soil_on(stage: &str, backend: &Backend, cloud: &crate::frame::OrganisedCloud, iters: usize) -> Result<BenchRow> {
+pub fn bench_soil_on(
+    stage: &str,
+    backend: &Backend,
+    cloud: &crate::frame::OrganisedCloud,
+    iters: usize,
+) -> Result<BenchRow> {
     use crate::soil::{self, PlaneMethod, SoilConfig};
     let (width, height) = (cloud.width, cloud.height);
     let cfg = SoilConfig::default();

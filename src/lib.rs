@@ -10,6 +10,7 @@ pub mod calib;
 pub mod config;
 pub mod cpu;
 pub mod error;
+pub mod eval;
 pub mod frame;
 pub mod gpu;
 pub mod io;

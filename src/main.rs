@@ -119,8 +119,36 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// The thesis' experiments on simulated scenes.
+    Eval {
+        #[command(subcommand)]
+        what: EvalCmd,
+    },
     /// List the GPU adapters wgpu can see.
     Adapters {
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum EvalCmd {
+    /// Section 3.4: plane RMSE against clutter and camera angle, RANSAC and MHM (Table 3.1, Figure 3.5).
+    Plane {
+        /// Trials (frames) per angle and clutter level.
+        #[arg(long, default_value_t = 100)]
+        trials: usize,
+        /// Camera angles, degrees.
+        #[arg(long, default_value = "25,35,45,55,65", value_delimiter = ',')]
+        angles: Vec<f64>,
+        /// Clutter levels.
+        #[arg(long, default_value = "0,1,2,3,4,5,6", value_delimiter = ',')]
+        clutter: Vec<u32>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the figure here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -376,6 +404,66 @@ fn main() -> anyhow::Result<()> {
                 println!("{report}");
             } else {
                 println!("wrote {frames} frames of {profile} (seed {seed}) to {}", out.display());
+            }
+        }
+        Cmd::Eval {
+            what:
+                EvalCmd::Plane {
+                    trials,
+                    angles,
+                    clutter,
+                    seed,
+                    plot,
+                    json,
+                },
+        } => {
+            let e = asparagus_vision::eval::plane::PlaneEval {
+                angles,
+                clutter,
+                trials,
+                seed,
+                ..Default::default()
+            };
+            let rows =
+                asparagus_vision::eval::plane::run(&e, &cfg.soil, |d, t| eprint!("\reval plane: scene {d}/{t}"))?;
+            eprintln!();
+            if let Some(p) = &plot {
+                asparagus_vision::eval::plane::plot(p, &rows)?;
+            }
+            if json {
+                println!("{}", json!({ "rows": rows, "plot": plot }));
+            } else {
+                println!(
+                    "{:<7} {:>6} {:>3} {:>7} {:>13} {:>13} {:>14} {:>14} {:>8}",
+                    "method",
+                    "theta",
+                    "Cl",
+                    "trials",
+                    "RMSE ref mm",
+                    "sRMSE ref mm",
+                    "RMSE true mm",
+                    "sRMSE true mm",
+                    "ms/fit"
+                );
+                for r in &rows {
+                    println!(
+                        "{:<7} {:>6.0} {:>3} {:>7} {:>13.2} {:>13.2} {:>14.2} {:>14.2} {:>8.2}{}",
+                        format!("{:?}", r.method).to_lowercase(),
+                        r.theta_deg,
+                        r.clutter,
+                        r.trials,
+                        r.rmse_ref * 1e3,
+                        r.sigma_rmse_ref * 1e3,
+                        r.rmse_true * 1e3,
+                        r.sigma_rmse_true * 1e3,
+                        r.ms_mean,
+                        if r.no_plane > 0 {
+                            format!("  ({} no plane)", r.no_plane)
+                        } else {
+                            String::new()
+                        }
+                    );
+                }
             }
         }
         Cmd::Adapters { json } => {

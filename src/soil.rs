@@ -71,6 +71,9 @@ pub struct MhmConfig {
     pub psi2: f32,
     /// Distance at which cloud points count as inliers of the result, metres (default 0.01).
     pub threshold: f32,
+    /// Least-squares rounds on the cloud's inliers after the group's plane
+    /// (default 2; 0 = the thesis' plane of l_max's samples alone).
+    pub refine_rounds: u32,
 }
 
 impl Default for MhmConfig {
@@ -84,6 +87,7 @@ impl Default for MhmConfig {
             psi1: 10f32.to_radians().cos(),
             psi2: 0.03,
             threshold: 0.01,
+            refine_rounds: 2,
         }
     }
 }
@@ -268,13 +272,18 @@ pub fn mhm_finish(
     let members = cpu::mhm_group::members(params, normals, samples, best);
     let s0 = samples[best as usize];
     let fit = cpu::plane_fit::fit_points(members.iter().map(|&m| samples[m as usize]), [s0.x, s0.y, s0.z]);
-    let plane = fit.solve();
-    let inliers = plane.map_or(0, |p| {
+    let mut plane = fit.solve();
+    // Optional refinement on the cloud's inliers (RANSAC's refinement, applied to MHM's plane).
+    for _ in 0..cfg.refine_rounds {
+        let Some(p) = plane else { break };
         let h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
-        cloud
-            .iter()
-            .filter(|q| q.w > 0.0 && cpu::ransac_score::test(&h, q.x, q.y, q.z).0)
-            .count() as u64
+        match cpu::plane_fit::inlier_moments_valid(&h, cloud).solve() {
+            Some(q) => plane = Some(q),
+            None => break,
+        }
+    }
+    let inliers = plane.map_or(0, |p| {
+        count_inliers(&Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold), cloud)
     });
     PlaneFit {
         plane,

@@ -191,6 +191,40 @@ pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
     MomentSums::from_partials(&parts, plane.p0)
 }
 
+/// [`inlier_moments`] over an organised cloud, skipping invalid points.
+pub fn inlier_moments_valid(plane: &Hypothesis, cloud: &[Vec4]) -> MomentSums {
+    let o = plane.p0;
+    let parts: Vec<MomentSums> = cloud
+        .par_chunks(8192)
+        .map(|chunk| {
+            let mut m = MomentSums {
+                origin: o.map(|v| v as f64),
+                ..Default::default()
+            };
+            for p in chunk {
+                if p.w > 0.0 && test(plane, p.x, p.y, p.z).0 {
+                    m.add([(p.x - o[0]) as f64, (p.y - o[1]) as f64, (p.z - o[2]) as f64]);
+                }
+            }
+            m
+        })
+        .collect();
+    let mut total = MomentSums {
+        origin: o.map(|v| v as f64),
+        ..Default::default()
+    };
+    for m in parts {
+        total.count += m.count;
+        for k in 0..3 {
+            total.s[k] += m.s[k];
+        }
+        for k in 0..6 {
+            total.ss[k] += m.ss[k];
+        }
+    }
+    total
+}
+
 /// Least-squares plane of a set of points (MHM's group members).
 pub fn fit_points(points: impl Iterator<Item = Vec4>, origin: [f32; 3]) -> MomentSums {
     let o = origin.map(|v| v as f64);

@@ -152,6 +152,20 @@ impl Simulator {
         self.rgb_cam.moved_to(p)
     }
 
+    /// Render only frame k's depth image (no RGB, no truth): for experiments
+    /// that need depth alone. Identical to `frame(k).depth`.
+    pub fn depth_frame(&self, k: usize) -> DepthFrame {
+        let fseed = crate::rng::hash64(self.seed, 0xF4A3_0000 + k as u64);
+        let dcam = self.depth_camera(k);
+        let (_, _, data, _) = self.render_depth(&dcam, fseed);
+        DepthFrame {
+            width: dcam.calib.width,
+            height: dcam.calib.height,
+            data,
+            timestamp: k as f64 / self.profile.fps,
+        }
+    }
+
     /// Render frame k.
     pub fn frame(&self, k: usize) -> SimFrame {
         let fseed = crate::rng::hash64(self.seed, 0xF4A3_0000 + k as u64);

@@ -1,0 +1,4 @@
+//! The thesis' experiments, run on the simulator: `asparagus-vision eval …`.
+
+pub mod plane;
+pub mod plot;
