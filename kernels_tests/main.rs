@@ -3,6 +3,9 @@
 //! with naga and every shared struct matches its WGSL twin's layout.
 //! One module per kernel, named as its shader.
 
+// Index loops compare GPU and CPU arrays element by element, as the kernels index them.
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 mod depth_to_points;
 mod layout;

@@ -4,6 +4,8 @@
 //! partials in f64 and solves the 3x3 eigenproblem (src/cpu/plane_fit.rs:
 //! a tiny readback, measured cheaper than a GPU eigen-solve at this size).
 //!
+//! Invalid points (w = 0) never count.
+//!
 //! Bindings (= host bind-group order = CPU argument order):
 //!   @binding(0) params: uniform PlaneFitParams
 //!   @binding(1) plane: array<Hypothesis> (plane[0] is used)
@@ -52,8 +54,9 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation
         v[k] = 0.0;
     }
     if i < params.n_points {
-        let p = points[i].xyz;
-        if inlier_test(h, p).x != 0u {
+        let q = points[i];
+        let p = q.xyz;
+        if inlier_test(h, p).x != 0u && q.w > 0.0 {
             let d = vec3<f32>(p.x - h.p0.x, p.y - h.p0.y, p.z - h.p0.z);
             v[0] = 1.0;
             v[1] = d.x;

@@ -179,7 +179,7 @@ pub fn bench_soil_on(
                 PlaneMethod::Mhm
             };
             match backend {
-                Backend::Cpu => time_ms(2, iters, || soil::fit_plane(backend, m, &cfg, &cloud).map(|_| ()))?,
+                Backend::Cpu => time_ms(2, iters, || soil::fit_plane(backend, m, &cfg, cloud).map(|_| ()))?,
                 Backend::Gpu(ctx) => {
                     let k = crate::gpu::soil::SoilKernels::new(ctx)?;
                     time_ms(2, iters, || match m {

@@ -5,6 +5,11 @@
 //! a CPU twin of the same maths ([`cpu`]) that is both the test oracle and
 //! the backend where no GPU exists. See `DESIGN.md`-style notes in the README.
 
+// `!(x > t)` is deliberate: it rejects NaN as the shaders' tests do.
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
+// CPU twins keep the shaders' index loops so the two read side by side.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bench;
 pub mod calib;
 pub mod config;

@@ -56,9 +56,9 @@ enum Cmd {
     },
     /// Per-stage timings on the CPU and GPU backends.
     Bench {
-        /// Stage to time (default: all).
-        #[arg(long)]
-        stage: Option<String>,
+        /// Stages to time, comma-separated (default: all).
+        #[arg(long, value_delimiter = ',')]
+        stage: Vec<String>,
         /// Comma-separated backends.
         #[arg(long, default_value = "cpu,gpu", value_delimiter = ',')]
         backend: Vec<String>,
@@ -265,9 +265,10 @@ fn main() -> anyhow::Result<()> {
                 Some(p) => Some(load_cloud(p, calib.as_deref(), &Backend::Cpu, &cfg)?),
                 None => None,
             };
-            let stages: Vec<String> = match stage {
-                Some(s) => vec![s],
-                None => bench::STAGES.iter().map(|s| s.to_string()).collect(),
+            let stages: Vec<String> = if stage.is_empty() {
+                bench::STAGES.iter().map(|s| s.to_string()).collect()
+            } else {
+                stage
             };
             let sizes = size.iter().map(|s| parse_size(s)).collect::<anyhow::Result<Vec<_>>>()?;
             let mut backends = Vec::new();

@@ -277,7 +277,7 @@ pub fn mhm_finish(
     for _ in 0..cfg.refine_rounds {
         let Some(p) = plane else { break };
         let h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
-        match cpu::plane_fit::inlier_moments_valid(&h, cloud).solve() {
+        match cpu::plane_fit::inlier_moments(&h, cloud).solve() {
             Some(q) => plane = Some(q),
             None => break,
         }

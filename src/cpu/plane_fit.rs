@@ -15,7 +15,6 @@
 use glam::Vec4;
 use rayon::prelude::*;
 
-use crate::cpu::ransac_score::test;
 use crate::layout::{Hypothesis, Moments};
 
 /// Points per partial (the shader's workgroup size).
@@ -159,14 +158,15 @@ pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments
     partials.par_extend(points.par_chunks(CHUNK).map(|chunk| {
         let mut m = Moments::default();
         let mut count = 0u32;
+        let (nx, ny, nz) = (plane.n[0], plane.n[1], plane.n[2]);
+        let (px, py, pz) = (plane.p0[0], plane.p0[1], plane.p0[2]);
         for p in chunk {
-            let (inl, _) = test(plane, p.x, p.y, p.z);
+            let d = [p.x - px, p.y - py, p.z - pz];
+            let e = nx * d[0] + ny * d[1] + nz * d[2];
+            // The inlier test of `ransac_score::test`, and a valid point.
+            let inl = (e * e <= plane.t2nn) & (p.w > 0.0);
             let w = inl as u32 as f32;
-            let d = [
-                (p.x - plane.p0[0]) * w,
-                (p.y - plane.p0[1]) * w,
-                (p.z - plane.p0[2]) * w,
-            ];
+            let d = [d[0] * w, d[1] * w, d[2] * w];
             count += inl as u32;
             m.sx += d[0];
             m.sy += d[1];
@@ -189,40 +189,6 @@ pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
     let mut parts = Vec::new();
     plane_fit(plane, points, &mut parts);
     MomentSums::from_partials(&parts, plane.p0)
-}
-
-/// [`inlier_moments`] over an organised cloud, skipping invalid points.
-pub fn inlier_moments_valid(plane: &Hypothesis, cloud: &[Vec4]) -> MomentSums {
-    let o = plane.p0;
-    let parts: Vec<MomentSums> = cloud
-        .par_chunks(8192)
-        .map(|chunk| {
-            let mut m = MomentSums {
-                origin: o.map(|v| v as f64),
-                ..Default::default()
-            };
-            for p in chunk {
-                if p.w > 0.0 && test(plane, p.x, p.y, p.z).0 {
-                    m.add([(p.x - o[0]) as f64, (p.y - o[1]) as f64, (p.z - o[2]) as f64]);
-                }
-            }
-            m
-        })
-        .collect();
-    let mut total = MomentSums {
-        origin: o.map(|v| v as f64),
-        ..Default::default()
-    };
-    for m in parts {
-        total.count += m.count;
-        for k in 0..3 {
-            total.s[k] += m.s[k];
-        }
-        for k in 0..6 {
-            total.ss[k] += m.ss[k];
-        }
-    }
-    total
 }
 
 /// Least-squares plane of a set of points (MHM's group members).
