@@ -75,6 +75,26 @@ shader_struct!(DepthToPointsParams in "depth_to_points" {
     bed_row0, bed_row1, bed_row2, crop_min, crop_max
 });
 
+/// Uniform of `cluster` (keep in sync with `shaders/cluster.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ClusterParams {
+    pub n_points: u32,
+    /// Hash-table slots (a power of two).
+    pub table_size: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    /// Voxel grid origin (xyz; w unused).
+    pub origin: [f32; 4],
+    /// κr².
+    pub r2: f32,
+    /// 1 / κr.
+    pub inv_tol: f32,
+    pub _pad2: u32,
+    pub _pad3: u32,
+}
+shader_struct!(ClusterParams in "cluster" { n_points, table_size, _pad0, _pad1, origin, r2, inv_tol, _pad2, _pad3 });
+
 /// Every shared struct, for the layout test.
 pub fn all() -> Vec<StructLayout> {
     vec![
@@ -85,6 +105,7 @@ pub fn all() -> Vec<StructLayout> {
         PlaneFitParams::layout(),
         PlaneFilterParams::layout(),
         MhmParams::layout(),
+        ClusterParams::layout(),
     ]
 }
 

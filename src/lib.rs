@@ -12,6 +12,7 @@
 
 pub mod bench;
 pub mod calib;
+pub mod cluster;
 pub mod config;
 pub mod cpu;
 pub mod error;

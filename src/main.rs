@@ -98,6 +98,32 @@ enum Cmd {
         #[arg(long)]
         json: bool,
     },
+    /// Plane removal, then Euclidean clusters (PCL's EuclideanClusterExtraction semantics).
+    Cluster {
+        #[arg(long)]
+        input: PathBuf,
+        #[arg(long)]
+        calib: Option<PathBuf>,
+        /// ransac, mhm, none, or given:a,b,c,d.
+        #[arg(long, default_value = "ransac")]
+        remove_plane: String,
+        /// Plane inlier distance, metres: a point is removed when |a x + b y + c z + d| / |(a,b,c)| <= this.
+        #[arg(long, default_value_t = 0.01)]
+        threshold: f64,
+        #[arg(long, default_value_t = 0.02)]
+        tolerance: f32,
+        #[arg(long, default_value_t = 100)]
+        min: usize,
+        #[arg(long, default_value_t = 25000)]
+        max: usize,
+        #[arg(long, value_enum, default_value = "cpu")]
+        backend: BackendChoice,
+        /// Use the kd-tree oracle (the thesis' algorithm) instead of the backend.
+        #[arg(long)]
+        oracle: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Render simulated frames with ground truth.
     Sim {
         /// Profile, with optional overrides: `field-nz`, `field-ca`,
@@ -370,6 +396,77 @@ fn main() -> anyhow::Result<()> {
                     ),
                     None => println!("no plane ({} valid points)", cloud.valid_count()),
                 }
+            }
+        }
+        Cmd::Cluster {
+            input,
+            calib,
+            remove_plane,
+            threshold,
+            tolerance,
+            min,
+            max,
+            backend,
+            oracle,
+            json,
+        } => {
+            let backend = Backend::select(backend, &cfg.gpu)?;
+            let cloud = load_cloud(&input, calib.as_deref(), &backend, &cfg)?;
+            let valid: Vec<_> = cloud.points.iter().copied().filter(|p| p.w > 0.0).collect();
+            let plane = match remove_plane.as_str() {
+                "none" => None,
+                "ransac" | "mhm" => {
+                    let mut soil = cfg.soil.clone();
+                    soil.ransac.threshold = threshold as f32;
+                    soil.mhm.threshold = threshold as f32;
+                    let m = if remove_plane == "ransac" { PlaneMethod::Ransac } else { PlaneMethod::Mhm };
+                    Some(soil::fit_plane(&backend, m, &soil, &cloud)?.plane.context("no plane found to remove")?)
+                }
+                g => {
+                    let v: Vec<f64> = g
+                        .strip_prefix("given:")
+                        .with_context(|| format!("--remove-plane {g:?}: expected ransac, mhm, none or given:a,b,c,d"))?
+                        .split(',')
+                        .map(|x| x.trim().parse::<f64>())
+                        .collect::<Result<_, _>>()
+                        .with_context(|| format!("--remove-plane {g:?}: four numbers expected"))?;
+                    if v.len() != 4 {
+                        bail!("--remove-plane {g:?}: four numbers expected");
+                    }
+                    Some([v[0], v[1], v[2], v[3]])
+                }
+            };
+            let rest = match plane {
+                Some(p) => asparagus_vision::cluster::outside_plane(&valid, p, threshold),
+                None => valid.clone(),
+            };
+            let ccfg = asparagus_vision::cluster::ClusterConfig {
+                tolerance,
+                min_size: min,
+                max_size: max,
+            };
+            let t0 = std::time::Instant::now();
+            let clusters = if oracle {
+                asparagus_vision::cpu::cluster::cluster_kdtree(&rest, tolerance, min, max)
+            } else {
+                asparagus_vision::cluster::extract(&backend, &ccfg, &rest)?
+            };
+            let ms = t0.elapsed().as_secs_f64() * 1e3;
+            let sizes: Vec<usize> = clusters.iter().map(|c| c.len()).collect();
+            let report = json!({
+                "input": input,
+                "plane": plane,
+                "points_in": valid.len(),
+                "points_after_plane": rest.len(),
+                "clusters": sizes,
+                "ms": ms,
+                "backend": if oracle { "cpu (kd-tree oracle)" } else { backend.name() },
+                "adapter": backend.adapter(),
+            });
+            if json {
+                println!("{report}");
+            } else {
+                println!("{} points, {} after the plane; clusters {:?} ({ms:.1} ms)", valid.len(), rest.len(), sizes);
             }
         }
         Cmd::Sim {

@@ -1,6 +1,7 @@
 //! CPU twins of the GPU kernels: the test oracle and the backend where no GPU
 //! adapter exists. One module per kernel, named as its shader.
 
+pub mod cluster;
 pub mod depth_to_points;
 pub mod mhm_group;
 pub mod mhm_normals;

@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 /// Every shader file, by name (file stem). `kernels_tests/shaders.rs` checks
 /// this list against the `shaders/` folder and validates each with naga.
 pub const SOURCES: &[(&str, &str)] = &[
+    ("cluster", include_str!("../../shaders/cluster.wgsl")),
     ("common", include_str!("../../shaders/common.wgsl")),
     ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
     ("mhm_common", include_str!("../../shaders/mhm_common.wgsl")),

@@ -1,0 +1,55 @@
+//! Clustering stage: Euclidean clusters of the points left after the soil
+//! plane is removed (thesis section 3.6), on either backend.
+
+use glam::Vec4;
+use serde::{Deserialize, Serialize};
+
+use crate::cpu;
+use crate::error::Result;
+use crate::pipeline::Backend;
+
+/// Euclidean cluster extraction settings (PCL's names).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ClusterConfig {
+    /// κr: points closer than this are in one cluster, metres (default 0.02).
+    pub tolerance: f32,
+    /// Clusters with fewer points are dropped (default 100).
+    pub min_size: usize,
+    /// Clusters with more points are dropped (default 25000).
+    pub max_size: usize,
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        ClusterConfig {
+            tolerance: 0.02,
+            min_size: 100,
+            max_size: 25_000,
+        }
+    }
+}
+
+/// Clusters (sorted point indices, largest first) of `points` on `backend`.
+pub fn extract(backend: &Backend, cfg: &ClusterConfig, points: &[Vec4]) -> Result<Vec<Vec<u32>>> {
+    let origin = cpu::cluster::min_corner(points);
+    let labels = match backend {
+        Backend::Cpu => cpu::cluster::cluster_voxel(points, cfg.tolerance, origin),
+        Backend::Gpu(ctx) => crate::gpu::cluster::Cluster::new(ctx)?.labels(ctx, points, cfg.tolerance, origin)?,
+    };
+    Ok(cpu::cluster::clusters_from_labels(&labels, cfg.min_size, cfg.max_size))
+}
+
+/// The points farther than `threshold` from the plane a x + b y + c z + d = 0
+/// (distance |a x + b y + c z + d| / |(a, b, c)|, in f64), in order.
+pub fn outside_plane(points: &[Vec4], plane: [f64; 4], threshold: f64) -> Vec<Vec4> {
+    let n = (plane[0] * plane[0] + plane[1] * plane[1] + plane[2] * plane[2]).sqrt();
+    points
+        .iter()
+        .copied()
+        .filter(|p| {
+            p.w > 0.0
+                && (plane[0] * p.x as f64 + plane[1] * p.y as f64 + plane[2] * p.z as f64 + plane[3]).abs() / n > threshold
+        })
+        .collect()
+}
