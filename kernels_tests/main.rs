@@ -6,6 +6,7 @@
 // Index loops compare GPU and CPU arrays element by element, as the kernels index them.
 #![allow(clippy::needless_range_loop)]
 
+mod cluster;
 mod common;
 mod depth_to_points;
 mod layout;

@@ -237,8 +237,39 @@ pub fn bench_soil_on(
     })
 }
 
+/// Time Euclidean clustering (tolerance 0.02 m, 100..25000) of the points
+/// farther than 0.01 m from `plane` (the RANSAC plane when `None`); only the
+/// clustering is timed, as PCL's kd-tree build + extraction is in `scripts/peers/run`.
+pub fn bench_cluster_on(
+    backend: &Backend,
+    cloud: &crate::frame::OrganisedCloud,
+    plane: Option<[f64; 4]>,
+    iters: usize,
+) -> Result<BenchRow> {
+    let plane = match plane {
+        Some(p) => p,
+        None => crate::soil::ransac_cpu(&Default::default(), &cloud.points)
+            .plane
+            .ok_or_else(|| crate::Error::Frame("bench cloud has no plane".into()))?,
+    };
+    let rest = crate::cluster::outside_plane(&cloud.points, plane, 0.01);
+    let cfg = crate::cluster::ClusterConfig::default();
+    let (ms_median, ms_min) = time_ms(1, iters, || crate::cluster::extract(backend, &cfg, &rest).map(|_| ()))?;
+    Ok(BenchRow {
+        stage: "cluster".into(),
+        backend: backend.name().into(),
+        adapter: backend.adapter(),
+        width: rest.len() as u32,
+        height: 1,
+        iterations: iters,
+        ms_median,
+        ms_min,
+        fps: 1e3 / ms_median,
+    })
+}
+
 /// The stages `bench --stage` knows.
-pub const STAGES: &[&str] = &["depth_to_points", "sim", "ransac", "mhm", "plane_filter"];
+pub const STAGES: &[&str] = &["depth_to_points", "sim", "ransac", "mhm", "plane_filter", "cluster"];
 
 /// Run one named stage.
 pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
@@ -246,6 +277,7 @@ pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iter
         "depth_to_points" => bench_depth_to_points(backend, width, height, iters),
         "sim" => bench_sim(iters),
         "ransac" | "mhm" | "plane_filter" => bench_soil(stage, backend, width, height, iters),
+        "cluster" => bench_cluster_on(backend, &bench_cloud(width, height)?, None, iters),
         other => Err(crate::Error::Config(format!(
             "unknown stage {other:?}; known stages: {}",
             STAGES.join(", ")

@@ -49,7 +49,8 @@ pub fn outside_plane(points: &[Vec4], plane: [f64; 4], threshold: f64) -> Vec<Ve
         .copied()
         .filter(|p| {
             p.w > 0.0
-                && (plane[0] * p.x as f64 + plane[1] * p.y as f64 + plane[2] * p.z as f64 + plane[3]).abs() / n > threshold
+                && (plane[0] * p.x as f64 + plane[1] * p.y as f64 + plane[2] * p.z as f64 + plane[3]).abs() / n
+                    > threshold
         })
         .collect()
 }

@@ -68,11 +68,14 @@ enum Cmd {
         /// Timed iterations per row.
         #[arg(long, default_value_t = 50)]
         iterations: usize,
-        /// Run the soil stages on this cloud (PCD, or depth image with --calib) instead of the size's frame.
+        /// Run the soil and cluster stages on this cloud (PCD, or depth image with --calib) instead of the size's frame.
         #[arg(long)]
         input: Option<PathBuf>,
         #[arg(long)]
         calib: Option<PathBuf>,
+        /// The plane the cluster stage removes (a,b,c,d); default: the RANSAC plane.
+        #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+        plane: Vec<f64>,
         #[arg(long)]
         json: bool,
     },
@@ -285,8 +288,14 @@ fn main() -> anyhow::Result<()> {
             iterations,
             input,
             calib,
+            plane,
             json,
         } => {
+            let given_plane = match plane.len() {
+                0 => None,
+                4 => Some([plane[0], plane[1], plane[2], plane[3]]),
+                _ => bail!("--plane takes four numbers a,b,c,d"),
+            };
             let input_cloud = match &input {
                 Some(p) => Some(load_cloud(p, calib.as_deref(), &Backend::Cpu, &cfg)?),
                 None => None,
@@ -313,6 +322,10 @@ fn main() -> anyhow::Result<()> {
                         eprintln!("bench {st} {w}x{h} on {} ({})…", b.name(), b.adapter());
                         let row = match (&input_cloud, st.as_str()) {
                             (Some(c), "ransac" | "mhm" | "plane_filter") => bench::bench_soil_on(st, b, c, iterations)?,
+                            (Some(c), "cluster") => bench::bench_cluster_on(b, c, given_plane, iterations)?,
+                            (None, "cluster") => {
+                                bench::bench_cluster_on(b, &bench::bench_cloud(w, h)?, given_plane, iterations)?
+                            }
                             _ => bench::bench_stage(st, b, w, h, iterations)?,
                         };
                         rows.push(row);
@@ -419,8 +432,16 @@ fn main() -> anyhow::Result<()> {
                     let mut soil = cfg.soil.clone();
                     soil.ransac.threshold = threshold as f32;
                     soil.mhm.threshold = threshold as f32;
-                    let m = if remove_plane == "ransac" { PlaneMethod::Ransac } else { PlaneMethod::Mhm };
-                    Some(soil::fit_plane(&backend, m, &soil, &cloud)?.plane.context("no plane found to remove")?)
+                    let m = if remove_plane == "ransac" {
+                        PlaneMethod::Ransac
+                    } else {
+                        PlaneMethod::Mhm
+                    };
+                    Some(
+                        soil::fit_plane(&backend, m, &soil, &cloud)?
+                            .plane
+                            .context("no plane found to remove")?,
+                    )
                 }
                 g => {
                     let v: Vec<f64> = g
@@ -466,7 +487,12 @@ fn main() -> anyhow::Result<()> {
             if json {
                 println!("{report}");
             } else {
-                println!("{} points, {} after the plane; clusters {:?} ({ms:.1} ms)", valid.len(), rest.len(), sizes);
+                println!(
+                    "{} points, {} after the plane; clusters {:?} ({ms:.1} ms)",
+                    valid.len(),
+                    rest.len(),
+                    sizes
+                );
             }
         }
         Cmd::Sim {

@@ -34,11 +34,14 @@ pub fn sort_clusters(mut c: Vec<Vec<u32>>) -> Vec<Vec<u32>> {
 }
 
 /// The thesis' algorithm (section 3.6, steps 1-6) on a kd-tree:
-/// 1. build a kd-tree of the points; 2. start with an empty list of clusters
-/// and a queue; 3. for every point not yet processed, add it to the queue;
+///
+/// 1. build a kd-tree of the points;
+/// 2. start with an empty list of clusters and a queue;
+/// 3. for every point not yet processed, add it to the queue;
 /// 4. for every point in the queue, find its neighbours closer than κr and
-/// add the unprocessed ones to the queue; 5. when the queue is empty, it is
-/// a cluster; 6. repeat until every point is processed.
+///    add the unprocessed ones to the queue;
+/// 5. when the queue is empty, it is a cluster;
+/// 6. repeat until every point is processed.
 pub fn cluster_kdtree(points: &[Vec4], tolerance: f32, min: usize, max: usize) -> Vec<Vec<u32>> {
     use kiddo::float::kdtree::KdTree;
     use kiddo::SquaredEuclidean;
@@ -85,13 +88,19 @@ pub fn voxel(p: Vec4, origin: [f32; 3], inv_tol: f32) -> [i32; 3] {
     ]
 }
 
+/// Root of `x`, halving the path on the way (any ancestor is a valid parent,
+/// so the racy store is safe; roots only move by `union`'s CAS).
 fn find(parent: &[AtomicU32], mut x: u32) -> u32 {
     loop {
         let p = parent[x as usize].load(Ordering::Relaxed);
         if p == x {
             return x;
         }
-        x = p;
+        let g = parent[p as usize].load(Ordering::Relaxed);
+        if g != p {
+            let _ = parent[x as usize].compare_exchange(p, g, Ordering::Relaxed, Ordering::Relaxed);
+        }
+        x = g;
     }
 }
 
@@ -112,32 +121,71 @@ fn union(parent: &[AtomicU32], a: u32, b: u32) {
 
 /// Component label of every point: the smallest index in its cluster.
 /// `origin` is the voxel grid's origin (the cloud's minimum corner).
+///
+/// Points are sorted by voxel, each voxel's points stored together; every
+/// voxel is paired once with itself and its 13 "forward" neighbours (the
+/// other 13 see it from their side), and each pair of points closer than κr
+/// is united. The kernel walks all 27 neighbours per point instead; the
+/// labels are the same (the smallest index of each connected component).
 pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Vec<u32> {
+    let n = points.len();
     let inv = 1.0 / tolerance;
     let r2 = tolerance * tolerance;
-    let mut cells: HashMap<[i32; 3], Vec<u32>> = HashMap::new();
     let keys: Vec<[i32; 3]> = points.par_iter().map(|p| voxel(*p, origin, inv)).collect();
-    for (i, k) in keys.iter().enumerate() {
-        cells.entry(*k).or_default().push(i as u32);
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    order.par_sort_unstable_by_key(|&i| keys[i as usize]);
+    // Voxels: (key, start, end) into `order`.
+    let mut voxels: Vec<([i32; 3], usize, usize)> = Vec::new();
+    for (k, &i) in order.iter().enumerate() {
+        let key = keys[i as usize];
+        match voxels.last_mut() {
+            Some(v) if v.0 == key => v.2 = k + 1,
+            _ => voxels.push((key, k, k + 1)),
+        }
     }
-    let parent: Vec<AtomicU32> = (0..points.len() as u32).map(AtomicU32::new).collect();
-    points.par_iter().enumerate().for_each(|(i, &p)| {
-        let k = keys[i];
-        for dz in -1..=1 {
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    if let Some(items) = cells.get(&[k[0] + dx, k[1] + dy, k[2] + dz]) {
-                        for &j in items {
-                            if j > i as u32 && close(p, points[j as usize], r2) {
-                                union(&parent, i as u32, j);
-                            }
-                        }
+    let index: HashMap<[i32; 3], usize> = voxels.iter().enumerate().map(|(v, x)| (x.0, v)).collect();
+    let (xs, ys, zs): (Vec<f32>, Vec<f32>, Vec<f32>) = {
+        let p = |f: fn(&Vec4) -> f32| order.iter().map(|&i| f(&points[i as usize])).collect::<Vec<f32>>();
+        (p(|v| v.x), p(|v| v.y), p(|v| v.z))
+    };
+    const FORWARD: [[i32; 3]; 13] = [
+        [1, 0, 0],
+        [-1, 1, 0],
+        [0, 1, 0],
+        [1, 1, 0],
+        [-1, -1, 1],
+        [0, -1, 1],
+        [1, -1, 1],
+        [-1, 0, 1],
+        [0, 0, 1],
+        [1, 0, 1],
+        [-1, 1, 1],
+        [0, 1, 1],
+        [1, 1, 1],
+    ];
+    let parent: Vec<AtomicU32> = (0..n as u32).map(AtomicU32::new).collect();
+    voxels.par_iter().for_each(|&(key, s0, e0)| {
+        let pair = |s1: usize, e1: usize, same: bool| {
+            for a in s0..e0 {
+                let (ax, ay, az) = (xs[a], ys[a], zs[a]);
+                let from = if same { a + 1 } else { s1 };
+                for b in from..e1 {
+                    let (dx, dy, dz) = (ax - xs[b], ay - ys[b], az - zs[b]);
+                    if dx * dx + dy * dy + dz * dz < r2 {
+                        union(&parent, order[a], order[b]);
                     }
                 }
             }
+        };
+        pair(s0, e0, true);
+        for o in FORWARD {
+            if let Some(&v) = index.get(&[key[0] + o[0], key[1] + o[1], key[2] + o[2]]) {
+                let (_, s1, e1) = voxels[v];
+                pair(s1, e1, false);
+            }
         }
     });
-    (0..points.len() as u32).map(|i| find(&parent, i)).collect()
+    (0..n as u32).map(|i| find(&parent, i)).collect()
 }
 
 /// Clusters from labels, filtered by size, largest first.
@@ -146,7 +194,12 @@ pub fn clusters_from_labels(labels: &[u32], min: usize, max: usize) -> Vec<Vec<u
     for (i, &l) in labels.iter().enumerate() {
         by_root.entry(l).or_default().push(i as u32);
     }
-    sort_clusters(by_root.into_values().filter(|c| c.len() >= min && c.len() <= max).collect())
+    sort_clusters(
+        by_root
+            .into_values()
+            .filter(|c| c.len() >= min && c.len() <= max)
+            .collect(),
+    )
 }
 
 /// Minimum corner of the points (the voxel origin), `[0; 3]` for none.
@@ -154,5 +207,7 @@ pub fn min_corner(points: &[Vec4]) -> [f32; 3] {
     if points.is_empty() {
         return [0.0; 3];
     }
-    points.iter().fold([f32::INFINITY; 3], |m, p| [m[0].min(p.x), m[1].min(p.y), m[2].min(p.z)])
+    points
+        .iter()
+        .fold([f32::INFINITY; 3], |m, p| [m[0].min(p.x), m[1].min(p.y), m[2].min(p.z)])
 }

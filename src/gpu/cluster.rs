@@ -42,7 +42,9 @@ impl Cluster {
         }
         let inv = 1.0 / tolerance;
         let far = points.iter().fold(0f32, |m, p| {
-            m.max((p.x - origin[0]) * inv).max((p.y - origin[1]) * inv).max((p.z - origin[2]) * inv)
+            m.max((p.x - origin[0]) * inv)
+                .max((p.y - origin[1]) * inv)
+                .max((p.z - origin[2]) * inv)
         });
         if far.floor() > MAX_CELL {
             return Err(Error::Gpu(format!(
@@ -65,7 +67,9 @@ impl Cluster {
         let aux = storage(ctx, "cluster aux", 2 * n as u64 * 4);
         let uf = storage(ctx, "cluster uf", 2 * n as u64 * 4);
         let stats = storage(ctx, "cluster stats", 16);
-        let bg = self.kernel.bind_group(ctx, &[&pbuf, &pts, &keys, &slots, &aux, &uf, &stats]);
+        let bg = self
+            .kernel
+            .bind_group(ctx, &[&pbuf, &pts, &keys, &slots, &aux, &uf, &stats]);
         let g = groups_1d(n);
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         ctx.scoped("cluster: hashing", || -> Result<()> {
@@ -76,7 +80,10 @@ impl Cluster {
         })??;
         let st: Vec<u32> = submit_and_read(ctx, enc, &stats, 2)?;
         if st[1] > 0 {
-            return Err(Error::Gpu(format!("cluster: {} points fell outside the voxel key range", st[1])));
+            return Err(Error::Gpu(format!(
+                "cluster: {} points fell outside the voxel key range",
+                st[1]
+            )));
         }
         let chunks = st[0].div_ceil(CHUNK).max(1);
         let x = n.div_ceil(WG_SIZE);
