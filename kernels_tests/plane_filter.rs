@@ -17,7 +17,13 @@ fn gpu_filter(k: &PlaneFilter, params: &PlaneFilterParams, pts: &[Vec4]) -> (Vec
     let b = k.buffers(ctx, params, &input);
     let mut enc = ctx.device.create_command_encoder(&Default::default());
     k.dispatch(&mut enc, &b).unwrap();
-    let n = submit_and_read::<u32>(ctx, enc, &b.total, 1).unwrap()[0] as usize;
+    let t = submit_and_read::<u32>(ctx, enc, &b.total, 4).unwrap();
+    let n = t[0] as usize;
+    assert_eq!(
+        &t[1..],
+        &[(t[0].div_ceil(256)).max(1), 1, 1],
+        "indirect dispatch arguments"
+    );
     let enc = ctx.device.create_command_encoder(&Default::default());
     let p = submit_and_read::<Vec4>(ctx, enc, &b.out_points, n).unwrap();
     let enc = ctx.device.create_command_encoder(&Default::default());

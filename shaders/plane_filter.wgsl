@@ -13,7 +13,8 @@
 //!   @binding(2) out_points: array<vec4<f32>> (written)
 //!   @binding(3) out_index: array<u32> (written)
 //!   @binding(4) group_counts: array<u32> (scratch, one per workgroup)
-//!   @binding(5) total: array<u32> (total[0] = kept points)
+//!   @binding(5) total: array<u32> (total[0] = kept points; total[1..4] = indirect
+//!               dispatch arguments of a 1-D kernel over them, for later stages)
 #import common
 
 // Keep in sync with src/layout.rs::PlaneFilterParams.
@@ -102,7 +103,13 @@ fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
         run = run + c;
     }
     if lid.x == WG_SIZE - 1u {
-        total[0] = wg_flags[lid.x];
+        let kept = wg_flags[lid.x];
+        total[0] = kept;
+        // Indirect-dispatch arguments for a 1-D kernel over the kept points.
+        let groups = (kept + WG_SIZE - 1u) / WG_SIZE;
+        total[1] = max(groups, 1u);
+        total[2] = 1u;
+        total[3] = 1u;
     }
 }
 

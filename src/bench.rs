@@ -268,8 +268,161 @@ pub fn bench_cluster_on(
     })
 }
 
+/// Time one soil kernel alone on the valid points (or the grid) of `cloud`:
+/// `ransac_hypotheses`, `ransac_score` (with the selection), `plane_fit`,
+/// `mhm_normals` or `mhm_group`. GPU rows time dispatch + wait on inputs
+/// already on the GPU; CPU rows time the backend's code for the same step.
+pub fn bench_kernel_on(
+    stage: &str,
+    backend: &Backend,
+    cloud: &crate::frame::OrganisedCloud,
+    iters: usize,
+) -> Result<BenchRow> {
+    use crate::cpu;
+    use crate::gpu::kernel::{storage, storage_init, uniform};
+    use crate::layout::{Hypothesis, PlaneFitParams};
+    let cfg = crate::soil::SoilConfig::default();
+    let pts = crate::soil::valid_points(&cloud.points);
+    let rp = crate::soil::ransac_params(&cfg.ransac, pts.len());
+    let h = cfg.ransac.hypotheses as usize;
+    let mut hyps = vec![Hypothesis::default(); h];
+    cpu::ransac_hypotheses::ransac_hypotheses(&rp, &pts, &mut hyps);
+    let best = cpu::ransac_score::score_and_select(&rp, &pts, &hyps).map_or(0, |b| b.0) as usize;
+    let mp = crate::soil::mhm_params(&cfg.mhm, cloud.width, cloud.height);
+    let ns = mp.n_samples() as usize;
+    let (mut normals, mut samples) = (vec![glam::Vec4::ZERO; ns], vec![glam::Vec4::ZERO; ns]);
+    cpu::mhm_normals::mhm_normals(&mp, &cloud.points, &mut normals, &mut samples);
+    let (ms_median, ms_min) = match backend {
+        Backend::Cpu => match stage {
+            "ransac_hypotheses" => time_ms(2, iters, || {
+                cpu::ransac_hypotheses::ransac_hypotheses(&rp, &pts, &mut hyps);
+                Ok(())
+            })?,
+            "ransac_score" => time_ms(2, iters, || {
+                std::hint::black_box(cpu::ransac_score::score_and_select(&rp, &pts, &hyps));
+                Ok(())
+            })?,
+            "plane_fit" => {
+                let mut parts = Vec::new();
+                time_ms(2, iters, || {
+                    cpu::plane_fit::plane_fit(&hyps[best], &pts, &mut parts);
+                    Ok(())
+                })?
+            }
+            "mhm_normals" => time_ms(2, iters, || {
+                cpu::mhm_normals::mhm_normals(&mp, &cloud.points, &mut normals, &mut samples);
+                Ok(())
+            })?,
+            _ => {
+                let mut counts = vec![0u32; ns];
+                time_ms(2, iters, || {
+                    cpu::mhm_group::mhm_group(&mp, &normals, &samples, &mut counts);
+                    Ok(())
+                })?
+            }
+        },
+        Backend::Gpu(ctx) => {
+            let k = crate::gpu::soil::SoilKernels::new(ctx)?;
+            let pb = storage_init(ctx, "bench points", &pts);
+            let cb = storage_init(ctx, "bench cloud", &cloud.points);
+            let rpu = uniform(ctx, "bench ransac params", &rp);
+            let hb = storage_init(ctx, "bench hypotheses", &hyps);
+            let counts = storage(ctx, "bench counts", (h.max(ns) * 4) as u64);
+            let costs = storage(ctx, "bench costs", (h * 4) as u64);
+            let bestb = storage(ctx, "bench best", 16);
+            let plane = storage_init(ctx, "bench plane", &[hyps[best]]);
+            let fpu = uniform(
+                ctx,
+                "bench fit params",
+                &PlaneFitParams {
+                    n_points: pts.len() as u32,
+                    ..Default::default()
+                },
+            );
+            let parts = storage(ctx, "bench partials", (pts.len().div_ceil(256) * 48) as u64);
+            let mpu = uniform(ctx, "bench mhm params", &mp);
+            let nb = storage_init(ctx, "bench normals", &normals);
+            let sb = storage_init(ctx, "bench samples", &samples);
+            let run = |f: &dyn Fn(&mut wgpu::CommandEncoder) -> Result<()>| -> Result<()> {
+                let mut enc = ctx.device.create_command_encoder(&Default::default());
+                f(&mut enc)?;
+                ctx.queue.submit([enc.finish()]);
+                ctx.wait()
+            };
+            match stage {
+                "ransac_hypotheses" => {
+                    let bg = k.hypotheses.kernel.bind_group(ctx, &[&rpu, &pb, &hb]);
+                    time_ms(2, iters, || run(&|e| k.hypotheses.dispatch(e, &bg, h as u32)))?
+                }
+                "ransac_score" => {
+                    let bg = k
+                        .score
+                        .kernel
+                        .bind_group(ctx, &[&rpu, &pb, &hb, &counts, &costs, &bestb, &plane]);
+                    time_ms(2, iters, || {
+                        run(&|e| {
+                            e.clear_buffer(&counts, 0, None);
+                            e.clear_buffer(&costs, 0, None);
+                            k.score.dispatch(e, &bg, rp.scored_points(), h as u32)
+                        })
+                    })?
+                }
+                "plane_fit" => {
+                    let bg = k.fit.kernel.bind_group(ctx, &[&fpu, &plane, &pb, &parts]);
+                    time_ms(2, iters, || run(&|e| k.fit.dispatch(e, &bg, pts.len() as u32)))?
+                }
+                "mhm_normals" => {
+                    let bg = k.normals.kernel.bind_group(ctx, &[&mpu, &cb, &nb, &sb]);
+                    time_ms(2, iters, || run(&|e| k.normals.dispatch(e, &bg, ns as u32)))?
+                }
+                _ => {
+                    let bg = k.group.kernel.bind_group(ctx, &[&mpu, &nb, &sb, &counts]);
+                    time_ms(2, iters, || {
+                        run(&|e| {
+                            e.clear_buffer(&counts, 0, None);
+                            k.group.dispatch(e, &bg, ns as u32)
+                        })
+                    })?
+                }
+            }
+        }
+    };
+    Ok(BenchRow {
+        stage: stage.into(),
+        backend: backend.name().into(),
+        adapter: backend.adapter(),
+        width: cloud.width,
+        height: cloud.height,
+        iterations: iters,
+        ms_median,
+        ms_min,
+        fps: 1e3 / ms_median,
+    })
+}
+
+/// The per-kernel stages of the soil plane.
+pub const SOIL_KERNELS: &[&str] = &[
+    "ransac_hypotheses",
+    "ransac_score",
+    "plane_fit",
+    "mhm_normals",
+    "mhm_group",
+];
+
 /// The stages `bench --stage` knows.
-pub const STAGES: &[&str] = &["depth_to_points", "sim", "ransac", "mhm", "plane_filter", "cluster"];
+pub const STAGES: &[&str] = &[
+    "depth_to_points",
+    "sim",
+    "ransac",
+    "mhm",
+    "plane_filter",
+    "cluster",
+    "ransac_hypotheses",
+    "ransac_score",
+    "plane_fit",
+    "mhm_normals",
+    "mhm_group",
+];
 
 /// Run one named stage.
 pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
@@ -278,6 +431,7 @@ pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iter
         "sim" => bench_sim(iters),
         "ransac" | "mhm" | "plane_filter" => bench_soil(stage, backend, width, height, iters),
         "cluster" => bench_cluster_on(backend, &bench_cloud(width, height)?, None, iters),
+        s if SOIL_KERNELS.contains(&s) => bench_kernel_on(s, backend, &bench_cloud(width, height)?, iters),
         other => Err(crate::Error::Config(format!(
             "unknown stage {other:?}; known stages: {}",
             STAGES.join(", ")

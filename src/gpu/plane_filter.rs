@@ -17,6 +17,7 @@ pub struct PlaneFilterBuffers {
     pub out_points: wgpu::Buffer,
     pub out_index: wgpu::Buffer,
     pub group_counts: wgpu::Buffer,
+    /// [kept, groups_x, 1, 1]: the count and indirect-dispatch arguments.
     pub total: wgpu::Buffer,
     pub bind_group: wgpu::BindGroup,
     pub n: u32,
@@ -42,7 +43,15 @@ impl PlaneFilter {
         let out_points = storage(ctx, "plane_filter out_points", n as u64 * 16);
         let out_index = storage(ctx, "plane_filter out_index", n as u64 * 4);
         let group_counts = storage(ctx, "plane_filter group_counts", n.div_ceil(WG_SIZE) as u64 * 4);
-        let total = storage(ctx, "plane_filter total", 16);
+        let total = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("plane_filter total"),
+            size: 16,
+            usage: wgpu::BufferUsages::STORAGE
+                | wgpu::BufferUsages::INDIRECT
+                | wgpu::BufferUsages::COPY_SRC
+                | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
         let bind_group = self
             .kernel
             .bind_group(ctx, &[&p, points, &out_points, &out_index, &group_counts, &total]);
