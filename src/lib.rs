@@ -25,6 +25,7 @@ pub mod pipeline;
 pub mod rng;
 pub mod sim;
 pub mod soil;
+pub mod spear;
 
 pub use calib::CameraCalibration;
 pub use config::Config;

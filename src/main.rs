@@ -162,6 +162,21 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum EvalCmd {
+    /// Single-frame spear models on field-nz against truth: base-point and z-height errors.
+    Spears {
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Largest lean of a qualifying spear, degrees.
+        #[arg(long, default_value_t = 10.0)]
+        max_tilt: f64,
+        /// Skip the CP filter.
+        #[arg(long)]
+        no_cp_filter: bool,
+        #[arg(long)]
+        json: bool,
+    },
     /// Section 3.4: plane RMSE against clutter and camera angle, RANSAC and MHM (Table 3.1, Figure 3.5).
     Plane {
         /// Trials (frames) per angle and clutter level.
@@ -528,6 +543,32 @@ fn main() -> anyhow::Result<()> {
                 println!("{report}");
             } else {
                 println!("wrote {frames} frames of {profile} (seed {seed}) to {}", out.display());
+            }
+        }
+        Cmd::Eval {
+            what:
+                EvalCmd::Spears {
+                    frames,
+                    seed,
+                    max_tilt,
+                    no_cp_filter,
+                    json,
+                },
+        } => {
+            let mut pcfg = asparagus_vision::spear::SpearPipelineConfig {
+                soil: cfg.soil.clone(),
+                no_cp_filter,
+                ..Default::default()
+            };
+            pcfg.cluster.min_size = 15;
+            let r = asparagus_vision::eval::spears::run(&pcfg, frames, seed, max_tilt)?;
+            if json {
+                println!("{}", serde_json::to_string(&r)?);
+            } else {
+                println!(
+                    "{} spears in {} frames ({} missed): base error median {:.1} mm, p95 {:.1} mm; z-height error median {:.1} mm, p95 {:.1} mm",
+                    r.spears, r.frames, r.missed, r.base_error_median_mm, r.base_error_p95_mm, r.z_height_error_median_mm, r.z_height_error_p95_mm
+                );
             }
         }
         Cmd::Eval {

@@ -1,0 +1,124 @@
+//! `eval spears`: base-point and z-height accuracy of single-frame spear
+//! models on `field-nz` (issue: isolated, upright spears, noise on), against
+//! the simulator's truth. A spear qualifies when it is not paired, hidden,
+//! malformed or fallen, leans at most `max_tilt_deg`, stands at least 5 cm,
+//! shows at least 30 depth pixels, and has no other spear within 0.1 m.
+//!
+//! The detector stage (CNN boxes warped into depth space) is not built yet;
+//! this evaluation stands in a perfect detector: each spear's depth-image
+//! bounding box from the truth, grown by 4 pixels, masks the cloud, as the
+//! thesis' box mask does (section 3.5.2) — soil inside the boxes stays.
+
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::pipeline::{Backend, CloudStage};
+use crate::sim::{Profile, Simulator, TofConfig};
+use crate::spear::{observe, SpearPipelineConfig};
+
+/// The figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct SpearEval {
+    pub frames: usize,
+    pub spears: usize,
+    /// Qualifying spears without a model within 5 cm of their base.
+    pub missed: usize,
+    pub base_error_median_mm: f64,
+    pub base_error_p95_mm: f64,
+    pub z_height_error_median_mm: f64,
+    pub z_height_error_p95_mm: f64,
+}
+
+/// Invalidate every point outside the truth spears' depth boxes (grown by 4 px).
+pub fn truth_box_mask(frame: &crate::sim::SimFrame, cloud: &mut crate::frame::OrganisedCloud) {
+    let (w, h) = (frame.depth.width as usize, frame.depth.height as usize);
+    let spears: std::collections::HashSet<u16> = frame.truth.spears.iter().map(|s| s.label).collect();
+    let mut boxes: std::collections::HashMap<u16, [usize; 4]> = Default::default();
+    for (i, &l) in frame.depth_labels.iter().enumerate() {
+        let l = l & !crate::sim::tof::FLYING_BIT;
+        if spears.contains(&l) {
+            let (u, v) = (i % w, i / w);
+            let b = boxes.entry(l).or_insert([u, v, u, v]);
+            *b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
+        }
+    }
+    let mut keep = vec![false; w * h];
+    for b in boxes.values() {
+        for v in b[1].saturating_sub(4)..(b[3] + 5).min(h) {
+            for u in b[0].saturating_sub(4)..(b[2] + 5).min(w) {
+                keep[v * w + u] = true;
+            }
+        }
+    }
+    for (p, k) in cloud.points.iter_mut().zip(keep) {
+        if !k {
+            *p = glam::Vec4::ZERO;
+        }
+    }
+}
+
+fn pct(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Run on `frames` frames, 90 frames (0.9 m at 0.3 m/s) apart.
+pub fn run(cfg: &SpearPipelineConfig, frames: usize, seed: u64, max_tilt_deg: f64) -> Result<SpearEval> {
+    let sim = Simulator::new(Profile::parse("field-nz")?, TofConfig::default(), seed, frames * 90 + 1)?;
+    let mut stage = CloudStage::new(&Backend::Cpu, &crate::sim::kinect_v2(), &Default::default())?;
+    let (mut base_err, mut z_err, mut missed) = (Vec::new(), Vec::new(), 0);
+    for f in 0..frames {
+        let frame = sim.frame(f * 90);
+        let cloud = stage.run(&frame.depth)?;
+        let mut masked = cloud.clone();
+        truth_box_mask(&frame, &mut masked);
+        let (_, models) = observe(cfg, &cloud, &masked)?;
+        let t = &frame.truth;
+        for s in &t.spears {
+            let isolated = t.spears.iter().all(|o| {
+                o.label == s.label || {
+                    let d = (0..2)
+                        .map(|i| (o.base_world[i] - s.base_world[i]).powi(2))
+                        .sum::<f64>()
+                        .sqrt();
+                    d > 0.1
+                }
+            });
+            if s.pair
+                || s.hidden
+                || s.malformed
+                || s.fallen
+                || s.tilt_deg > max_tilt_deg
+                || s.z_height < 0.05
+                || s.depth_pixels < 30
+                || !isolated
+            {
+                continue;
+            }
+            let b = s.base_camera;
+            let best = models
+                .iter()
+                .map(|m| ((0..3).map(|i| (m.base[i] - b[i]).powi(2)).sum::<f64>().sqrt(), m))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            match best {
+                Some((d, m)) if d < 0.05 => {
+                    base_err.push(d * 1e3);
+                    z_err.push((m.z_height - s.z_height).abs() * 1e3);
+                }
+                _ => missed += 1,
+            }
+        }
+    }
+    Ok(SpearEval {
+        frames,
+        spears: base_err.len(),
+        missed,
+        base_error_median_mm: pct(&mut base_err.clone(), 0.5),
+        base_error_p95_mm: pct(&mut base_err, 0.95),
+        z_height_error_median_mm: pct(&mut z_err.clone(), 0.5),
+        z_height_error_p95_mm: pct(&mut z_err, 0.95),
+    })
+}

@@ -1,0 +1,328 @@
+//! Spear stages on the CPU: the band-wise closest-point (CP) filter (thesis
+//! section 3.5.3, eq. 3.35) and spear models from clusters (section 3.6.1).
+//! Their GPU kernels are not written yet (see the README).
+//!
+//! Both cut a cluster into bands by planes parallel to the soil plane,
+//! evenly spaced along its normal between the cluster's lowest and highest
+//! points (heights h = a x + b y + c z + d with the unit normal towards the
+//! camera, so h > 0 above the soil).
+//!
+//! "The closest point in the band to the z-axis of the camera" (line ~3880)
+//! is read as the point with the smallest range along the optical axis (the
+//! smallest camera z): flying pixels smear *behind* a spear along the
+//! optical axis (Figure 3.7), so the front-most point of a band is the one
+//! that lies on the true surface; the distance to the optical axis as a line
+//! would instead favour whichever side of the spear faces the image centre.
+
+use glam::{DVec3, Vec4};
+use serde::{Deserialize, Serialize};
+
+/// CP filter settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CpFilterConfig {
+    /// Bands per cluster (default 10).
+    pub bands: usize,
+    /// Points farther than this from their band's pilot point, measured in the
+    /// band plane (eq. 3.35), are flying pixels, metres (default 0.02).
+    pub threshold: f32,
+}
+
+impl Default for CpFilterConfig {
+    fn default() -> Self {
+        CpFilterConfig {
+            bands: 10,
+            threshold: 0.02,
+        }
+    }
+}
+
+/// Spear-model settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpearModelConfig {
+    /// n_m: bisecting planes per cluster, giving n_m − 1 bands (default 8).
+    pub planes: usize,
+    /// Clusters whose lowest point is higher than this above the soil are
+    /// fragments and are rejected (the thesis' SE2 remedy, line ~8460), metres (default 0.05).
+    pub max_base_height: f32,
+    /// Move band centroids from the visible front surface to the axis, by
+    /// π/4 of the band's half width along the view direction (default true;
+    /// the thesis used the raw centroids).
+    pub surface_correction: bool,
+    /// Lowest band centroids the base line is fitted through (default 2: the
+    /// thesis' line q1 → q0).
+    pub base_fit_bands: usize,
+}
+
+impl Default for SpearModelConfig {
+    fn default() -> Self {
+        SpearModelConfig {
+            planes: 8,
+            max_base_height: 0.05,
+            surface_correction: true,
+            base_fit_bands: 2,
+        }
+    }
+}
+
+/// One modelled spear, in the depth camera's frame (metres).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SpearObservation {
+    /// Where the model's axis meets the soil plane.
+    pub base: [f64; 3],
+    pub top: [f64; 3],
+    /// Polyline length base → band centroids → top.
+    pub length: f64,
+    /// Height of the top above the soil plane.
+    pub z_height: f64,
+    /// Band widths across the view direction, bottom to top.
+    pub widths: Vec<f64>,
+    pub n_points: usize,
+    pub cluster_id: usize,
+}
+
+fn height(plane: &[f64; 4], p: DVec3) -> f64 {
+    plane[0] * p.x + plane[1] * p.y + plane[2] * p.z + plane[3]
+}
+
+fn v3(p: Vec4) -> DVec3 {
+    DVec3::new(p.x as f64, p.y as f64, p.z as f64)
+}
+
+/// Band of each point of `idx`: 0..bands, or `None` for a flat cluster.
+fn bands_of(plane: &[f64; 4], points: &[Vec4], idx: &[u32], bands: usize) -> Option<(Vec<usize>, f64, f64)> {
+    let h: Vec<f64> = idx.iter().map(|&i| height(plane, v3(points[i as usize]))).collect();
+    let (lo, hi) = h
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    if !(hi > lo) || bands == 0 {
+        return None;
+    }
+    let step = (hi - lo) / bands as f64;
+    Some((
+        h.iter().map(|&x| (((x - lo) / step) as usize).min(bands - 1)).collect(),
+        lo,
+        hi,
+    ))
+}
+
+/// The CP filter: the indices of `cluster` that are not flying pixels.
+pub fn cp_filter(cfg: &CpFilterConfig, plane: [f64; 4], points: &[Vec4], cluster: &[u32]) -> Vec<u32> {
+    let Some((band, _, _)) = bands_of(&plane, points, cluster, cfg.bands) else {
+        return cluster.to_vec();
+    };
+    let n = DVec3::new(plane[0], plane[1], plane[2]);
+    // Pilot point per band: the smallest camera z.
+    let mut pilot: Vec<Option<DVec3>> = vec![None; cfg.bands];
+    for (k, &i) in cluster.iter().enumerate() {
+        let p = v3(points[i as usize]);
+        let slot = &mut pilot[band[k]];
+        if slot.is_none_or(|q| p.z < q.z) {
+            *slot = Some(p);
+        }
+    }
+    let t = cfg.threshold as f64;
+    cluster
+        .iter()
+        .enumerate()
+        .filter(|(k, &i)| {
+            let Some(pp) = pilot[band[*k]] else { return true };
+            let d = v3(points[i as usize]) - pp;
+            // Eq. 3.35 in the band plane: remove the component along the soil normal.
+            (d - n * d.dot(n)).length() <= t
+        })
+        .map(|(_, &i)| i)
+        .collect()
+}
+
+/// The spear model of one cluster (section 3.6.1), `None` for a fragment
+/// (lowest point above `max_base_height`) or a flat cluster.
+pub fn spear_model(
+    cfg: &SpearModelConfig,
+    plane: [f64; 4],
+    points: &[Vec4],
+    cluster: &[u32],
+    cluster_id: usize,
+) -> Option<SpearObservation> {
+    let bands = cfg.planes.saturating_sub(1).max(1);
+    let (band, lo, hi) = bands_of(&plane, points, cluster, bands)?;
+    if lo > cfg.max_base_height as f64 {
+        return None;
+    }
+    let n = DVec3::new(plane[0], plane[1], plane[2]);
+    let mut sums = vec![(DVec3::ZERO, 0usize); bands];
+    for (k, &i) in cluster.iter().enumerate() {
+        let s = &mut sums[band[k]];
+        s.0 += v3(points[i as usize]);
+        s.1 += 1;
+    }
+    let mut q = Vec::new();
+    let mut widths = Vec::new();
+    for (b, &(sum, count)) in sums.iter().enumerate() {
+        if count == 0 {
+            continue;
+        }
+        let c = sum / count as f64;
+        // View direction in the band plane, and the direction across it.
+        let view = c - n * c.dot(n);
+        let view = if view.length() > 0.0 {
+            view.normalize()
+        } else {
+            DVec3::X
+        };
+        let across = n.cross(view).normalize();
+        let (mut a0, mut a1) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (k, &i) in cluster.iter().enumerate() {
+            if band[k] == b {
+                let s = v3(points[i as usize]).dot(across);
+                a0 = a0.min(s);
+                a1 = a1.max(s);
+            }
+        }
+        let w = a1 - a0;
+        widths.push(w);
+        q.push(if cfg.surface_correction {
+            c + view * (std::f64::consts::FRAC_PI_4 * w / 2.0)
+        } else {
+            c
+        });
+    }
+    let q0 = *q.first()?;
+    // The thesis extends the line q1 → q0 to the soil; `base_fit_bands` > 2
+    // fits that line by least squares through the lowest centroids instead.
+    let k = cfg.base_fit_bands.clamp(2, q.len().max(2)).min(q.len());
+    let base = if k >= 2 {
+        let lows = &q[..k];
+        let hs: Vec<f64> = lows.iter().map(|&c| height(&plane, c)).collect();
+        let (hm, cm) = (
+            hs.iter().sum::<f64>() / k as f64,
+            lows.iter().copied().sum::<DVec3>() / k as f64,
+        );
+        let (mut num, mut den) = (DVec3::ZERO, 0.0);
+        for (c, h) in lows.iter().zip(&hs) {
+            num += (*c - cm) * (h - hm);
+            den += (h - hm) * (h - hm);
+        }
+        if den > 1e-12 {
+            // c(h) = cm + (h - hm) · slope; the base is c(0).
+            cm - num / den * hm
+        } else {
+            q0 - n * height(&plane, q0)
+        }
+    } else {
+        q0 - n * height(&plane, q0)
+    };
+    // Project onto the plane exactly (the fit's c(0) lies on it up to rounding).
+    let base = base - n * height(&plane, base);
+    let qt = *q.last()?;
+    let top = qt + n * (hi - height(&plane, qt));
+    let mut length = (q0 - base).length();
+    for w in q.windows(2) {
+        length += (w[1] - w[0]).length();
+    }
+    length += (top - qt).length();
+    Some(SpearObservation {
+        base: base.to_array(),
+        top: top.to_array(),
+        length,
+        z_height: hi,
+        widths,
+        n_points: cluster.len(),
+        cluster_id,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Front half of a vertical cylinder of radius 10 mm (axis at x = 0, z = 0.9 in the camera frame; the
+    /// soil plane y = 0.3 with the camera above it: plane (0, -1, 0, 0.3)),
+    /// plus flying pixels smeared behind it along the optical axis.
+    fn spear(flying: bool) -> (Vec<Vec4>, [f64; 4]) {
+        let r = 0.01f32;
+        let mut pts = Vec::new();
+        for k in 0..40 {
+            let y = 0.3 - 0.005 * k as f32; // up from the soil (y down in the camera frame)
+                                            // Pixels sample the silhouette evenly across it (uniform in x).
+            for a in 0..9 {
+                let x = r * (-1.0 + a as f32 / 4.0);
+                pts.push(Vec4::new(x, y, 0.9 - (r * r - x * x).max(0.0).sqrt(), 1.0));
+            }
+            if flying {
+                pts.push(Vec4::new(r, y, 0.95 + 0.001 * k as f32, 1.0));
+            }
+        }
+        (pts, [0.0, -1.0, 0.0, 0.3])
+    }
+
+    #[test]
+    fn cp_filter_removes_points_smeared_behind() {
+        let (pts, plane) = spear(true);
+        let idx: Vec<u32> = (0..pts.len() as u32).collect();
+        let kept = cp_filter(&CpFilterConfig::default(), plane, &pts, &idx);
+        assert!(kept.iter().all(|&i| pts[i as usize].z < 0.92), "flying pixels kept");
+        assert_eq!(kept.len(), 40 * 9, "every surface point kept");
+    }
+
+    #[test]
+    fn spear_model_finds_base_top_and_length() {
+        let (pts, plane) = spear(false);
+        let idx: Vec<u32> = (0..pts.len() as u32).collect();
+        let m = spear_model(&SpearModelConfig::default(), plane, &pts, &idx, 0).unwrap();
+        assert!(
+            (m.base[0]).abs() < 0.002 && (m.base[1] - 0.3).abs() < 1e-6 && (m.base[2] - 0.9).abs() < 0.002,
+            "{m:?}"
+        );
+        assert!((m.z_height - 0.195).abs() < 1e-6, "{m:?}");
+        assert!((m.length - 0.195).abs() < 0.005, "{m:?}");
+        assert!(m.widths.iter().all(|w| (w - 0.02).abs() < 1e-3), "{m:?}");
+        // A fragment floating above the soil is rejected.
+        let high: Vec<u32> = idx.iter().copied().filter(|&i| pts[i as usize].y < 0.2).collect();
+        assert!(spear_model(&SpearModelConfig::default(), plane, &pts, &high, 0).is_none());
+    }
+}
+
+/// Everything the per-frame geometry needs, CPU backend: soil plane, band
+/// removal, clusters, CP filter, spear models.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpearPipelineConfig {
+    pub soil: crate::soil::SoilConfig,
+    pub cluster: crate::cluster::ClusterConfig,
+    pub cp_filter: CpFilterConfig,
+    pub model: SpearModelConfig,
+    /// Skip the CP filter (for comparisons).
+    pub no_cp_filter: bool,
+}
+
+/// One frame's spears (camera frame) and the soil plane: the plane is fitted
+/// on `cloud`, the spears are modelled from `masked` (the cloud after the
+/// detector's box mask; pass `cloud` again when there is none).
+pub fn observe(
+    cfg: &SpearPipelineConfig,
+    cloud: &crate::frame::OrganisedCloud,
+    masked: &crate::frame::OrganisedCloud,
+) -> crate::Result<(Option<[f64; 4]>, Vec<SpearObservation>)> {
+    let fit = crate::soil::fit_plane(&crate::pipeline::Backend::Cpu, cfg.soil.method, &cfg.soil, cloud)?;
+    let Some(plane) = fit.plane else {
+        return Ok((None, Vec::new()));
+    };
+    let (rest, _) = crate::soil::remove_plane_cpu(plane, cfg.soil.band_below, cfg.soil.band_above, &masked.points);
+    // Points below the soil band are not spears.
+    let rest: Vec<Vec4> = rest.into_iter().filter(|p| height(&plane, v3(*p)) > 0.0).collect();
+    let clusters = crate::cluster::extract(&crate::pipeline::Backend::Cpu, &cfg.cluster, &rest)?;
+    let mut out = Vec::new();
+    for (id, c) in clusters.iter().enumerate() {
+        let kept = if cfg.no_cp_filter {
+            c.clone()
+        } else {
+            cp_filter(&cfg.cp_filter, plane, &rest, c)
+        };
+        if let Some(m) = spear_model(&cfg.model, plane, &rest, &kept, id) {
+            out.push(m);
+        }
+    }
+    Ok((Some(plane), out))
+}
