@@ -171,6 +171,9 @@ enum EvalCmd {
         /// Largest lean of a qualifying spear, degrees.
         #[arg(long, default_value_t = 10.0)]
         max_tilt: f64,
+        /// Farthest qualifying spear base along the optical axis, metres.
+        #[arg(long, default_value_t = 8.0)]
+        max_range: f64,
         /// Skip the CP filter.
         #[arg(long)]
         no_cp_filter: bool,
@@ -551,6 +554,7 @@ fn main() -> anyhow::Result<()> {
                     frames,
                     seed,
                     max_tilt,
+                    max_range,
                     no_cp_filter,
                     json,
                 },
@@ -561,7 +565,7 @@ fn main() -> anyhow::Result<()> {
                 ..Default::default()
             };
             pcfg.cluster.min_size = 15;
-            let r = asparagus_vision::eval::spears::run(&pcfg, frames, seed, max_tilt)?;
+            let r = asparagus_vision::eval::spears::run(&pcfg, frames, seed, max_tilt, max_range)?;
             if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {

@@ -2,7 +2,8 @@
 //! models on `field-nz` (issue: isolated, upright spears, noise on), against
 //! the simulator's truth. A spear qualifies when it is not paired, hidden,
 //! malformed or fallen, leans at most `max_tilt_deg`, stands at least 5 cm,
-//! shows at least 30 depth pixels, and has no other spear within 0.1 m.
+//! shows at least 30 depth pixels, has no other spear within 0.1 m, and
+//! stands within `max_range` of the camera along its optical axis.
 //!
 //! The detector stage (CNN boxes warped into depth space) is not built yet;
 //! this evaluation stands in a perfect detector: each spear's depth-image
@@ -66,7 +67,13 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
 }
 
 /// Run on `frames` frames, 90 frames (0.9 m at 0.3 m/s) apart.
-pub fn run(cfg: &SpearPipelineConfig, frames: usize, seed: u64, max_tilt_deg: f64) -> Result<SpearEval> {
+pub fn run(
+    cfg: &SpearPipelineConfig,
+    frames: usize,
+    seed: u64,
+    max_tilt_deg: f64,
+    max_range: f64,
+) -> Result<SpearEval> {
     let sim = Simulator::new(Profile::parse("field-nz")?, TofConfig::default(), seed, frames * 90 + 1)?;
     let mut stage = CloudStage::new(&Backend::Cpu, &crate::sim::kinect_v2(), &Default::default())?;
     let (mut base_err, mut z_err, mut missed) = (Vec::new(), Vec::new(), 0);
@@ -95,6 +102,7 @@ pub fn run(cfg: &SpearPipelineConfig, frames: usize, seed: u64, max_tilt_deg: f6
                 || s.z_height < 0.05
                 || s.depth_pixels < 30
                 || !isolated
+                || s.base_camera[2] > max_range
             {
                 continue;
             }
