@@ -72,8 +72,10 @@ pub struct MhmConfig {
     /// Distance at which cloud points count as inliers of the result, metres (default 0.01).
     pub threshold: f32,
     /// Least-squares rounds on the cloud's inliers after the group's plane
-    /// (default 2; 0 = the thesis' plane of l_max's samples alone).
+    /// (default 3; 0 = the thesis' plane of l_max's samples alone).
     pub refine_rounds: u32,
+    /// Points (an even subsample of the cloud) the refinement uses (default 32768).
+    pub refine_points: u32,
 }
 
 impl Default for MhmConfig {
@@ -87,7 +89,8 @@ impl Default for MhmConfig {
             psi1: 10f32.to_radians().cos(),
             psi2: 0.03,
             threshold: 0.01,
-            refine_rounds: 2,
+            refine_rounds: 3,
+            refine_points: 32_768,
         }
     }
 }
@@ -273,11 +276,18 @@ pub fn mhm_finish(
     let s0 = samples[best as usize];
     let fit = cpu::plane_fit::fit_points(members.iter().map(|&m| samples[m as usize]), [s0.x, s0.y, s0.z]);
     let mut plane = fit.solve();
-    // Optional refinement on the cloud's inliers (RANSAC's refinement, applied to MHM's plane).
+    // Optional refinement on the cloud's inliers (RANSAC's refinement, applied
+    // to MHM's plane), on an even subsample of at most `refine_points` points.
+    let stride = (cloud.len() / cfg.refine_points.max(1) as usize).max(1);
+    let subsample: Vec<Vec4> = if cfg.refine_rounds > 0 && plane.is_some() {
+        cloud.iter().step_by(stride).copied().collect()
+    } else {
+        Vec::new()
+    };
     for _ in 0..cfg.refine_rounds {
         let Some(p) = plane else { break };
         let h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
-        match cpu::plane_fit::inlier_moments(&h, cloud).solve() {
+        match cpu::plane_fit::inlier_moments(&h, &subsample).solve() {
             Some(q) => plane = Some(q),
             None => break,
         }
