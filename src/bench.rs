@@ -29,6 +29,30 @@ pub struct BenchRow {
     pub fps: f64,
 }
 
+impl BenchRow {
+    /// A row from its stage, backend, adapter, size and (median, min) milliseconds.
+    pub fn new(
+        stage: &str,
+        backend: &str,
+        adapter: String,
+        size: (u32, u32),
+        iterations: usize,
+        ms: (f64, f64),
+    ) -> Self {
+        BenchRow {
+            stage: stage.into(),
+            backend: backend.into(),
+            adapter,
+            width: size.0,
+            height: size.1,
+            iterations,
+            ms_median: ms.0,
+            ms_min: ms.1,
+            fps: 1e3 / ms.0,
+        }
+    }
+}
+
 /// Median and minimum milliseconds of `iters` calls of `f`, after `warmup` calls.
 pub fn time_ms(warmup: usize, iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, f64)> {
     for _ in 0..warmup {
@@ -90,17 +114,14 @@ pub fn bench_depth_to_points(backend: &Backend, width: u32, height: u32, iters: 
     let frame = synthetic_depth(width, height, 7);
     let mut stage = CloudStage::new(backend, &calib, &CloudConfig::default())?;
     let (ms_median, ms_min) = time_ms(3, iters, || stage.run_in_place(&frame))?;
-    Ok(BenchRow {
-        stage: "depth_to_points".into(),
-        backend: backend.name().into(),
-        adapter: backend.adapter(),
-        width,
-        height,
-        iterations: iters,
-        ms_median,
-        ms_min,
-        fps: 1e3 / ms_median,
-    })
+    Ok(BenchRow::new(
+        "depth_to_points",
+        backend.name(),
+        backend.adapter(),
+        (width, height),
+        iters,
+        (ms_median, ms_min),
+    ))
 }
 
 /// Time the simulator: one 512x424 depth frame (with ToF effects) plus one
@@ -114,17 +135,14 @@ pub fn bench_sim(iters: usize) -> Result<BenchRow> {
         k += 1;
         Ok(())
     })?;
-    Ok(BenchRow {
-        stage: "sim".into(),
-        backend: "cpu".into(),
-        adapter: format!("cpu ({} threads)", rayon::current_num_threads()),
-        width: 512,
-        height: 424,
-        iterations: iters,
-        ms_median,
-        ms_min,
-        fps: 1e3 / ms_median,
-    })
+    Ok(BenchRow::new(
+        "sim",
+        "cpu",
+        format!("cpu ({} threads)", rayon::current_num_threads()),
+        (512, 424),
+        iters,
+        (ms_median, ms_min),
+    ))
 }
 
 /// The cloud a plane benchmark runs on: 512x424 is a simulated `field-nz`
@@ -224,17 +242,14 @@ pub fn bench_soil_on(
             }
         }
     };
-    Ok(BenchRow {
-        stage: stage.into(),
-        backend: backend.name().into(),
-        adapter: backend.adapter(),
-        width,
-        height,
-        iterations: iters,
-        ms_median,
-        ms_min,
-        fps: 1e3 / ms_median,
-    })
+    Ok(BenchRow::new(
+        stage,
+        backend.name(),
+        backend.adapter(),
+        (width, height),
+        iters,
+        (ms_median, ms_min),
+    ))
 }
 
 /// Time Euclidean clustering (tolerance 0.02 m, 100..25000) of the points
@@ -255,17 +270,14 @@ pub fn bench_cluster_on(
     let rest = crate::cluster::outside_plane(&cloud.points, plane, 0.01);
     let cfg = crate::cluster::ClusterConfig::default();
     let (ms_median, ms_min) = time_ms(1, iters, || crate::cluster::extract(backend, &cfg, &rest).map(|_| ()))?;
-    Ok(BenchRow {
-        stage: "cluster".into(),
-        backend: backend.name().into(),
-        adapter: backend.adapter(),
-        width: rest.len() as u32,
-        height: 1,
-        iterations: iters,
-        ms_median,
-        ms_min,
-        fps: 1e3 / ms_median,
-    })
+    Ok(BenchRow::new(
+        "cluster",
+        backend.name(),
+        backend.adapter(),
+        (rest.len() as u32, 1),
+        iters,
+        (ms_median, ms_min),
+    ))
 }
 
 /// Time one soil kernel alone on the valid points (or the grid) of `cloud`:
@@ -387,17 +399,14 @@ pub fn bench_kernel_on(
             }
         }
     };
-    Ok(BenchRow {
-        stage: stage.into(),
-        backend: backend.name().into(),
-        adapter: backend.adapter(),
-        width: cloud.width,
-        height: cloud.height,
-        iterations: iters,
-        ms_median,
-        ms_min,
-        fps: 1e3 / ms_median,
-    })
+    Ok(BenchRow::new(
+        stage,
+        backend.name(),
+        backend.adapter(),
+        (cloud.width, cloud.height),
+        iters,
+        (ms_median, ms_min),
+    ))
 }
 
 /// The per-kernel stages of the soil plane.

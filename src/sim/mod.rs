@@ -32,8 +32,7 @@ pub fn kinect_v2() -> CameraCalibration {
         toml::from_str(include_str!("../../calibration/kinect_v2.toml"));
     match file {
         Ok(f) => f.depth,
-        // ok: the file is compiled in and parsed by a test; this arm is unreachable in a built binary.
-        Err(e) => panic!("calibration/kinect_v2.toml: {e}"),
+        Err(e) => panic!("calibration/kinect_v2.toml: {e}"), // ok: compiled in, parsed by every sim test
     }
 }
 
