@@ -87,8 +87,8 @@ enum CloudImpl {
     Cpu(Vec<glam::Vec4>),
     Gpu {
         ctx: Arc<GpuContext>,
-        kernel: gpu::depth_to_points::DepthToPoints,
-        bufs: gpu::depth_to_points::DepthToPointsBuffers,
+        kernel: Box<gpu::depth_to_points::DepthToPoints>,
+        bufs: Box<gpu::depth_to_points::DepthToPointsBuffers>,
     },
 }
 
@@ -108,8 +108,8 @@ impl CloudStage {
                 bufs.write_params(ctx, &params)?;
                 CloudImpl::Gpu {
                     ctx: ctx.clone(),
-                    kernel,
-                    bufs,
+                    kernel: Box::new(kernel),
+                    bufs: Box::new(bufs),
                 }
             }
         };
@@ -154,7 +154,7 @@ impl CloudStage {
             CloudImpl::Gpu { ctx, kernel, bufs } => {
                 bufs.write_depth(ctx, &frame.data)?;
                 let mut enc = ctx.device.create_command_encoder(&Default::default());
-                kernel.dispatch(&mut enc, bufs);
+                kernel.dispatch(&mut enc, bufs)?;
                 ctx.queue.submit([enc.finish()]);
                 ctx.wait()
             }

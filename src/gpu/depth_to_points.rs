@@ -9,13 +9,13 @@ use glam::Vec4;
 
 use crate::calib::RayTable;
 use crate::error::{Error, Result};
-use crate::gpu::context::{grid_1d, GpuContext};
+use crate::gpu::context::GpuContext;
+use crate::gpu::kernel::{groups_1d, storage, uniform, Bind, Kernel};
 use crate::layout::DepthToPointsParams;
 
-/// The compiled kernel and its bind-group layout.
+/// The compiled kernel.
 pub struct DepthToPoints {
-    pipeline: wgpu::ComputePipeline,
-    layout: wgpu::BindGroupLayout,
+    kernel: Kernel,
 }
 
 /// Buffers for one frame size.
@@ -31,56 +31,12 @@ pub struct DepthToPointsBuffers {
     bind_group: wgpu::BindGroup,
 }
 
-fn storage_entry(binding: u32, read_only: bool) -> wgpu::BindGroupLayoutEntry {
-    wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage { read_only },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
-    }
-}
-
 impl DepthToPoints {
     /// Compile the kernel.
     pub fn new(ctx: &GpuContext) -> Result<Self> {
-        let module = ctx.shader("depth_to_points")?;
-        ctx.scoped("creating the depth_to_points pipeline", || {
-            let layout = ctx.device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-                label: Some("depth_to_points"),
-                entries: &[
-                    wgpu::BindGroupLayoutEntry {
-                        binding: 0,
-                        visibility: wgpu::ShaderStages::COMPUTE,
-                        ty: wgpu::BindingType::Buffer {
-                            ty: wgpu::BufferBindingType::Uniform,
-                            has_dynamic_offset: false,
-                            min_binding_size: None,
-                        },
-                        count: None,
-                    },
-                    storage_entry(1, true),
-                    storage_entry(2, true),
-                    storage_entry(3, false),
-                ],
-            });
-            let pl = ctx.device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-                label: Some("depth_to_points"),
-                bind_group_layouts: &[Some(&layout)],
-                immediate_size: 0,
-            });
-            let pipeline = ctx.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some("depth_to_points"),
-                layout: Some(&pl),
-                module: &module,
-                entry_point: Some("main"),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-            DepthToPoints { pipeline, layout }
+        use Bind::*;
+        Ok(DepthToPoints {
+            kernel: Kernel::new(ctx, "depth_to_points", &[Uniform, Read, Read, ReadWrite], &["main"])?,
         })
     }
 
@@ -96,48 +52,18 @@ impl DepthToPoints {
                 "depth_to_points: a {width}x{height} cloud ({point_bytes} bytes) exceeds the adapter's storage binding limit"
             )));
         }
-        let dev = &ctx.device;
         ctx.scoped("allocating depth_to_points buffers", || {
-            let mk = |label: &str, size: u64, usage: wgpu::BufferUsages| {
-                dev.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some(label),
-                    size,
-                    usage,
-                    mapped_at_creation: false,
-                })
-            };
-            use wgpu::BufferUsages as U;
-            let params = mk(
-                "d2p params",
-                std::mem::size_of::<DepthToPointsParams>() as u64,
-                U::UNIFORM | U::COPY_DST,
-            );
-            let depth = mk("d2p depth", n.div_ceil(2) * 4, U::STORAGE | U::COPY_DST);
-            let rays = mk("d2p rays", point_bytes, U::STORAGE | U::COPY_DST);
-            let points = mk("d2p points", point_bytes, U::STORAGE | U::COPY_SRC);
-            let staging = mk("d2p staging", point_bytes, U::MAP_READ | U::COPY_DST);
-            let bind_group = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-                label: Some("depth_to_points"),
-                layout: &self.layout,
-                entries: &[
-                    wgpu::BindGroupEntry {
-                        binding: 0,
-                        resource: params.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 1,
-                        resource: depth.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 2,
-                        resource: rays.as_entire_binding(),
-                    },
-                    wgpu::BindGroupEntry {
-                        binding: 3,
-                        resource: points.as_entire_binding(),
-                    },
-                ],
+            let params = uniform(ctx, "d2p params", &DepthToPointsParams::default());
+            let depth = storage(ctx, "d2p depth", n.div_ceil(2) * 4);
+            let rays = storage(ctx, "d2p rays", point_bytes);
+            let points = storage(ctx, "d2p points", point_bytes);
+            let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("d2p staging"),
+                size: point_bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
             });
+            let bind_group = self.kernel.bind_group(ctx, &[&params, &depth, &rays, &points]);
             DepthToPointsBuffers {
                 width,
                 height,
@@ -152,15 +78,9 @@ impl DepthToPoints {
     }
 
     /// Record the kernel into `encoder`.
-    pub fn dispatch(&self, encoder: &mut wgpu::CommandEncoder, bufs: &DepthToPointsBuffers) {
-        let (x, y) = grid_1d(bufs.width * bufs.height);
-        let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-            label: Some("depth_to_points"),
-            timestamp_writes: None,
-        });
-        pass.set_pipeline(&self.pipeline);
-        pass.set_bind_group(0, &bufs.bind_group, &[]);
-        pass.dispatch_workgroups(x, y, 1);
+    pub fn dispatch(&self, encoder: &mut wgpu::CommandEncoder, bufs: &DepthToPointsBuffers) -> Result<()> {
+        self.kernel
+            .dispatch(encoder, "main", &bufs.bind_group, groups_1d(bufs.width * bufs.height))
     }
 
     /// Upload one frame, run the kernel, wait, and read the cloud back.
@@ -175,12 +95,13 @@ impl DepthToPoints {
         bufs.write_params(ctx, params)?;
         bufs.write_depth(ctx, depth)?;
         let n = bufs.len();
-        ctx.scoped("running depth_to_points", || {
+        ctx.scoped("running depth_to_points", || -> Result<()> {
             let mut enc = ctx.device.create_command_encoder(&Default::default());
-            self.dispatch(&mut enc, bufs);
+            self.dispatch(&mut enc, bufs)?;
             enc.copy_buffer_to_buffer(&bufs.points, 0, &bufs.staging, 0, (n * 16) as u64);
             ctx.queue.submit([enc.finish()]);
-        })?;
+            Ok(())
+        })??;
         ctx.read_mapped::<Vec4>(&bufs.staging, n)
     }
 }
