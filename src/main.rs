@@ -162,6 +162,16 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum EvalCmd {
+    /// Section 3.5.4: the dowel-grid experiment, before and after the CP filter (Table 3.2).
+    CpFilter {
+        /// Frames per dowel position (the thesis recorded 20 s of each).
+        #[arg(long, default_value_t = 30)]
+        frames: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Single-frame spear models on field-nz against truth: base-point and z-height errors.
     Spears {
         #[arg(long, default_value_t = 20)]
@@ -546,6 +556,25 @@ fn main() -> anyhow::Result<()> {
                 println!("{report}");
             } else {
                 println!("wrote {frames} frames of {profile} (seed {seed}) to {}", out.display());
+            }
+        }
+        Cmd::Eval {
+            what: EvalCmd::CpFilter { frames, seed, json },
+        } => {
+            let rows = asparagus_vision::eval::cp_filter::run(frames, seed, &Default::default(), &cfg.soil)?;
+            if json {
+                println!("{}", json!({ "rows": rows }));
+            } else {
+                println!(
+                    "{:<11} {:>14} {:>10} {:>14} {:>16}",
+                    "points", "mu(sigma(H)) mm", "mu(R) mm", "sigma(mu(R)) mm", "|mu(H) - axis| mm"
+                );
+                for r in &rows {
+                    println!(
+                        "{:<11} {:>14.2} {:>10.2} {:>14.2} {:>16.2}",
+                        r.points, r.spread_mm, r.neighbour_distance_mm, r.neighbour_sigma_mm, r.truth_error_mm
+                    );
+                }
             }
         }
         Cmd::Eval {

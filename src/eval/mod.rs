@@ -1,5 +1,6 @@
 //! The thesis' experiments, run on the simulator: `asparagus-vision eval …`.
 
+pub mod cp_filter;
 pub mod plane;
 pub mod plot;
 pub mod spears;

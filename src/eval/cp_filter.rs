@@ -1,0 +1,141 @@
+//! `eval cp-filter`: the thesis' dowel experiment (section 3.5.4, lines
+//! ~3905-4150, Table 3.2) on the `dowel-grid` profile: a 20 mm dowel planted
+//! at each of 45 positions of a 5 x 9 grid (100 mm spacing), a static camera
+//! 0.9 m up at 45°, `frames` frames per position. Each frame: cloud → soil
+//! plane (RANSAC) → band removed → the largest cluster (the dowel) → its
+//! points before and after the CP filter, projected onto the soil plane
+//! (World x, y) and gathered per position as H_λ.
+//!
+//! Columns, as Table 3.2: µ̄(σ(H)), the mean over positions of the mean
+//! distance of H_λ's points from their mean; µ̄(R) and σ̄(µ(R)), the means over
+//! positions of the mean and the standard deviation of the distances from
+//! each position's mean to its four nearest neighbours' means; and what the
+//! thesis could not measure: the mean distance of each position's mean from
+//! the true dowel axis.
+
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::pipeline::{Backend, CloudStage};
+use crate::sim::{Profile, Simulator, TofConfig};
+use crate::spear::{cp_filter, CpFilterConfig};
+
+/// One row of the table.
+#[derive(Clone, Debug, Serialize)]
+pub struct CpFilterRow {
+    pub points: &'static str,
+    pub positions: usize,
+    pub frames_per_position: usize,
+    /// µ̄(σ(H)), mm.
+    pub spread_mm: f64,
+    /// µ̄(R), mm.
+    pub neighbour_distance_mm: f64,
+    /// σ̄(µ(R)), mm.
+    pub neighbour_sigma_mm: f64,
+    /// Mean |µ(H) − true axis|, mm.
+    pub truth_error_mm: f64,
+}
+
+/// Run the experiment; returns the unfiltered and filtered rows.
+pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::SoilConfig) -> Result<Vec<CpFilterRow>> {
+    let cluster_cfg = crate::cluster::ClusterConfig {
+        tolerance: 0.02,
+        min_size: 15,
+        max_size: 100_000,
+    };
+    // Crop to the plate around the grid (bed frame from the camera's foot), as
+    // the thesis cropped its scenes; remove a soil band of 3 cm above the plate
+    // (the range noise at 1.3 m is over a centimetre) and everything below it.
+    let crop = crate::config::CropBox::from_mount(0.9, 45.0, [0.35, -0.3, -0.1], [1.45, 0.3, 0.4]);
+    let cloud_cfg = crate::config::CloudConfig {
+        crop: Some(crop),
+        ..Default::default()
+    };
+    let mut soil = soil.clone();
+    soil.band_above = soil.band_above.max(0.03);
+    // Everything below the band is plate noise, not dowel.
+    soil.band_below = 1.0;
+    let soil = &soil;
+    let mut stage = CloudStage::new(&Backend::Cpu, &crate::sim::kinect_v2(), &cloud_cfg)?;
+    // Per position: gathered (x, y) before and after, and the true axis.
+    let mut sets: [Vec<Vec<(f64, f64)>>; 2] = [Vec::new(), Vec::new()];
+    let mut axes = Vec::new();
+    for pos in 0..45 {
+        let sim = Simulator::new(
+            Profile::parse(&format!("dowel-grid:pos={pos}"))?,
+            TofConfig::default(),
+            seed + pos as u64,
+            frames,
+        )?;
+        let cam = sim.depth_camera(0);
+        let dowel = &sim.scene.spears[0];
+        axes.push((dowel.base.x, dowel.base.y));
+        let mut h: [Vec<(f64, f64)>; 2] = [Vec::new(), Vec::new()];
+        for k in 0..frames {
+            let cloud = stage.run(&sim.depth_frame(k))?;
+            let Some(plane) = crate::soil::fit_plane(&Backend::Cpu, soil.method, soil, &cloud)?.plane else {
+                continue;
+            };
+            let (rest, _) = crate::soil::remove_plane_cpu(plane, soil.band_below, soil.band_above, &cloud.points);
+            let clusters = crate::cluster::extract(&Backend::Cpu, &cluster_cfg, &rest)?;
+            let Some(c) = clusters.first() else { continue };
+            let kept = cp_filter(cp, plane, &rest, c);
+            for (s, idx) in [(0, c.as_slice()), (1, kept.as_slice())] {
+                for &i in idx {
+                    let p = rest[i as usize];
+                    let w = cam.to_world(glam::DVec3::new(p.x as f64, p.y as f64, p.z as f64));
+                    h[s].push((w.x, w.y));
+                }
+            }
+        }
+        let [a, b] = h;
+        sets[0].push(a);
+        sets[1].push(b);
+    }
+    let mut rows = Vec::new();
+    for (s, name) in [(0, "unfiltered"), (1, "filtered")] {
+        let means: Vec<(f64, f64)> = sets[s]
+            .iter()
+            .map(|h| {
+                let n = h.len().max(1) as f64;
+                (
+                    h.iter().map(|p| p.0).sum::<f64>() / n,
+                    h.iter().map(|p| p.1).sum::<f64>() / n,
+                )
+            })
+            .collect();
+        let d = |a: (f64, f64), b: (f64, f64)| ((a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)).sqrt();
+        let spread = sets[s]
+            .iter()
+            .zip(&means)
+            .map(|(h, &m)| h.iter().map(|&p| d(p, m)).sum::<f64>() / h.len().max(1) as f64)
+            .sum::<f64>()
+            / means.len() as f64;
+        let (mut mu_r, mut sd_r) = (0.0, 0.0);
+        for (i, &m) in means.iter().enumerate() {
+            let mut ds: Vec<f64> = means
+                .iter()
+                .enumerate()
+                .filter(|(j, _)| *j != i)
+                .map(|(_, &o)| d(m, o))
+                .collect();
+            ds.sort_by(f64::total_cmp);
+            let four = &ds[..4.min(ds.len())];
+            let mean = four.iter().sum::<f64>() / four.len() as f64;
+            mu_r += mean;
+            sd_r += (four.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / four.len() as f64).sqrt();
+        }
+        let n = means.len() as f64;
+        let truth = means.iter().zip(&axes).map(|(&m, &a)| d(m, a)).sum::<f64>() / n;
+        rows.push(CpFilterRow {
+            points: name,
+            positions: means.len(),
+            frames_per_position: frames,
+            spread_mm: spread * 1e3,
+            neighbour_distance_mm: mu_r / n * 1e3,
+            neighbour_sigma_mm: sd_r / n * 1e3,
+            truth_error_mm: truth * 1e3,
+        });
+    }
+    Ok(rows)
+}
