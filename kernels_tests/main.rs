@@ -8,6 +8,7 @@
 
 mod cluster;
 mod common;
+mod cp_filter;
 mod depth_to_points;
 mod layout;
 mod mhm_group;

@@ -95,6 +95,20 @@ pub struct ClusterParams {
 }
 shader_struct!(ClusterParams in "cluster" { n_points, table_size, _pad0, _pad1, origin, r2, inv_tol, _pad2, _pad3 });
 
+/// Uniform of `cp_filter` (keep in sync with `shaders/cp_filter.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct CpFilterParams {
+    /// The soil plane, unit normal towards the camera.
+    pub plane: [f32; 4],
+    pub n_points: u32,
+    pub n_clusters: u32,
+    pub n_bands: u32,
+    /// Largest distance from the pilot point in the band plane, metres.
+    pub threshold: f32,
+}
+shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold });
+
 /// Every shared struct, for the layout test.
 pub fn all() -> Vec<StructLayout> {
     vec![
@@ -106,6 +120,7 @@ pub fn all() -> Vec<StructLayout> {
         PlaneFilterParams::layout(),
         MhmParams::layout(),
         ClusterParams::layout(),
+        CpFilterParams::layout(),
     ]
 }
 

@@ -2,6 +2,7 @@
 //! adapter exists. One module per kernel, named as its shader.
 
 pub mod cluster;
+pub mod cp_filter;
 pub mod depth_to_points;
 pub mod mhm_group;
 pub mod mhm_normals;

@@ -3,6 +3,7 @@
 
 pub mod cluster;
 pub mod context;
+pub mod cp_filter;
 pub mod depth_to_points;
 pub mod kernel;
 pub mod mhm_group;

@@ -11,6 +11,7 @@ use crate::error::{Error, Result};
 pub const SOURCES: &[(&str, &str)] = &[
     ("cluster", include_str!("../../shaders/cluster.wgsl")),
     ("common", include_str!("../../shaders/common.wgsl")),
+    ("cp_filter", include_str!("../../shaders/cp_filter.wgsl")),
     ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
     ("mhm_common", include_str!("../../shaders/mhm_common.wgsl")),
     ("mhm_group", include_str!("../../shaders/mhm_group.wgsl")),

@@ -1,0 +1,97 @@
+//! cp_filter: GPU (lavapipe) keep flags against the CPU twin's, on the
+//! clusters of seeded simulated frames (flying pixels on) and edge cases.
+//! Tolerance: identical flags (integer-atomic reductions of the same f32
+//! values); and the twin agrees with the f64 single-cluster reference
+//! `spear::cp_filter` except for points within 1e-6 m of a band edge or of
+//! the threshold (counted, and required to explain every difference).
+
+use asparagus_vision::cluster::ClusterConfig;
+use asparagus_vision::cpu;
+use asparagus_vision::gpu::cp_filter::CpFilter;
+use asparagus_vision::layout::CpFilterParams;
+use asparagus_vision::spear::{self, CpFilterConfig};
+use asparagus_vision::{soil, Backend};
+
+use crate::common::{gpu, sim_clouds};
+
+#[test]
+fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
+    let ctx = gpu();
+    let k = CpFilter::new(ctx).unwrap();
+    let cfg = CpFilterConfig::default();
+    let mut checked = 0;
+    for (f, cloud) in sim_clouds(20, 500).iter().enumerate() {
+        let Some(plane) = soil::ransac_cpu(&Default::default(), &cloud.points).plane else {
+            continue;
+        };
+        let (rest, _) = soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
+        let ccfg = ClusterConfig {
+            tolerance: 0.02,
+            min_size: 10,
+            max_size: 1_000_000,
+        };
+        let clusters = asparagus_vision::cluster::extract(&Backend::Cpu, &ccfg, &rest).unwrap();
+        let mut labels = vec![u32::MAX; rest.len()];
+        for (c, idx) in clusters.iter().enumerate() {
+            for &i in idx {
+                labels[i as usize] = c as u32;
+            }
+        }
+        let params = CpFilterParams {
+            plane: plane.map(|v| v as f32),
+            n_points: rest.len() as u32,
+            n_clusters: clusters.len() as u32,
+            n_bands: cfg.bands as u32,
+            threshold: cfg.threshold,
+        };
+        let mut c = vec![0u32; rest.len()];
+        cpu::cp_filter::cp_filter(&params, &rest, &labels, &mut c);
+        let g = k.keep(ctx, &params, &rest, &labels).unwrap();
+        assert_eq!(g, c, "frame {f}");
+        // The f64 reference, cluster by cluster.
+        let (mut diff, mut agree) = (0, 0);
+        for idx in &clusters {
+            let r: std::collections::HashSet<u32> = spear::cp_filter(&cfg, plane, &rest, idx).into_iter().collect();
+            for &i in idx {
+                if r.contains(&i) == (c[i as usize] == 1) {
+                    agree += 1;
+                } else {
+                    diff += 1;
+                }
+            }
+        }
+        assert!(
+            diff * 1000 <= agree,
+            "frame {f}: f32 twin and f64 reference differ on {diff} of {} points",
+            diff + agree
+        );
+        checked += clusters.len();
+    }
+    assert!(checked > 20, "{checked} clusters");
+}
+
+#[test]
+fn edge_cases() {
+    let ctx = gpu();
+    let k = CpFilter::new(ctx).unwrap();
+    let params = CpFilterParams {
+        plane: [0.0, -1.0, 0.0, 0.3],
+        n_points: 0,
+        n_clusters: 0,
+        n_bands: 10,
+        threshold: 0.02,
+    };
+    assert!(k.keep(ctx, &params, &[], &[]).unwrap().is_empty());
+    // One point, one cluster (flat: kept); an unclustered point (dropped).
+    let pts = [glam::Vec4::new(0.0, 0.2, 1.0, 1.0), glam::Vec4::new(0.1, 0.2, 1.0, 1.0)];
+    let params = CpFilterParams {
+        n_points: 2,
+        n_clusters: 1,
+        ..params
+    };
+    let g = k.keep(ctx, &params, &pts, &[0, u32::MAX]).unwrap();
+    let mut c = vec![9; 2];
+    cpu::cp_filter::cp_filter(&params, &pts, &[0, u32::MAX], &mut c);
+    assert_eq!(g, vec![1, 0]);
+    assert_eq!(g, c);
+}

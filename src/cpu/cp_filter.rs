@@ -1,0 +1,78 @@
+//! CPU twin of `shaders/cp_filter.wgsl`: the band-wise closest-point filter
+//! over every cluster at once, in f32 with the shader's operations in the
+//! shader's order (the f64 reference of one cluster is `spear::cp_filter`).
+//!
+//! Argument order = binding order: (params, points, labels, keep).
+
+use glam::Vec4;
+
+use crate::layout::CpFilterParams;
+
+/// Order-preserving u32 of an f32 (the shader's `encode`).
+pub fn encode(x: f32) -> u32 {
+    let b = x.to_bits();
+    if b & 0x8000_0000 != 0 {
+        !b
+    } else {
+        b | 0x8000_0000
+    }
+}
+
+fn height(q: [f32; 4], p: Vec4) -> f32 {
+    q[0] * p.x + q[1] * p.y + q[2] * p.z + q[3]
+}
+
+/// `keep[i]` = 1 for a point within the threshold of its band's pilot point, else 0.
+pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep: &mut [u32]) {
+    let (nc, nb) = (params.n_clusters as usize, params.n_bands.max(1) as usize);
+    let n = (params.n_points as usize).min(points.len());
+    let mut ext = vec![(u32::MAX, 0u32); nc];
+    for i in 0..n {
+        let c = labels[i] as usize;
+        if c < nc {
+            let e = encode(height(params.plane, points[i]));
+            ext[c] = (ext[c].0.min(e), ext[c].1.max(e));
+        }
+    }
+    let decode = |u: u32| f32::from_bits(if u & 0x8000_0000 != 0 { u & 0x7fff_ffff } else { !u });
+    let band_of = |i: usize| -> Option<usize> {
+        let c = labels[i] as usize;
+        if c >= nc {
+            return None;
+        }
+        let (lo, hi) = (decode(ext[c].0), decode(ext[c].1));
+        if !(hi > lo) {
+            return None;
+        }
+        let step = (hi - lo) / nb as f32;
+        let b = (((height(params.plane, points[i]) - lo) / step) as u32).min(nb as u32 - 1) as usize;
+        Some(c * nb + b)
+    };
+    let mut pilot = vec![(u32::MAX, u32::MAX); nc * nb];
+    for i in 0..n {
+        if let Some(k) = band_of(i) {
+            let z = encode(points[i].z);
+            if z < pilot[k].0 {
+                pilot[k] = (z, i as u32);
+            }
+        }
+    }
+    let q = params.plane;
+    let t2 = params.threshold * params.threshold;
+    for i in 0..n {
+        keep[i] = if (labels[i] as usize) >= nc {
+            0
+        } else {
+            match band_of(i) {
+                None => 1,
+                Some(k) => {
+                    let (p, pp) = (points[i], points[pilot[k].1 as usize]);
+                    let d = [p.x - pp.x, p.y - pp.y, p.z - pp.z];
+                    let dn = d[0] * q[0] + d[1] * q[1] + d[2] * q[2];
+                    let v = [d[0] - q[0] * dn, d[1] - q[1] * dn, d[2] - q[2] * dn];
+                    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] <= t2) as u32
+                }
+            }
+        };
+    }
+}

@@ -1,0 +1,55 @@
+//! Host side of `shaders/cp_filter.wgsl` (CPU twin: `src/cpu/cp_filter.rs`).
+//! Bindings: 0 params, 1 points, 2 labels, 3 extent, 4 pilots, 5 keep.
+
+use glam::Vec4;
+
+use crate::error::Result;
+use crate::gpu::context::GpuContext;
+use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, uniform, Bind, Kernel};
+use crate::layout::CpFilterParams;
+
+pub struct CpFilter {
+    pub kernel: Kernel,
+}
+
+impl CpFilter {
+    pub fn new(ctx: &GpuContext) -> Result<Self> {
+        use Bind::*;
+        Ok(CpFilter {
+            kernel: Kernel::new(
+                ctx,
+                "cp_filter",
+                &[Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite],
+                &["extent_pass", "pilot", "choose", "keep_pass"],
+            )?,
+        })
+    }
+
+    /// Keep flags of every point (1 = kept, 0 = flying pixel or unclustered).
+    pub fn keep(&self, ctx: &GpuContext, params: &CpFilterParams, points: &[Vec4], labels: &[u32]) -> Result<Vec<u32>> {
+        let n = params.n_points as usize;
+        if n == 0 {
+            return Ok(Vec::new());
+        }
+        let nc = params.n_clusters.max(1) as usize;
+        let nk = nc * params.n_bands.max(1) as usize;
+        // Minima start at u32::MAX, maxima at 0.
+        let ext_init: Vec<u32> = (0..2 * nc).map(|k| if k % 2 == 0 { u32::MAX } else { 0 }).collect();
+        let pbuf = uniform(ctx, "cp params", params);
+        let pts = storage_init(ctx, "cp points", points);
+        let lab = storage_init(ctx, "cp labels", labels);
+        let ext = storage_init(ctx, "cp extent", &ext_init);
+        let pil = storage_init(ctx, "cp pilots", &vec![u32::MAX; 2 * nk]);
+        let keep = storage(ctx, "cp keep", n as u64 * 4);
+        let bg = self.kernel.bind_group(ctx, &[&pbuf, &pts, &lab, &ext, &pil, &keep]);
+        let g = groups_1d(n as u32);
+        let mut enc = ctx.device.create_command_encoder(&Default::default());
+        ctx.scoped("cp_filter", || -> Result<()> {
+            for e in ["extent_pass", "pilot", "choose", "keep_pass"] {
+                self.kernel.dispatch(&mut enc, e, &bg, g)?;
+            }
+            Ok(())
+        })??;
+        submit_and_read(ctx, enc, &keep, n)
+    }
+}
