@@ -18,3 +18,4 @@ mod plane_fit;
 mod ransac_hypotheses;
 mod ransac_score;
 mod shaders;
+mod spear_model;

@@ -109,6 +109,42 @@ pub struct CpFilterParams {
 }
 shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold });
 
+/// Uniform of `spear_model` (keep in sync with `shaders/spear_model.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct SpearModelParams {
+    pub plane: [f32; 4],
+    pub n_points: u32,
+    pub n_clusters: u32,
+    /// Bands (n_m − 1), at most 16.
+    pub n_bands: u32,
+    pub surface_correction: u32,
+    pub max_base_height: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+shader_struct!(SpearModelParams in "spear_model" {
+    plane, n_points, n_clusters, n_bands, surface_correction, max_base_height, _pad0, _pad1, _pad2
+});
+
+/// One cluster's model as the GPU writes it (keep in sync with `shaders/spear_model.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct SpearOut {
+    /// Base point, camera frame (w = 1).
+    pub base: [f32; 4],
+    pub top: [f32; 4],
+    pub length: f32,
+    pub z_height: f32,
+    pub n_points: u32,
+    /// 1 for a model, 0 for a rejected fragment or an empty cluster.
+    pub valid: u32,
+    /// Band widths, bottom to top (non-empty bands only).
+    pub widths: [f32; 16],
+}
+shader_struct!(SpearOut in "spear_model" { base, top, length, z_height, n_points, valid, widths });
+
 /// Every shared struct, for the layout test.
 pub fn all() -> Vec<StructLayout> {
     vec![
@@ -121,6 +157,8 @@ pub fn all() -> Vec<StructLayout> {
         MhmParams::layout(),
         ClusterParams::layout(),
         CpFilterParams::layout(),
+        SpearModelParams::layout(),
+        SpearOut::layout(),
     ]
 }
 

@@ -10,3 +10,4 @@ pub mod plane_filter;
 pub mod plane_fit;
 pub mod ransac_hypotheses;
 pub mod ransac_score;
+pub mod spear_model;

@@ -14,5 +14,6 @@ pub mod ransac_hypotheses;
 pub mod ransac_score;
 pub mod shaders;
 pub mod soil;
+pub mod spear_model;
 
 pub use context::{GpuContext, GpuOptions};

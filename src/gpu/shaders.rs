@@ -24,6 +24,7 @@ pub const SOURCES: &[(&str, &str)] = &[
         include_str!("../../shaders/ransac_hypotheses.wgsl"),
     ),
     ("ransac_score", include_str!("../../shaders/ransac_score.wgsl")),
+    ("spear_model", include_str!("../../shaders/spear_model.wgsl")),
 ];
 
 /// The raw text of a shader file.

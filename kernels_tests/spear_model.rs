@@ -1,0 +1,93 @@
+//! spear_model: GPU (lavapipe) models against the CPU twin's on the clusters
+//! of seeded simulated frames. Tolerance: the same validity and point counts
+//! always; z-height (a max of the same f32 values) exactly; widths within
+//! 1e-6 m; base, top and length within 1e-4 m — square roots and
+//! normalisations may differ by ulps on a GPU, and the base's extrapolation
+//! from q1 → q0 magnifies them on short, noisy clusters. The twin is also
+//! checked against the f64 reference model: validity and z-height always, and
+//! the base within 1 mm for at least 90 % of the clusters (f32 and f64 heights
+//! may band a boundary point differently).
+
+use asparagus_vision::cluster::ClusterConfig;
+use asparagus_vision::cpu;
+use asparagus_vision::gpu::spear_model::SpearModel;
+use asparagus_vision::layout::{SpearModelParams, SpearOut};
+use asparagus_vision::spear::{self, SpearModelConfig};
+use asparagus_vision::{soil, Backend};
+
+use crate::common::{gpu, sim_clouds};
+
+#[test]
+fn gpu_spear_models_match_cpu() {
+    let ctx = gpu();
+    let k = SpearModel::new(ctx).unwrap();
+    let (mut models, mut near) = (0, 0);
+    for (f, cloud) in sim_clouds(6, 700).iter().enumerate() {
+        let Some(plane) = soil::ransac_cpu(&Default::default(), &cloud.points).plane else {
+            continue;
+        };
+        let (rest, _) = soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
+        let ccfg = ClusterConfig {
+            tolerance: 0.02,
+            min_size: 20,
+            max_size: 1_000_000,
+        };
+        let clusters = asparagus_vision::cluster::extract(&Backend::Cpu, &ccfg, &rest).unwrap();
+        let mut labels = vec![u32::MAX; rest.len()];
+        for (c, idx) in clusters.iter().enumerate() {
+            for &i in idx {
+                labels[i as usize] = c as u32;
+            }
+        }
+        let mcfg = SpearModelConfig::default();
+        let params = SpearModelParams {
+            plane: plane.map(|v| v as f32),
+            n_points: rest.len() as u32,
+            n_clusters: clusters.len() as u32,
+            n_bands: (mcfg.planes - 1) as u32,
+            surface_correction: mcfg.surface_correction as u32,
+            max_base_height: mcfg.max_base_height,
+            ..Default::default()
+        };
+        let g = k.models(ctx, &params, &rest, &labels).unwrap();
+        let mut c = vec![SpearOut::default(); clusters.len()];
+        cpu::spear_model::spear_model(&params, &rest, &labels, &mut c);
+        for (i, (a, b)) in g.iter().zip(&c).enumerate() {
+            assert_eq!((a.valid, a.n_points), (b.valid, b.n_points), "frame {f} cluster {i}");
+            assert_eq!(a.z_height, b.z_height, "frame {f} cluster {i}");
+            let close = |x: &[f32], y: &[f32], t: f32| x.iter().zip(y).all(|(p, q)| (p - q).abs() <= t);
+            assert!(
+                close(&a.base, &b.base, 1e-4) && close(&a.top, &b.top, 1e-4),
+                "frame {f} cluster {i}: {a:?} vs {b:?}"
+            );
+            assert!(
+                (a.length - b.length).abs() <= 1e-4 && close(&a.widths, &b.widths, 1e-6),
+                "frame {f} cluster {i}: {a:?} vs {b:?}"
+            );
+            // The f64 reference on the same cluster.
+            let r = spear::spear_model(&mcfg, plane, &rest, &clusters[i], i);
+            assert_eq!(
+                r.is_some(),
+                b.valid == 1,
+                "frame {f} cluster {i}: reference {r:?} vs twin {b:?}"
+            );
+            if let Some(r) = r {
+                assert!((r.z_height - b.z_height as f64).abs() < 1e-5, "frame {f} cluster {i}");
+                let d = (0..3)
+                    .map(|k| (r.base[k] - b.base[k] as f64).powi(2))
+                    .sum::<f64>()
+                    .sqrt();
+                // f32 and f64 heights can put a point on either side of a band
+                // boundary, which moves a small cluster's centroids: count, don't fail.
+                near += (d < 1e-3) as usize;
+                models += 1;
+            }
+        }
+    }
+    assert!(models > 20, "{models} models compared");
+    assert!(
+        near * 10 >= models * 9,
+        "only {near} of {models} twin bases within 1 mm of the f64 reference"
+    );
+    println!("{near} of {models} twin bases within 1 mm of the f64 reference");
+}
