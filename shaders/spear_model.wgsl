@@ -196,7 +196,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
             out.widths[m / 4u][m % 4u] = w;
             var cen = q[b].xyz;
             if params.surface_correction != 0u {
-                cen = cen + view[b].xyz * (0.78539816 * w / 2.0);
+                cen = cen + view[b].xyz * (0.7853982 * w / 2.0); // π/4, the same f32 as Rust's FRAC_PI_4
             }
             pts[m] = cen;
             m = m + 1u;

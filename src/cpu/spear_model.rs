@@ -131,7 +131,7 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
             out.widths[pts.len()] = w;
             let mut cen = q[b].truncate();
             if params.surface_correction != 0 {
-                cen += view[b] * (0.785_398_16 * w / 2.0);
+                cen += view[b] * (std::f32::consts::FRAC_PI_4 * w / 2.0);
             }
             pts.push(cen);
         }
