@@ -1,8 +1,9 @@
 //! plane_fit: moments of the inliers of a plane (in `Hypothesis` form, from
 //! `plane[0]`), about its point p0: one `Moments` per workgroup of 256
 //! points, by a tree reduction in workgroup memory. The host sums the
-//! partials in f64 and solves the 3x3 eigenproblem (src/cpu/plane_fit.rs:
-//! a tiny readback, measured cheaper than a GPU eigen-solve at this size).
+//! partials in f64 and solves the 3x3 eigenproblem (src/cpu/plane_fit.rs)
+//! after a tiny readback (48 bytes per 256 points), for f64 precision; a GPU
+//! eigen-solve has not been written or measured yet.
 //!
 //! Invalid points (w = 0) never count.
 //!
