@@ -108,6 +108,16 @@ pub fn gaussian(seed: u64, counter: u64) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// Two independent standard normals from one pair of counter-based uniforms.
+#[inline]
+pub fn gaussian_pair(seed: u64, counter: u64) -> (f64, f64) {
+    let u1 = rng::uniform(seed, 2 * counter).max(1e-300);
+    let u2 = rng::uniform(seed, 2 * counter + 1);
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+    (r * c, r * s)
+}
+
 /// The measured frame: depth in metres (0 = no return) and the flying mask.
 pub struct Measured {
     pub z: Vec<f32>,
@@ -130,6 +140,7 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
         .zip(flying.par_chunks_mut(width))
         .enumerate()
         .for_each(|(v, (zr, fr))| {
+            let mut pair = (usize::MAX, (0.0, 0.0));
             for u in 0..width {
                 let i = v * width + u;
                 let z0 = zc[i] as f64;
@@ -172,7 +183,12 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
                 }
                 let mut r = range;
                 if cfg.noise {
-                    r += cfg.sigma(range, cos) * gaussian(seed ^ 0x7015E, i as u64);
+                    // Pixels 2j and 2j+1 share one Box-Muller draw (its cosine and sine).
+                    if pair.0 != i / 2 {
+                        pair = (i / 2, gaussian_pair(seed ^ 0x7015E, (i / 2) as u64));
+                    }
+                    let g = if i % 2 == 0 { pair.1 .0 } else { pair.1 .1 };
+                    r += cfg.sigma(range, cos) * g;
                 }
                 zr[u] = (r / ray_len[i] as f64).max(0.0) as f32;
             }
