@@ -32,6 +32,12 @@ impl Default for ClusterConfig {
 
 /// Clusters (sorted point indices, largest first) of `points` on `backend`.
 pub fn extract(backend: &Backend, cfg: &ClusterConfig, points: &[Vec4]) -> Result<Vec<Vec<u32>>> {
+    if !(cfg.tolerance > 0.0 && cfg.tolerance.is_finite()) {
+        return Err(crate::Error::Config(format!(
+            "cluster tolerance {} must be positive",
+            cfg.tolerance
+        )));
+    }
     let origin = cpu::cluster::min_corner(points);
     let labels = match backend {
         Backend::Cpu => cpu::cluster::cluster_voxel(points, cfg.tolerance, origin),

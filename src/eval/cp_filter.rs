@@ -38,6 +38,11 @@ pub struct CpFilterRow {
 
 /// Run the experiment; returns the unfiltered and filtered rows.
 pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::SoilConfig) -> Result<Vec<CpFilterRow>> {
+    if frames == 0 {
+        return Err(crate::Error::Config(
+            "eval cp-filter needs at least one frame per position".into(),
+        ));
+    }
     let cluster_cfg = crate::cluster::ClusterConfig {
         tolerance: 0.02,
         min_size: 15,

@@ -86,6 +86,16 @@ fn mean_sd(v: &[f64]) -> (f64, f64) {
 
 /// Run the experiment; `progress(done, total)` is called after each scene.
 pub fn run(e: &PlaneEval, cfg: &SoilConfig, mut progress: impl FnMut(usize, usize)) -> Result<Vec<PlaneEvalRow>> {
+    if e.trials == 0 || e.angles.is_empty() || e.clutter.is_empty() {
+        return Err(crate::Error::Config(
+            "eval plane needs at least one trial, angle and clutter level".into(),
+        ));
+    }
+    if !e.clutter.contains(&0) {
+        return Err(crate::Error::Config(
+            "eval plane needs clutter level 0: it is the thesis' reference".into(),
+        ));
+    }
     let methods = [PlaneMethod::Ransac, PlaneMethod::Mhm];
     let mut rows = Vec::new();
     let total = e.angles.len() * e.clutter.len();
@@ -135,7 +145,7 @@ pub fn run(e: &PlaneEval, cfg: &SoilConfig, mut progress: impl FnMut(usize, usiz
         }
         for (mi, &m) in methods.iter().enumerate() {
             // The method's reference: the mean Cl = 0 model (normalised to c > 0 first).
-            let ref_fits: Vec<[f64; 4]> = fits[mi][0]
+            let ref_fits: Vec<[f64; 4]> = fits[mi][e.clutter.iter().position(|&c| c == 0).unwrap_or(0)]
                 .iter()
                 .flatten()
                 .map(|p| p.map(|v| v / p[2].signum()))

@@ -74,6 +74,9 @@ pub fn run(
     max_tilt_deg: f64,
     max_range: f64,
 ) -> Result<SpearEval> {
+    if frames == 0 {
+        return Err(crate::Error::Config("eval spears needs at least one frame".into()));
+    }
     let sim = Simulator::new(Profile::parse("field-nz")?, TofConfig::default(), seed, frames * 90 + 1)?;
     let mut stage = CloudStage::new(&Backend::Cpu, &crate::sim::kinect_v2(), &Default::default())?;
     let (mut base_err, mut z_err, mut missed) = (Vec::new(), Vec::new(), 0);
