@@ -5,14 +5,12 @@
 //! `spear::cp_filter` except for points within 1e-6 m of a band edge or of
 //! the threshold (counted, and required to explain every difference).
 
-use asparagus_vision::cluster::ClusterConfig;
 use asparagus_vision::cpu;
 use asparagus_vision::gpu::cp_filter::CpFilter;
 use asparagus_vision::layout::CpFilterParams;
 use asparagus_vision::spear::{self, CpFilterConfig};
-use asparagus_vision::{soil, Backend};
 
-use crate::common::{gpu, sim_clouds};
+use crate::common::{clustered, gpu, sim_clouds};
 
 #[test]
 fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
@@ -21,22 +19,9 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
     let cfg = CpFilterConfig::default();
     let mut checked = 0;
     for (f, cloud) in sim_clouds(20, 500).iter().enumerate() {
-        let Some(plane) = soil::ransac_cpu(&Default::default(), &cloud.points).plane else {
+        let Some((plane, rest, clusters, labels)) = clustered(cloud, 10) else {
             continue;
         };
-        let (rest, _) = soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
-        let ccfg = ClusterConfig {
-            tolerance: 0.02,
-            min_size: 10,
-            max_size: 1_000_000,
-        };
-        let clusters = asparagus_vision::cluster::extract(&Backend::Cpu, &ccfg, &rest).unwrap();
-        let mut labels = vec![u32::MAX; rest.len()];
-        for (c, idx) in clusters.iter().enumerate() {
-            for &i in idx {
-                labels[i as usize] = c as u32;
-            }
-        }
         let params = CpFilterParams {
             plane: plane.map(|v| v as f32),
             n_points: rest.len() as u32,

@@ -8,14 +8,12 @@
 //! the base within 1 mm for at least 90 % of the clusters (f32 and f64 heights
 //! may band a boundary point differently).
 
-use asparagus_vision::cluster::ClusterConfig;
 use asparagus_vision::cpu;
 use asparagus_vision::gpu::spear_model::SpearModel;
 use asparagus_vision::layout::{SpearModelParams, SpearOut};
 use asparagus_vision::spear::{self, SpearModelConfig};
-use asparagus_vision::{soil, Backend};
 
-use crate::common::{gpu, sim_clouds};
+use crate::common::{clustered, gpu, sim_clouds};
 
 #[test]
 fn gpu_spear_models_match_cpu() {
@@ -23,22 +21,9 @@ fn gpu_spear_models_match_cpu() {
     let k = SpearModel::new(ctx).unwrap();
     let (mut models, mut near) = (0, 0);
     for (f, cloud) in sim_clouds(6, 700).iter().enumerate() {
-        let Some(plane) = soil::ransac_cpu(&Default::default(), &cloud.points).plane else {
+        let Some((plane, rest, clusters, labels)) = clustered(cloud, 20) else {
             continue;
         };
-        let (rest, _) = soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
-        let ccfg = ClusterConfig {
-            tolerance: 0.02,
-            min_size: 20,
-            max_size: 1_000_000,
-        };
-        let clusters = asparagus_vision::cluster::extract(&Backend::Cpu, &ccfg, &rest).unwrap();
-        let mut labels = vec![u32::MAX; rest.len()];
-        for (c, idx) in clusters.iter().enumerate() {
-            for &i in idx {
-                labels[i as usize] = c as u32;
-            }
-        }
         let mcfg = SpearModelConfig::default();
         let params = SpearModelParams {
             plane: plane.map(|v| v as f32),
