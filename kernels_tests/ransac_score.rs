@@ -42,7 +42,7 @@ fn gpu_ransac_matches_cpu_on_seeded_frames() {
     };
     let mut explained = 0;
     for (f, cloud) in clouds.iter().enumerate() {
-        let (g, trace) = k.ransac(ctx, &cfg, &cloud.points).unwrap();
+        let (g, trace) = k.ransac_traced(ctx, &cfg, &cloud.points, true).unwrap();
         let c = soil::ransac_cpu(&cfg, &cloud.points);
         // The CPU twin's per-hypothesis scores, on the GPU's hypotheses.
         let pts = soil::valid_points(&cloud.points);
@@ -80,7 +80,7 @@ fn gpu_ransac_matches_cpu_on_seeded_frames() {
             (a, b) => assert_eq!(a.is_some(), b.is_some(), "frame {f}: plane {a:?} vs {b:?}"),
         }
         if f < 2 {
-            let (again, _) = k.ransac(ctx, &cfg, &cloud.points).unwrap();
+            let again = k.ransac(ctx, &cfg, &cloud.points).unwrap();
             assert_eq!(again, g, "frame {f}: a repeated GPU run is identical");
             assert_eq!(
                 soil::ransac_cpu(&cfg, &cloud.points),
@@ -117,7 +117,7 @@ fn no_plane_for_degenerate_clouds() {
         let c = soil::ransac_cpu(&cfg, &pts);
         assert!(c.plane.is_none(), "{name}: CPU found {c:?}");
         if !pts.is_empty() {
-            let (g, _) = k.ransac(ctx, &cfg, &pts).unwrap();
+            let g = k.ransac(ctx, &cfg, &pts).unwrap();
             assert!(g.plane.is_none(), "{name}: GPU found {g:?}");
         }
     }

@@ -187,7 +187,6 @@ pub fn has_consensus(cfg: &RansacConfig, count: u32, scored: u32) -> bool {
 pub fn refine(
     cfg: &RansacConfig,
     start: Hypothesis,
-    points: &[Vec4],
     mut moments: impl FnMut(&Hypothesis) -> Result<cpu::plane_fit::MomentSums>,
 ) -> Result<Option<([f64; 4], u64)>> {
     let mut h = start;
@@ -201,7 +200,6 @@ pub fn refine(
             None => break,
         }
     }
-    let _ = points;
     match plane {
         Some(p) => Ok(Some((p, moments(&h)?.count))),
         None => Ok(None),
@@ -227,7 +225,7 @@ pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
             ..Default::default()
         };
     }
-    let refined = refine(cfg, hyps[best as usize], &pts, |h| {
+    let refined = refine(cfg, hyps[best as usize], |h| {
         Ok(cpu::plane_fit::inlier_moments(h, &pts))
     });
     let (plane, inliers) = match refined {

@@ -72,8 +72,20 @@ impl SoilKernels {
         Ok((b, total))
     }
 
-    /// RANSAC over the valid points of `cloud`, with its trace.
-    pub fn ransac(&self, ctx: &GpuContext, cfg: &RansacConfig, cloud: &[Vec4]) -> Result<(PlaneFit, RansacTrace)> {
+    /// RANSAC over the valid points of `cloud`.
+    pub fn ransac(&self, ctx: &GpuContext, cfg: &RansacConfig, cloud: &[Vec4]) -> Result<PlaneFit> {
+        Ok(self.ransac_traced(ctx, cfg, cloud, false)?.0)
+    }
+
+    /// RANSAC with its trace; `with_trace` also reads back every hypothesis,
+    /// count and cost (for the GPU-vs-CPU tests; three extra readbacks).
+    pub fn ransac_traced(
+        &self,
+        ctx: &GpuContext,
+        cfg: &RansacConfig,
+        cloud: &[Vec4],
+        with_trace: bool,
+    ) -> Result<(PlaneFit, RansacTrace)> {
         let input = storage_init(ctx, "ransac cloud", cloud);
         let (compact, n) = self.compact_valid(ctx, &input, cloud.len() as u32)?;
         let mut trace = RansacTrace {
@@ -106,9 +118,11 @@ impl SoilKernels {
         })??;
         let b = submit_and_read::<u32>(ctx, enc, &best, 3)?;
         trace.best = [b[0], b[1], b[2]];
-        trace.hypotheses = submit_and_read(ctx, new_encoder(ctx), &hyps, h)?;
-        trace.counts = submit_and_read(ctx, new_encoder(ctx), &counts, h)?;
-        trace.costs = submit_and_read(ctx, new_encoder(ctx), &costs, h)?;
+        if with_trace {
+            trace.hypotheses = submit_and_read(ctx, new_encoder(ctx), &hyps, h)?;
+            trace.counts = submit_and_read(ctx, new_encoder(ctx), &counts, h)?;
+            trace.costs = submit_and_read(ctx, new_encoder(ctx), &costs, h)?;
+        }
         if b[0] == u32::MAX {
             return Ok((PlaneFit::default(), trace));
         }
@@ -132,7 +146,8 @@ impl SoilKernels {
         let n_partials = n.div_ceil(crate::gpu::context::WG_SIZE) as usize;
         let partials = storage(ctx, "plane_fit partials", n_partials as u64 * 48);
         let bg_f = self.fit.kernel.bind_group(ctx, &[&fparams, &plane, points, &partials]);
-        let start = trace.hypotheses[b[0] as usize];
+        // The winner, as `select_best` copied it (48 bytes).
+        let start: Hypothesis = submit_and_read::<Hypothesis>(ctx, new_encoder(ctx), &plane, 1)?[0];
         let moments = |hyp: &Hypothesis| -> Result<MomentSums> {
             ctx.queue.write_buffer(&plane, 0, bytemuck::bytes_of(hyp));
             let mut enc = new_encoder(ctx);
@@ -140,7 +155,7 @@ impl SoilKernels {
             let parts: Vec<Moments> = submit_and_read(ctx, enc, &partials, n_partials)?;
             Ok(MomentSums::from_partials(&parts, hyp.p0))
         };
-        let refined = soil::refine(cfg, start, &[], moments)?;
+        let refined = soil::refine(cfg, start, moments)?;
         let (plane, inliers) = match refined {
             Some((p, c)) => (Some(p), c),
             None => (None, 0),
@@ -189,7 +204,7 @@ impl SoilKernels {
 
 /// RANSAC on the GPU (compiles the kernels; see [`SoilKernels`] to reuse them).
 pub fn ransac(ctx: &GpuContext, cfg: &RansacConfig, cloud: &[Vec4]) -> Result<PlaneFit> {
-    Ok(SoilKernels::new(ctx)?.ransac(ctx, cfg, cloud)?.0)
+    SoilKernels::new(ctx)?.ransac(ctx, cfg, cloud)
 }
 
 /// MHM on the GPU.

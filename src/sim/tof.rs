@@ -130,10 +130,7 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
     let n = clean.z.len();
     let h = n / width.max(1);
     let zc = &clean.z;
-    let (cos_g0, cos_g1) = (
-        cfg.grazing_deg.0.to_radians().cos(),
-        cfg.grazing_deg.1.to_radians().cos(),
-    );
+    let cos_g0 = cfg.grazing_deg.0.to_radians().cos();
     let mut z = vec![0f32; n];
     let mut flying = vec![false; n];
     z.par_chunks_mut(width)
@@ -171,7 +168,6 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
                         let inc = cos.clamp(0.0, 1.0).acos().to_degrees();
                         ((inc - g0) / (g1 - g0).max(1e-9)).clamp(0.0, 1.0)
                     };
-                    let _ = cos_g1;
                     let signal = clean.albedo[i] as f64 * cos / (range * range).max(1e-6);
                     let p_weak = (1.0 - signal / cfg.min_signal).clamp(0.0, 1.0);
                     let p_sun = 0.04 * cfg.sunlight;
