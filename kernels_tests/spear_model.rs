@@ -3,14 +3,14 @@
 //! always; z-height (a max of the same f32 values) exactly; widths within
 //! 1e-6 m; base, top and length within 1e-4 m — square roots and
 //! normalisations may differ by ulps on a GPU, and the base's extrapolation
-//! from q1 → q0 magnifies them on short, noisy clusters. The twin is also
+//! along the fitted line magnifies them on short, noisy clusters. The twin is also
 //! checked against the f64 reference model: validity and z-height always, and
 //! the base within 1 mm for at least 90 % of the clusters (f32 and f64 heights
 //! may band a boundary point differently).
 
 use asparagus_vision::cpu;
 use asparagus_vision::gpu::spear_model::SpearModel;
-use asparagus_vision::layout::{SpearModelParams, SpearOut};
+use asparagus_vision::layout::SpearOut;
 use asparagus_vision::spear::{self, SpearModelConfig};
 
 use crate::common::{clustered, gpu, sim_clouds};
@@ -25,15 +25,7 @@ fn gpu_spear_models_match_cpu() {
             continue;
         };
         let mcfg = SpearModelConfig::default();
-        let params = SpearModelParams {
-            plane: plane.map(|v| v as f32),
-            n_points: rest.len() as u32,
-            n_clusters: clusters.len() as u32,
-            n_bands: (mcfg.planes - 1) as u32,
-            surface_correction: mcfg.surface_correction as u32,
-            max_base_height: mcfg.max_base_height,
-            ..Default::default()
-        };
+        let params = mcfg.params(plane, rest.len(), clusters.len());
         let g = k.models(ctx, &params, &rest, &labels).unwrap();
         let mut c = vec![SpearOut::default(); clusters.len()];
         cpu::spear_model::spear_model(&params, &rest, &labels, &mut c);

@@ -26,9 +26,9 @@ struct SpearModelParams {
     n_bands: u32,
     surface_correction: u32,
     max_base_height: f32,
+    base_fit_bands: u32,
+    max_lean_tan: f32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 struct SpearOut {
@@ -203,14 +203,37 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
         }
     }
     let q0 = pts[0];
+    // The base line: least squares c(h) = cm + (h - hm) slope through the
+    // lowest k centroids (k = 2: the thesis' q1 → q0), extended to h = 0;
+    // dropped straight down from q0 when it leans more than max_lean_tan.
     var base = q0 - n * height(vec4<f32>(q0, 1.0));
+    let k = min(max(params.base_fit_bands, 2u), m);
     if m >= 2u {
-        let dir = q0 - pts[1];
-        let dn = dot(dir, n);
-        if abs(dn) > 1e-9 {
-            base = q0 - dir * (height(vec4<f32>(q0, 1.0)) / dn);
+        var hm = 0.0;
+        var cm = vec3<f32>(0.0);
+        for (var j = 0u; j < k; j = j + 1u) {
+            hm = hm + height(vec4<f32>(pts[j], 1.0));
+            cm = cm + pts[j];
+        }
+        hm = hm / f32(k);
+        cm = cm / f32(k);
+        var num = vec3<f32>(0.0);
+        var den = 0.0;
+        for (var j = 0u; j < k; j = j + 1u) {
+            let dh = height(vec4<f32>(pts[j], 1.0)) - hm;
+            num = num + (pts[j] - cm) * dh;
+            den = den + dh * dh;
+        }
+        if den > 1e-12 {
+            let slope = num / den;
+            let sn = dot(slope, n);
+            let lean = length(slope - n * sn) / max(abs(sn), 1e-12);
+            if lean <= params.max_lean_tan {
+                base = cm - slope * hm;
+            }
         }
     }
+    base = base - n * height(vec4<f32>(base, 1.0));
     let qt = pts[m - 1u];
     let top = qt + n * (ext.y - height(vec4<f32>(qt, 1.0)));
     var len = length(q0 - base);

@@ -14,6 +14,12 @@ use crate::error::{Error, Result};
 pub struct Config {
     pub cloud: CloudConfig,
     pub soil: crate::soil::SoilConfig,
+    /// Euclidean clustering (PCL's defaults of the thesis: 0.02 m, 100..25000).
+    pub cluster: crate::cluster::ClusterConfig,
+    /// The closest-point filter.
+    pub cp_filter: crate::spear::CpFilterConfig,
+    /// Spear models.
+    pub model: crate::spear::SpearModelConfig,
     pub gpu: GpuConfig,
 }
 

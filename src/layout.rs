@@ -120,12 +120,15 @@ pub struct SpearModelParams {
     pub n_bands: u32,
     pub surface_correction: u32,
     pub max_base_height: f32,
+    /// Lowest centroids the base line is fitted through (2 = the thesis' q1 → q0).
+    pub base_fit_bands: u32,
+    /// tan of the largest lean a base line may have before the base drops
+    /// straight down from q0.
+    pub max_lean_tan: f32,
     pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
 }
 shader_struct!(SpearModelParams in "spear_model" {
-    plane, n_points, n_clusters, n_bands, surface_correction, max_base_height, _pad0, _pad1, _pad2
+    plane, n_points, n_clusters, n_bands, surface_correction, max_base_height, base_fit_bands, max_lean_tan, _pad0
 });
 
 /// One cluster's model as the GPU writes it (keep in sync with `shaders/spear_model.wgsl`).

@@ -142,9 +142,12 @@ enum Cmd {
         /// Also write DIR/preview.png (frame 0: false-colour depth beside RGB with boxes).
         #[arg(long)]
         preview: bool,
-        /// Render without ToF effects (clean, quantised depth).
+        /// Render without ToF effects (clean, quantised depth); same as `--tof off`.
         #[arg(long)]
         clean: bool,
+        /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
+        #[arg(long, default_value = "default")]
+        tof: String,
         #[arg(long)]
         json: bool,
     },
@@ -164,6 +167,9 @@ enum Cmd {
 enum EvalCmd {
     /// Section 3.5.4: the dowel-grid experiment, before and after the CP filter (Table 3.2).
     CpFilter {
+        /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
+        #[arg(long, default_value = "default")]
+        tof: String,
         /// Frames per dowel position (the thesis recorded 20 s of each).
         #[arg(long, default_value_t = 30)]
         frames: usize,
@@ -174,6 +180,9 @@ enum EvalCmd {
     },
     /// Single-frame spear models on field-nz against truth: base-point and z-height errors.
     Spears {
+        /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
+        #[arg(long, default_value = "default")]
+        tof: String,
         #[arg(long, default_value_t = 20)]
         frames: usize,
         #[arg(long, default_value_t = 1)]
@@ -530,9 +539,14 @@ fn main() -> anyhow::Result<()> {
             out,
             preview,
             clean,
+            tof,
             json,
         } => {
-            let tof = if clean { TofConfig::off() } else { TofConfig::default() };
+            let tof = if clean {
+                TofConfig::off()
+            } else {
+                TofConfig::parse(&tof)?
+            };
             let sim = Simulator::new(Profile::parse(&profile)?, tof, seed, frames)?;
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let mut spears = 0;
@@ -559,20 +573,38 @@ fn main() -> anyhow::Result<()> {
             }
         }
         Cmd::Eval {
-            what: EvalCmd::CpFilter { frames, seed, json },
+            what:
+                EvalCmd::CpFilter {
+                    frames,
+                    seed,
+                    tof,
+                    json,
+                },
         } => {
-            let rows = asparagus_vision::eval::cp_filter::run(frames, seed, &Default::default(), &cfg.soil)?;
+            let rows = asparagus_vision::eval::cp_filter::run(
+                frames,
+                seed,
+                &TofConfig::parse(&tof)?,
+                &cfg.cp_filter,
+                &cfg.model,
+                &cfg.soil,
+            )?;
             if json {
                 println!("{}", json!({ "rows": rows }));
             } else {
                 println!(
-                    "{:<11} {:>14} {:>10} {:>14} {:>16}",
-                    "points", "mu(sigma(H)) mm", "mu(R) mm", "sigma(mu(R)) mm", "|mu(H) - axis| mm"
+                    "{:<12} {:<11} {:>15} {:>10} {:>15} {:>17}",
+                    "H gathers", "points", "mu(sigma(H)) mm", "mu(R) mm", "sigma(mu(R)) mm", "|mu(H) - axis| mm"
                 );
                 for r in &rows {
                     println!(
-                        "{:<11} {:>14.2} {:>10.2} {:>14.2} {:>16.2}",
-                        r.points, r.spread_mm, r.neighbour_distance_mm, r.neighbour_sigma_mm, r.truth_error_mm
+                        "{:<12} {:<11} {:>15.2} {:>10.2} {:>15.2} {:>17.2}",
+                        r.gathered,
+                        r.points,
+                        r.spread_mm,
+                        r.neighbour_distance_mm,
+                        r.neighbour_sigma_mm,
+                        r.truth_error_mm
                     );
                 }
             }
@@ -585,16 +617,27 @@ fn main() -> anyhow::Result<()> {
                     max_tilt,
                     max_range,
                     no_cp_filter,
+                    tof,
                     json,
                 },
         } => {
             let mut pcfg = asparagus_vision::spear::SpearPipelineConfig {
                 soil: cfg.soil.clone(),
+                cluster: cfg.cluster.clone(),
+                cp_filter: cfg.cp_filter.clone(),
+                model: cfg.model.clone(),
                 no_cp_filter,
-                ..Default::default()
             };
-            pcfg.cluster.min_size = 15;
-            let r = asparagus_vision::eval::spears::run(&pcfg, frames, seed, max_tilt, max_range)?;
+            // Far spears show few points; the thesis' 100 is for near clouds.
+            pcfg.cluster.min_size = pcfg.cluster.min_size.min(15);
+            let r = asparagus_vision::eval::spears::run(
+                &pcfg,
+                &TofConfig::parse(&tof)?,
+                frames,
+                seed,
+                max_tilt,
+                max_range,
+            )?;
             if json {
                 println!("{}", serde_json::to_string(&r)?);
             } else {

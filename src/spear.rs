@@ -50,9 +50,15 @@ pub struct SpearModelConfig {
     /// π/4 of the band's half width along the view direction (default true;
     /// the thesis used the raw centroids).
     pub surface_correction: bool,
-    /// Lowest band centroids the base line is fitted through (default 2: the
-    /// thesis' line q1 → q0).
+    /// Lowest band centroids the base line is fitted through by least squares
+    /// (default 5; 2 is the thesis' line q1 → q0, which carries the noise of two
+    /// centroids into the extrapolation: `eval cp-filter` measures both).
     pub base_fit_bands: usize,
+    /// A fitted base line leaning more than this from the soil normal is
+    /// noise, not lean (spears lean up to about 30°, thesis chapter 3.2.1); the
+    /// base is then dropped straight down from the lowest centroid, degrees
+    /// (default 30; 90 never drops, as the thesis).
+    pub max_lean_deg: f32,
 }
 
 impl Default for SpearModelConfig {
@@ -61,7 +67,26 @@ impl Default for SpearModelConfig {
             planes: 8,
             max_base_height: 0.05,
             surface_correction: true,
-            base_fit_bands: 2,
+            base_fit_bands: 5,
+            max_lean_deg: 30.0,
+        }
+    }
+}
+
+impl SpearModelConfig {
+    /// The `spear_model` kernel's uniform for `n_clusters` clusters of
+    /// `n_points` points on `plane`.
+    pub fn params(&self, plane: [f64; 4], n_points: usize, n_clusters: usize) -> crate::layout::SpearModelParams {
+        crate::layout::SpearModelParams {
+            plane: plane.map(|v| v as f32),
+            n_points: n_points as u32,
+            n_clusters: n_clusters as u32,
+            n_bands: self.planes.saturating_sub(1).clamp(1, 16) as u32,
+            surface_correction: self.surface_correction as u32,
+            max_base_height: self.max_base_height,
+            base_fit_bands: self.base_fit_bands.min(16) as u32,
+            max_lean_tan: (self.max_lean_deg.clamp(0.0, 90.0) as f64).to_radians().tan().min(1e30) as f32,
+            _pad0: 0,
         }
     }
 }
@@ -204,9 +229,12 @@ pub fn spear_model(
             num += (*c - cm) * (h - hm);
             den += (h - hm) * (h - hm);
         }
-        if den > 1e-12 {
+        let slope = num / den.max(1e-300);
+        // The slope's part across the normal: tan of the lean.
+        let lean = (slope - n * slope.dot(n)).length() / slope.dot(n).abs().max(1e-12);
+        if den > 1e-12 && lean <= (cfg.max_lean_deg as f64).to_radians().tan() {
             // c(h) = cm + (h - hm) · slope; the base is c(0).
-            cm - num / den * hm
+            cm - slope * hm
         } else {
             q0 - n * height(&plane, q0)
         }
@@ -257,6 +285,37 @@ mod tests {
         (pts, [0.0, -1.0, 0.0, 0.3])
     }
 
+    /// A short noisy foot whose centroids lean 60° from the normal: with the
+    /// lean limit the base drops straight down from q0; without, the line is
+    /// extended (the thesis).
+    #[test]
+    fn implausible_lean_drops_the_base_straight_down() {
+        let plane = [0.0, -1.0, 0.0, 0.3];
+        let mut pts = Vec::new();
+        for k in 0..8 {
+            let h = 0.002 + 0.004 * k as f32;
+            let x = h * 3f32.sqrt(); // tan 60°
+            for a in 0..5 {
+                pts.push(Vec4::new(x + 0.001 * a as f32, 0.3 - h, 0.9, 1.0));
+            }
+        }
+        let idx: Vec<u32> = (0..pts.len() as u32).collect();
+        let cfg = SpearModelConfig {
+            surface_correction: false,
+            ..Default::default()
+        };
+        let m = spear_model(&cfg, plane, &pts, &idx, 0).unwrap();
+        let q0x = 0.002 * 3f64.sqrt() + 0.002;
+        assert!((m.base[0] - q0x).abs() < 0.003, "{m:?}");
+        let free = SpearModelConfig {
+            max_lean_deg: 90.0,
+            ..cfg
+        };
+        let e = spear_model(&free, plane, &pts, &idx, 0).unwrap();
+        assert!(e.base[0] < q0x - 0.001, "extended line {e:?}");
+        assert!((e.base[1] - 0.3).abs() < 1e-9 && (m.base[1] - 0.3).abs() < 1e-9);
+    }
+
     #[test]
     fn cp_filter_removes_points_smeared_behind() {
         let (pts, plane) = spear(true);
@@ -278,6 +337,14 @@ mod tests {
         assert!((m.z_height - 0.195).abs() < 1e-6, "{m:?}");
         assert!((m.length - 0.195).abs() < 0.005, "{m:?}");
         assert!(m.widths.iter().all(|w| (w - 0.02).abs() < 1e-3), "{m:?}");
+        // The thesis' line q1 → q0 finds the same upright base.
+        let thesis = SpearModelConfig {
+            base_fit_bands: 2,
+            max_lean_deg: 90.0,
+            ..Default::default()
+        };
+        let t = spear_model(&thesis, plane, &pts, &idx, 0).unwrap();
+        assert!((t.base[0]).abs() < 0.002 && (t.base[2] - 0.9).abs() < 0.002, "{t:?}");
         // A fragment floating above the soil is rejected.
         let high: Vec<u32> = idx.iter().copied().filter(|&i| pts[i as usize].y < 0.2).collect();
         assert!(spear_model(&SpearModelConfig::default(), plane, &pts, &high, 0).is_none());

@@ -138,14 +138,35 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
     }
     let h3 = |p: Vec3| height(params.plane, p.extend(1.0));
     let q0 = pts[0];
+    // The base line: least squares c(h) = cm + (h - hm) slope through the
+    // lowest k centroids (k = 2: the thesis' q1 → q0), extended to h = 0;
+    // dropped straight down from q0 when it leans more than max_lean_tan.
     let mut base = q0 - nrm * h3(q0);
+    let k = (params.base_fit_bands.max(2) as usize).min(pts.len());
     if pts.len() >= 2 {
-        let dir = q0 - pts[1];
-        let dn = dir.dot(nrm);
-        if dn.abs() > 1e-9 {
-            base = q0 - dir * (h3(q0) / dn);
+        let (mut hm, mut cm) = (0.0f32, Vec3::ZERO);
+        for p in &pts[..k] {
+            hm += h3(*p);
+            cm += *p;
+        }
+        hm /= k as f32;
+        cm /= k as f32;
+        let (mut num, mut den) = (Vec3::ZERO, 0.0f32);
+        for p in &pts[..k] {
+            let dh = h3(*p) - hm;
+            num += (*p - cm) * dh;
+            den += dh * dh;
+        }
+        if den > 1e-12 {
+            let slope = num / den;
+            let sn = slope.dot(nrm);
+            let lean = (slope - nrm * sn).length() / sn.abs().max(1e-12);
+            if lean <= params.max_lean_tan {
+                base = cm - slope * hm;
+            }
         }
     }
+    base -= nrm * h3(base);
     let qt = pts[pts.len() - 1];
     let top = qt + nrm * (hi - h3(qt));
     let mut len = (q0 - base).length();

@@ -2,27 +2,45 @@
 //! ~3905-4150, Table 3.2) on the `dowel-grid` profile: a 20 mm dowel planted
 //! at each of 45 positions of a 5 x 9 grid (100 mm spacing), a static camera
 //! 0.9 m up at 45°, `frames` frames per position. Each frame: cloud → soil
-//! plane (RANSAC) → band removed → the largest cluster (the dowel) → its
-//! points before and after the CP filter, projected onto the soil plane
-//! (World x, y) and gathered per position as H_λ.
+//! plane (RANSAC) → band removed → the largest cluster (the dowel), before
+//! and after the CP filter.
+//!
+//! What the thesis gathered per position as H_λ is not fully stated ("a
+//! number of points from each of these recordings were sampled and projected
+//! to the soil plane", line ~3995); the experiment's stated purpose is "more
+//! precise base point predictions" (line ~3935), so the primary rows gather
+//! **one base point per frame** (the spear model of section 3.6.1 on the
+//! cluster, projected onto the soil plane). A second pair of rows gathers
+//! **every cluster point** projected onto the soil plane, the other reading;
+//! there a 20 mm dowel's own visible surface keeps the spread near 5 mm
+//! whatever the filter does.
 //!
 //! Columns, as Table 3.2: µ̄(σ(H)), the mean over positions of the mean
-//! distance of H_λ's points from their mean; µ̄(R) and σ̄(µ(R)), the means over
-//! positions of the mean and the standard deviation of the distances from
-//! each position's mean to its four nearest neighbours' means; and what the
-//! thesis could not measure: the mean distance of each position's mean from
-//! the true dowel axis.
+//! distance of H_λ's members from their mean; µ̄(R) and σ̄(µ(R)), the means
+//! over positions of the mean and the standard deviation of the distances
+//! from each position's mean to its four nearest neighbours' means; and what
+//! the thesis could not measure: the mean distance of each position's mean
+//! from the true dowel axis.
+//!
+//! "Four nearest neighbours" is read as the grid neighbours (up, down, left,
+//! right; two or three at the grid's border): taken literally as the four
+//! nearest means, a perfect 5 x 9 grid gives µ̄(R) = 106.5 mm and σ̄(µ(R)) =
+//! 9.75 mm because border positions reach diagonal neighbours 141 mm away, so
+//! the thesis' 101.9 and 5.0 mm cannot come from that reading.
 
 use serde::Serialize;
 
 use crate::error::Result;
 use crate::pipeline::{Backend, CloudStage};
 use crate::sim::{Profile, Simulator, TofConfig};
-use crate::spear::{cp_filter, CpFilterConfig};
+use crate::spear::{cp_filter, spear_model, CpFilterConfig, SpearModelConfig};
 
 /// One row of the table.
 #[derive(Clone, Debug, Serialize)]
 pub struct CpFilterRow {
+    /// `base points` (one per frame) or `all points`.
+    pub gathered: &'static str,
+    /// `unfiltered` or `filtered`.
     pub points: &'static str,
     pub positions: usize,
     pub frames_per_position: usize,
@@ -37,7 +55,14 @@ pub struct CpFilterRow {
 }
 
 /// Run the experiment; returns the unfiltered and filtered rows.
-pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::SoilConfig) -> Result<Vec<CpFilterRow>> {
+pub fn run(
+    frames: usize,
+    seed: u64,
+    tof: &TofConfig,
+    cp: &CpFilterConfig,
+    model: &SpearModelConfig,
+    soil: &crate::soil::SoilConfig,
+) -> Result<Vec<CpFilterRow>> {
     if frames == 0 {
         return Err(crate::Error::Config(
             "eval cp-filter needs at least one frame per position".into(),
@@ -62,20 +87,22 @@ pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::So
     soil.band_below = 1.0;
     let soil = &soil;
     let mut stage = CloudStage::new(&Backend::Cpu, &crate::sim::kinect_v2(), &cloud_cfg)?;
-    // Per position: gathered (x, y) before and after, and the true axis.
-    let mut sets: [Vec<Vec<(f64, f64)>>; 2] = [Vec::new(), Vec::new()];
+    // Per position: gathered (x, y) — base points and all points, each before
+    // and after the filter — and the true axis.
+    let mut sets: [Vec<Vec<(f64, f64)>>; 4] = Default::default();
+    let model_cfg = model;
     let mut axes = Vec::new();
     for pos in 0..45 {
         let sim = Simulator::new(
             Profile::parse(&format!("dowel-grid:pos={pos}"))?,
-            TofConfig::default(),
+            tof.clone(),
             seed + pos as u64,
             frames,
         )?;
         let cam = sim.depth_camera(0);
         let dowel = &sim.scene.spears[0];
         axes.push((dowel.base.x, dowel.base.y));
-        let mut h: [Vec<(f64, f64)>; 2] = [Vec::new(), Vec::new()];
+        let mut h: [Vec<(f64, f64)>; 4] = Default::default();
         for k in 0..frames {
             let cloud = stage.run(&sim.depth_frame(k))?;
             let Some(plane) = crate::soil::fit_plane(&Backend::Cpu, soil.method, soil, &cloud)?.plane else {
@@ -86,19 +113,33 @@ pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::So
             let Some(c) = clusters.first() else { continue };
             let kept = cp_filter(cp, plane, &rest, c);
             for (s, idx) in [(0, c.as_slice()), (1, kept.as_slice())] {
+                if let Some(m) = spear_model(model_cfg, plane, &rest, idx, 0) {
+                    let w = cam.to_world(glam::DVec3::from_array(m.base));
+                    h[s].push((w.x, w.y));
+                }
                 for &i in idx {
                     let p = rest[i as usize];
                     let w = cam.to_world(glam::DVec3::new(p.x as f64, p.y as f64, p.z as f64));
-                    h[s].push((w.x, w.y));
+                    h[2 + s].push((w.x, w.y));
                 }
             }
         }
-        let [a, b] = h;
-        sets[0].push(a);
-        sets[1].push(b);
+        for (set, hs) in sets.iter_mut().zip(h) {
+            set.push(hs);
+        }
     }
     let mut rows = Vec::new();
-    for (s, name) in [(0, "unfiltered"), (1, "filtered")] {
+    for (s, gathered, name) in [
+        (0, "base points", "unfiltered"),
+        (1, "base points", "filtered"),
+        (2, "all points", "unfiltered"),
+        (3, "all points", "filtered"),
+    ] {
+        if sets[s].iter().any(|h| h.is_empty()) {
+            return Err(crate::Error::Frame(format!(
+                "eval cp-filter: a dowel position gave no {gathered} ({name}) in {frames} frames"
+            )));
+        }
         let means: Vec<(f64, f64)> = sets[s]
             .iter()
             .map(|h| {
@@ -118,14 +159,7 @@ pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::So
             / means.len() as f64;
         let (mut mu_r, mut sd_r) = (0.0, 0.0);
         for (i, &m) in means.iter().enumerate() {
-            let mut ds: Vec<f64> = means
-                .iter()
-                .enumerate()
-                .filter(|(j, _)| *j != i)
-                .map(|(_, &o)| d(m, o))
-                .collect();
-            ds.sort_by(f64::total_cmp);
-            let four = &ds[..4.min(ds.len())];
+            let four: Vec<f64> = grid_neighbours(i).map(|j| d(m, means[j])).collect();
             let mean = four.iter().sum::<f64>() / four.len() as f64;
             mu_r += mean;
             sd_r += (four.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / four.len() as f64).sqrt();
@@ -133,6 +167,7 @@ pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::So
         let n = means.len() as f64;
         let truth = means.iter().zip(&axes).map(|(&m, &a)| d(m, a)).sum::<f64>() / n;
         rows.push(CpFilterRow {
+            gathered,
             points: name,
             positions: means.len(),
             frames_per_position: frames,
@@ -143,4 +178,32 @@ pub fn run(frames: usize, seed: u64, cp: &CpFilterConfig, soil: &crate::soil::So
         });
     }
     Ok(rows)
+}
+
+/// Grid neighbours (up, down, left, right) of position `i` of the 9 x 5
+/// grid (row-major, 5 across), as the profile numbers them.
+fn grid_neighbours(i: usize) -> impl Iterator<Item = usize> {
+    let (r, c) = ((i / 5) as i64, (i % 5) as i64);
+    [(-1, 0), (1, 0), (0, -1), (0, 1)]
+        .into_iter()
+        .map(move |(dr, dc)| (r + dr, c + dc))
+        .filter(|&(r, c)| (0..9).contains(&r) && (0..5).contains(&c))
+        .map(|(r, c)| (r * 5 + c) as usize)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::grid_neighbours;
+
+    #[test]
+    fn grid_neighbours_are_the_adjacent_positions() {
+        assert_eq!(grid_neighbours(0).collect::<Vec<_>>(), vec![5, 1]);
+        assert_eq!(grid_neighbours(7).collect::<Vec<_>>(), vec![2, 12, 6, 8]);
+        assert_eq!(grid_neighbours(44).collect::<Vec<_>>(), vec![39, 43]);
+        // 4 corners x 2 + 20 border x 3 + 21 interior x 4 neighbours.
+        assert_eq!(
+            (0..45).map(|i| grid_neighbours(i).count()).sum::<usize>(),
+            4 * 2 + 20 * 3 + 21 * 4
+        );
+    }
 }

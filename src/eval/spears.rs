@@ -2,8 +2,9 @@
 //! models on `field-nz` (issue: isolated, upright spears, noise on), against
 //! the simulator's truth. A spear qualifies when it is not paired, hidden,
 //! malformed or fallen, leans at most `max_tilt_deg`, stands at least 5 cm,
-//! shows at least 30 depth pixels, has no other spear within 0.1 m, and
-//! stands within `max_range` of the camera along its optical axis.
+//! shows at least 30 depth pixels, has no other spear within 0.1 m, has its
+//! base and tip at least 5 px inside the depth image, and stands within
+//! `max_range` of the camera along its optical axis.
 //!
 //! The detector stage (CNN boxes warped into depth space) is not built yet;
 //! this evaluation stands in a perfect detector: each spear's depth-image
@@ -28,6 +29,26 @@ pub struct SpearEval {
     pub base_error_p95_mm: f64,
     pub z_height_error_median_mm: f64,
     pub z_height_error_p95_mm: f64,
+    /// Every qualifying spear, for the curious.
+    pub per_spear: Vec<SpearRecord>,
+}
+
+/// One qualifying spear and what became of it.
+#[derive(Clone, Debug, Serialize)]
+pub struct SpearRecord {
+    pub frame: usize,
+    pub label: u16,
+    /// Truth base along the optical axis, metres.
+    pub range: f64,
+    pub z_height: f64,
+    pub diameter: f64,
+    pub depth_pixels: usize,
+    /// Base error, mm (`None`: missed).
+    pub base_error_mm: Option<f64>,
+    /// Base error split in the camera frame (x, y, z), mm.
+    pub base_delta_mm: Option<[f64; 3]>,
+    pub z_height_error_mm: Option<f64>,
+    pub model_points: Option<usize>,
 }
 
 /// Invalidate every point outside the truth spears' depth boxes (grown by 4 px).
@@ -69,6 +90,7 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
 /// Run on `frames` frames, 90 frames (0.9 m at 0.3 m/s) apart.
 pub fn run(
     cfg: &SpearPipelineConfig,
+    tof: &TofConfig,
     frames: usize,
     seed: u64,
     max_tilt_deg: f64,
@@ -77,9 +99,17 @@ pub fn run(
     if frames == 0 {
         return Err(crate::Error::Config("eval spears needs at least one frame".into()));
     }
-    let sim = Simulator::new(Profile::parse("field-nz")?, TofConfig::default(), seed, frames * 90 + 1)?;
+    // A row long enough for every frame (0.9 m apart) plus the view ahead.
+    let length = frames as f64 * 0.9 + 4.0;
+    let sim = Simulator::new(
+        Profile::parse(&format!("field-nz:length={length}"))?,
+        tof.clone(),
+        seed,
+        frames * 90 + 1,
+    )?;
     let mut stage = CloudStage::new(&Backend::Cpu, &crate::sim::kinect_v2(), &Default::default())?;
     let (mut base_err, mut z_err, mut missed) = (Vec::new(), Vec::new(), 0);
+    let mut per_spear = Vec::new();
     for f in 0..frames {
         let frame = sim.frame(f * 90);
         let cloud = stage.run(&frame.depth)?;
@@ -87,6 +117,13 @@ pub fn run(
         truth_box_mask(&frame, &mut masked);
         let (_, models) = observe(cfg, &cloud, &masked)?;
         let t = &frame.truth;
+        let cam = sim.depth_camera(f * 90);
+        let (w, h) = (frame.depth.width as f64, frame.depth.height as f64);
+        // Fully in view: base and tip project at least 5 px inside the depth image.
+        let in_view = |p: [f64; 3]| {
+            cam.project(glam::DVec3::from_array(p))
+                .is_some_and(|(u, v)| u >= 5.0 && v >= 5.0 && u <= w - 6.0 && v <= h - 6.0)
+        };
         for s in &t.spears {
             let isolated = t.spears.iter().all(|o| {
                 o.label == s.label || {
@@ -106,6 +143,8 @@ pub fn run(
                 || s.depth_pixels < 30
                 || !isolated
                 || s.base_camera[2] > max_range
+                || !in_view(s.base_camera)
+                || !in_view(s.tip_camera)
             {
                 continue;
             }
@@ -114,13 +153,30 @@ pub fn run(
                 .iter()
                 .map(|m| ((0..3).map(|i| (m.base[i] - b[i]).powi(2)).sum::<f64>().sqrt(), m))
                 .min_by(|a, b| a.0.total_cmp(&b.0));
+            let mut rec = SpearRecord {
+                frame: f * 90,
+                label: s.label,
+                range: b[2],
+                z_height: s.z_height,
+                diameter: s.diameter,
+                depth_pixels: s.depth_pixels,
+                base_error_mm: None,
+                base_delta_mm: None,
+                z_height_error_mm: None,
+                model_points: None,
+            };
             match best {
                 Some((d, m)) if d < 0.05 => {
                     base_err.push(d * 1e3);
                     z_err.push((m.z_height - s.z_height).abs() * 1e3);
+                    rec.base_error_mm = Some(d * 1e3);
+                    rec.base_delta_mm = Some([0, 1, 2].map(|i| (m.base[i] - b[i]) * 1e3));
+                    rec.z_height_error_mm = Some((m.z_height - s.z_height) * 1e3);
+                    rec.model_points = Some(m.n_points);
                 }
                 _ => missed += 1,
             }
+            per_spear.push(rec);
         }
     }
     Ok(SpearEval {
@@ -131,5 +187,6 @@ pub fn run(
         base_error_p95_mm: pct(&mut base_err, 0.95),
         z_height_error_median_mm: pct(&mut z_err.clone(), 0.5),
         z_height_error_p95_mm: pct(&mut z_err, 0.95),
+        per_spear,
     })
 }

@@ -1,6 +1,7 @@
 //! Time-of-flight effects applied to a clean depth render, each with a
 //! parameter and a switch: range noise (growing with distance and incidence
-//! angle; thesis line ~2770: about 10 mm on its Kinect), flying pixels at
+//! angle; thesis line ~2770: about 10 mm on its Kinect; see `sigma_1m` for
+//! the calibration), flying pixels at
 //! depth discontinuities (a mix of foreground and background depth along the
 //! ray, redrawn every frame — thesis Figure 3.7), dropouts at grazing angles
 //! and low reflectance, optional multipath bias and sunlight.
@@ -19,7 +20,14 @@ pub const FLYING_BIT: u16 = 0x8000;
 pub struct TofConfig {
     /// Range noise on/off.
     pub noise: bool,
-    /// Range σ at 1 m and normal incidence, metres (default 0.010).
+    /// Range σ at 1 m and normal incidence, metres (default 0.003).
+    ///
+    /// Calibration: the thesis calls its Kinect's range precision "approximately
+    /// 10mm" (line ~2770) without a range; its dowel experiment (Table 3.2)
+    /// measured 6.5 mm of unfiltered base-point spread at 1.0-1.7 m. With 0.010
+    /// at 1 m our dowel grid spreads 13 mm, twice the thesis' measurement; with
+    /// 0.003 (the thesis' q1 → q0 model, `eval cp-filter`) it spreads 7.8 mm,
+    /// and σ reaches about 10 mm at 2.3 m, the far half of the field view.
     pub sigma_1m: f64,
     /// σ grows as (range / 1 m)^distance_exponent (default 1.5).
     pub distance_exponent: f64,
@@ -47,7 +55,7 @@ impl Default for TofConfig {
     fn default() -> Self {
         TofConfig {
             noise: true,
-            sigma_1m: 0.010,
+            sigma_1m: 0.003,
             distance_exponent: 1.5,
             incidence_exponent: 0.5,
             flying: true,
@@ -73,6 +81,52 @@ impl TofConfig {
             sunlight: 0.0,
             ..Default::default()
         }
+    }
+
+    /// `default`, `off`, or either followed by `key=value` overrides:
+    /// `default:sigma_1m=0.004,flying_rate=0.2`, `off:noise=true`. Keys are the
+    /// field names; switches take `true`/`false`.
+    pub fn parse(spec: &str) -> crate::Result<Self> {
+        let (name, rest) = spec.split_once(':').unwrap_or((spec, ""));
+        let mut t = match name {
+            "default" | "" => TofConfig::default(),
+            "off" | "clean" => TofConfig::off(),
+            other => {
+                return Err(crate::Error::Config(format!(
+                    "ToF setting {other:?}: expected default or off, then key=value overrides"
+                )))
+            }
+        };
+        for kv in rest.split(',').filter(|s| !s.is_empty()) {
+            let (k, v) = kv
+                .split_once('=')
+                .ok_or_else(|| crate::Error::Config(format!("ToF override {kv:?} is not key=value")))?;
+            let num = || {
+                v.parse::<f64>()
+                    .ok()
+                    .filter(|x| x.is_finite() && *x >= 0.0)
+                    .ok_or_else(|| crate::Error::Config(format!("ToF override {k}={v:?}: not a non-negative number")))
+            };
+            let flag = || {
+                v.parse::<bool>()
+                    .map_err(|_| crate::Error::Config(format!("ToF override {k}={v:?}: not true or false")))
+            };
+            match k {
+                "noise" => t.noise = flag()?,
+                "flying" => t.flying = flag()?,
+                "dropouts" => t.dropouts = flag()?,
+                "sigma_1m" => t.sigma_1m = num()?,
+                "distance_exponent" => t.distance_exponent = num()?,
+                "incidence_exponent" => t.incidence_exponent = num()?,
+                "flying_rate" => t.flying_rate = num()?.min(1.0),
+                "flying_jump" => t.flying_jump = num()?,
+                "min_signal" => t.min_signal = num()?,
+                "multipath_bias" => t.multipath_bias = num()?,
+                "sunlight" => t.sunlight = num()?.min(1.0),
+                _ => return Err(crate::Error::Config(format!("unknown ToF override {k:?}"))),
+            }
+        }
+        Ok(t)
     }
 
     /// The configured range σ at `range` metres and incidence cosine `cos_inc`.
