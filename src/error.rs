@@ -31,6 +31,14 @@ pub enum Error {
     /// The GPU backend failed: no adapter, a device error, a validation error.
     #[error("gpu: {0}")]
     Gpu(String),
+    /// A device (motion controller, encoder interface) failed, refused a
+    /// command, timed out or sent something that is not its protocol; the
+    /// message names the device, the command and what came back.
+    #[error("{device}: {what}")]
+    Device { device: String, what: String },
+    /// A motion target outside the configured workspace; nothing was sent.
+    #[error("workspace: {0}")]
+    Workspace(String),
 }
 
 impl Error {
@@ -39,6 +47,14 @@ impl Error {
         Error::Io {
             path: path.to_path_buf(),
             source,
+        }
+    }
+
+    /// A device error.
+    pub fn device(device: impl Into<String>, what: impl Into<String>) -> Self {
+        Error::Device {
+            device: device.into(),
+            what: what.into(),
         }
     }
 

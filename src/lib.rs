@@ -26,6 +26,7 @@ pub mod rng;
 pub mod sim;
 pub mod soil;
 pub mod spear;
+pub mod track;
 
 pub use calib::CameraCalibration;
 pub use config::Config;
