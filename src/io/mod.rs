@@ -4,5 +4,5 @@
 pub mod depth_image;
 pub mod galil;
 pub mod pcd;
-// pub mod qsb;
+pub mod qsb;
 pub mod source;
