@@ -368,7 +368,7 @@ impl Odometer {
 /// (eq. 4.10, one wheel; the thesis rolled AHR-1 over known distances).
 pub fn calibrate_lambda(pairs: &[(f64, f64)]) -> Result<f64> {
     let (num, den) = pairs.iter().fold((0.0, 0.0), |(a, b), &(d, e)| (a + d * e, b + e * e));
-    if pairs.len() < 1 || !(den > 0.0) || !num.is_finite() {
+    if pairs.is_empty() || !(den > 0.0) || !num.is_finite() {
         return Err(Error::Config(
             "encoder calibration needs at least one (distance, counts) pair with counts != 0".into(),
         ));
