@@ -1,0 +1,447 @@
+//! The arm coordinator (thesis section 5.3, lines ~7140-7230): a state
+//! machine that takes a target from the asparagus register, moves the rails
+//! to the down position X_r (eqs. 5.1-5.2), waits for the spear to come
+//! within d_d, moves down, grips at d_g + V t_g (eq. 5.3), drops the spear
+//! off and starts again — driving any [`MotionController`] (the Galil client
+//! on a harvester, [`SimRails`] in `eval harvest`).
+//!
+//! Frames: the Base Link origin is the end-effector's home (thesis section
+//! 4.3.4); x points along the row in the direction of travel, y across, z
+//! down into the bed. The camera mount sits `camera_ahead` metres ahead of
+//! the Base Link along x. World x of the Base Link = robot x − camera_ahead,
+//! where robot x is the depth camera's world x from odometry.
+
+use serde::{Deserialize, Serialize};
+
+use super::register::Register;
+use super::schedule::{self, Strategy};
+use crate::error::Result;
+use crate::io::galil::{GalilConfig, MotionController};
+
+/// Arm settings (RHS-2; values the thesis does not give are assumptions).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ArmConfig {
+    /// The rails: speeds, accelerations and the workspace (x 0..1.2 m, y ±0.35 m, z 0..0.3 m).
+    pub rails: GalilConfig,
+    /// Camera mount ahead of the arm's home along x, metres (assumed 1.2).
+    pub camera_ahead: f64,
+    /// d_d: the spear this far ahead of the end-effector starts the down move, metres (assumed 0.10).
+    pub d_d: f64,
+    /// d_g: the grip closes with the spear this far ahead of the end-effector reference, metres (assumed 0.02).
+    pub d_g: f64,
+    /// t_g: pneumatic grasp time, seconds (assumed 0.15).
+    pub t_g: f64,
+    /// z of the down position, metres (assumed 0.25).
+    pub z_down: f64,
+    /// Drop-off time after the lift, seconds (assumed 0.4).
+    pub t_drop: f64,
+    /// Output bit of the gripper.
+    pub grip_bit: u8,
+    /// Cycle time T_cy and safety factor d_f of the exclusion zone (eq. 4.6).
+    pub t_cy: f64,
+    pub d_f: f64,
+    pub strategy: Strategy,
+}
+
+impl ArmConfig {
+    /// The down threshold at ground speed `v`: d_d plus the distance the
+    /// spear travels during the down move, so that it is still d_d ahead
+    /// when the end-effector is down (AHR-2 made its thresholds functions
+    /// of ground speed, thesis line ~7100).
+    pub fn d_down(&self, v: f64) -> f64 {
+        self.d_d + v * schedule::move_time(self.z_down, self.rails.speed[2], self.rails.accel[2])
+    }
+}
+
+impl Default for ArmConfig {
+    fn default() -> Self {
+        ArmConfig {
+            rails: GalilConfig::default(),
+            camera_ahead: 1.2,
+            d_d: 0.10,
+            d_g: 0.02,
+            t_g: 0.15,
+            z_down: 0.25,
+            t_drop: 0.4,
+            grip_bit: 1,
+            t_cy: 1.5,
+            d_f: 1.2,
+            strategy: Strategy::Thesis,
+        }
+    }
+}
+
+/// Where the coordinator is.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub enum ArmState {
+    /// Select a target.
+    Idle,
+    /// Moving in x and y to the down position.
+    Approach { id: u64 },
+    /// At X_r, waiting for the spear to come within d_d.
+    WaitDown { id: u64 },
+    /// Moving down.
+    Down { id: u64 },
+    /// Down, waiting for the spear to come within d_g + V t_g.
+    WaitGrab { id: u64 },
+    /// Grip commanded; closes at `closes`.
+    Grabbing { id: u64, closes: f64 },
+    /// Lifting and dropping off until `until`.
+    DropOff { until: f64 },
+}
+
+/// A grip that closed: where the jaws were, in the world frame.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GripEvent {
+    pub id: u64,
+    pub t: f64,
+    /// Jaw centre, world x and y.
+    pub jaws: [f64; 2],
+    /// The register's base estimate at the time.
+    pub estimate: [f64; 3],
+}
+
+/// The coordinator.
+#[derive(Debug)]
+pub struct Arm {
+    pub cfg: ArmConfig,
+    pub state: ArmState,
+    pub grips: Vec<GripEvent>,
+    /// Targets given up (passed before the grip, or X_r outside the rails).
+    pub aborted: u64,
+    pub targets: u64,
+}
+
+impl Arm {
+    pub fn new(cfg: ArmConfig) -> Self {
+        Arm {
+            cfg,
+            state: ArmState::Idle,
+            grips: Vec::new(),
+            aborted: 0,
+            targets: 0,
+        }
+    }
+
+    /// World x of the Base Link.
+    pub fn base_link_x(&self, robot_x: f64) -> f64 {
+        robot_x - self.cfg.camera_ahead
+    }
+
+    fn give_up(&mut self, id: u64, reg: &mut Register, rails: &mut dyn MotionController) -> Result<()> {
+        if let Some(e) = reg.get_mut(id) {
+            e.attainable = false;
+        }
+        self.aborted += 1;
+        let p = rails.position()?;
+        rails.move_to([p[0], p[1], 0.0])?;
+        self.state = ArmState::DropOff {
+            until: f64::NEG_INFINITY,
+        };
+        Ok(())
+    }
+
+    /// One tick at time `t` (seconds), with the robot (camera) at world x
+    /// `robot_x` moving at `speed` m/s.
+    pub fn step(
+        &mut self,
+        t: f64,
+        robot_x: f64,
+        speed: f64,
+        reg: &mut Register,
+        rails: &mut dyn MotionController,
+    ) -> Result<()> {
+        let bl = self.base_link_x(robot_x);
+        let ws = self.cfg.rails.workspace.clone();
+        // Spear `id` in the Base Link frame.
+        let spear = |reg: &Register, id: u64| reg.get(id).map(|e| (e.base[0] - bl, e.base[1]));
+        match self.state.clone() {
+            ArmState::Idle => {
+                let p = rails.position()?;
+                let zone =
+                    schedule::exclusion_zone(speed, self.cfg.t_cy, self.cfg.d_f, ws.max[1] - ws.min[1], ws.max[2]);
+                let pick = match self.cfg.strategy {
+                    Strategy::Thesis => schedule::select_thesis(reg, bl, zone),
+                    Strategy::Lookahead => schedule::select_lookahead(reg, bl, speed, p, &self.cfg),
+                };
+                let Some(id) = pick else { return Ok(()) };
+                let (xs, ys) = spear(reg, id).expect("selected from the register");
+                let x_r = schedule::down_position(
+                    xs,
+                    self.cfg.d_down(speed),
+                    p[0],
+                    self.cfg.rails.speed[0],
+                    self.cfg.rails.accel[0],
+                    speed,
+                    schedule::move_time(ys - p[1], self.cfg.rails.speed[1], self.cfg.rails.accel[1]),
+                    5,
+                );
+                // A spear still beyond the rails' front: wait for it there.
+                let target = [x_r.min(ws.max[0]), ys, 0.0];
+                if ws.check(target).is_err() {
+                    // Out of reach: not attainable (thesis section 4.3.5, reason 1 or 2).
+                    if let Some(e) = reg.get_mut(id) {
+                        e.attainable = false;
+                    }
+                    return Ok(());
+                }
+                self.targets += 1;
+                rails.move_to(target)?;
+                self.state = ArmState::Approach { id };
+            }
+            ArmState::Approach { id } => {
+                if spear(reg, id).is_none() {
+                    self.state = ArmState::DropOff { until: t };
+                } else if !rails.in_motion()? {
+                    self.state = ArmState::WaitDown { id };
+                }
+            }
+            ArmState::WaitDown { id } => {
+                let Some((xs, _)) = spear(reg, id) else {
+                    self.state = ArmState::DropOff { until: t };
+                    return Ok(());
+                };
+                let p = rails.position()?;
+                if xs - p[0] < 0.0 {
+                    return self.give_up(id, reg, rails);
+                }
+                if xs - p[0] <= self.cfg.d_down(speed) {
+                    rails.move_to([p[0], p[1], self.cfg.z_down])?;
+                    self.state = ArmState::Down { id };
+                }
+            }
+            ArmState::Down { id } => {
+                if !rails.in_motion()? {
+                    self.state = ArmState::WaitGrab { id };
+                }
+            }
+            ArmState::WaitGrab { id } => {
+                let Some((xs, _)) = spear(reg, id) else {
+                    return self.give_up(id, reg, rails);
+                };
+                let p = rails.position()?;
+                if xs - p[0] < 0.0 {
+                    return self.give_up(id, reg, rails);
+                }
+                if xs - p[0] <= schedule::grab_offset(self.cfg.d_g, speed, self.cfg.t_g) {
+                    rails.set_output(self.cfg.grip_bit, true)?;
+                    self.state = ArmState::Grabbing {
+                        id,
+                        closes: t + self.cfg.t_g,
+                    };
+                }
+            }
+            ArmState::Grabbing { id, closes } => {
+                if t >= closes {
+                    let p = rails.position()?;
+                    let estimate = reg.get(id).map_or([f64::NAN; 3], |e| e.base);
+                    self.grips.push(GripEvent {
+                        id,
+                        t,
+                        jaws: [bl + p[0] + self.cfg.d_g, p[1]],
+                        estimate,
+                    });
+                    reg.remove(id);
+                    rails.move_to([p[0], p[1], 0.0])?;
+                    self.state = ArmState::DropOff {
+                        until: t + self.cfg.t_drop,
+                    };
+                }
+            }
+            ArmState::DropOff { until } => {
+                if t >= until && !rails.in_motion()? {
+                    rails.set_output(self.cfg.grip_bit, false)?;
+                    self.state = ArmState::Idle;
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One axis of [`SimRails`]: a rest-to-rest trapezoidal move.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Move {
+    from: f64,
+    to: f64,
+    t0: f64,
+}
+
+/// The RHS-2 rails as a kinematic model on a virtual clock (set `now`
+/// before each call): trapezoidal moves at the configured speeds and
+/// accelerations, the workspace checked before a move is accepted.
+#[derive(Clone, Debug)]
+pub struct SimRails {
+    pub cfg: GalilConfig,
+    pub now: f64,
+    axes: [Move; 3],
+    pub outputs: u64,
+    /// Every accepted target.
+    pub log: Vec<[f64; 3]>,
+}
+
+impl SimRails {
+    pub fn new(cfg: GalilConfig) -> Self {
+        SimRails {
+            cfg,
+            now: 0.0,
+            axes: [Move::default(); 3],
+            outputs: 0,
+            log: Vec::new(),
+        }
+    }
+
+    fn at(&self, i: usize) -> (f64, bool) {
+        let m = self.axes[i];
+        let d = m.to - m.from;
+        let total = schedule::move_time(d, self.cfg.speed[i], self.cfg.accel[i]);
+        let t = self.now - m.t0;
+        if t >= total || d == 0.0 {
+            return (m.to, false);
+        }
+        let (v, a) = (self.cfg.speed[i], self.cfg.accel[i]);
+        let dist = d.abs();
+        let (t_acc, v_peak) = if dist < v * v / a {
+            ((dist / a).sqrt(), (dist * a).sqrt())
+        } else {
+            (v / a, v)
+        };
+        let s = if t < t_acc {
+            0.5 * a * t * t
+        } else if t < total - t_acc {
+            0.5 * a * t_acc * t_acc + v_peak * (t - t_acc)
+        } else {
+            let r = total - t;
+            dist - 0.5 * a * r * r
+        };
+        (m.from + d.signum() * s, true)
+    }
+}
+
+impl MotionController for SimRails {
+    fn move_to(&mut self, target: [f64; 3]) -> Result<()> {
+        self.cfg.workspace.check(target)?;
+        for i in 0..3 {
+            let from = self.at(i).0;
+            self.axes[i] = Move {
+                from,
+                to: target[i],
+                t0: self.now,
+            };
+        }
+        self.log.push(target);
+        Ok(())
+    }
+
+    fn position(&mut self) -> Result<[f64; 3]> {
+        Ok([0, 1, 2].map(|i| self.at(i).0))
+    }
+
+    fn in_motion(&mut self) -> Result<bool> {
+        Ok((0..3).any(|i| self.at(i).1))
+    }
+
+    fn set_output(&mut self, bit: u8, on: bool) -> Result<()> {
+        if on {
+            self.outputs |= 1 << bit;
+        } else {
+            self.outputs &= !(1 << bit);
+        }
+        Ok(())
+    }
+
+    fn stop(&mut self) -> Result<()> {
+        for i in 0..3 {
+            let p = self.at(i).0;
+            self.axes[i] = Move {
+                from: p,
+                to: p,
+                t0: self.now,
+            };
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::register::RegisterConfig;
+    use super::*;
+
+    /// One confirmed harvestable spear 2 m ahead of the arm, the robot at
+    /// 0.3 m/s: the arm goes to X_r, waits, moves down, grips with the jaws
+    /// on the spear, lifts, and is idle again.
+    #[test]
+    fn one_spear_one_harvest() {
+        let mut reg = Register::new(RegisterConfig {
+            t_r: 0,
+            ..Default::default()
+        });
+        let cfg = ArmConfig::default();
+        let robot0 = cfg.camera_ahead; // Base Link at world x 0
+        reg.detect([2.0, 0.1, 0.0], 0.3);
+        reg.entries[0].confirmed = true;
+        let mut arm = Arm::new(cfg.clone());
+        let mut rails = SimRails::new(cfg.rails.clone());
+        let v = 0.3;
+        let mut seen = vec!["Idle".to_string()];
+        for k in 0..3000 {
+            let t = k as f64 * 0.005;
+            rails.now = t;
+            arm.step(t, robot0 + v * t, v, &mut reg, &mut rails).unwrap();
+            let name = format!("{:?}", arm.state).split([' ', '{']).next().unwrap().to_string();
+            if seen.last() != Some(&name) {
+                seen.push(name);
+            }
+        }
+        assert_eq!(
+            seen,
+            ["Idle", "Approach", "WaitDown", "Down", "WaitGrab", "Grabbing", "DropOff", "Idle"]
+        );
+        assert_eq!(arm.grips.len(), 1);
+        let g = &arm.grips[0];
+        // The jaws close on the spear: within 5 mm along the row, on its y.
+        assert!((g.jaws[0] - 2.0).abs() < 0.005, "{g:?}");
+        assert!((g.jaws[1] - 0.1).abs() < 1e-9, "{g:?}");
+        assert!(reg.entries.is_empty(), "harvested spears leave the register");
+        assert_eq!(rails.outputs, 0, "gripper released after the drop-off");
+        // Every commanded target was inside the workspace.
+        assert!(rails.log.iter().all(|p| cfg.rails.workspace.check(*p).is_ok()));
+    }
+
+    #[test]
+    fn a_spear_out_of_reach_is_not_attainable_and_nothing_moves() {
+        let mut reg = Register::new(RegisterConfig {
+            t_r: 0,
+            ..Default::default()
+        });
+        reg.detect([1.0, 0.6, 0.0], 0.3); // 0.6 m across: outside y ±0.35
+        reg.entries[0].confirmed = true;
+        let cfg = ArmConfig::default();
+        let mut arm = Arm::new(cfg.clone());
+        let mut rails = SimRails::new(cfg.rails.clone());
+        arm.step(0.0, cfg.camera_ahead, 0.3, &mut reg, &mut rails).unwrap();
+        assert!(!reg.entries[0].attainable);
+        assert!(rails.log.is_empty());
+        assert_eq!(arm.state, ArmState::Idle);
+    }
+
+    #[test]
+    fn rails_model_trapezoid() {
+        let mut r = SimRails::new(GalilConfig::default());
+        r.move_to([1.0, 0.0, 0.0]).unwrap();
+        // 1 m at 1.1 m/s, 4 m/s²: 1/1.1 + 1.1/4 = 1.184 s.
+        r.now = 1.18;
+        assert!(r.in_motion().unwrap());
+        r.now = 1.19;
+        assert!(!r.in_motion().unwrap());
+        assert_eq!(r.position().unwrap()[0], 1.0);
+        r.now = 1.19 + 0.25;
+        // Half-way through the same move back the axis is mid-rail by symmetry.
+        r.move_to([0.0, 0.0, 0.0]).unwrap();
+        r.now += 1.184 / 2.0;
+        assert!((r.position().unwrap()[0] - 0.5).abs() < 1e-3);
+        assert!(r.move_to([0.0, 0.0, 0.5]).is_err());
+    }
+}
