@@ -156,6 +156,36 @@ enum Cmd {
         #[command(subcommand)]
         what: EvalCmd,
     },
+    /// The whole engine on a source, live: a line per second, a summary at the end.
+    Run {
+        /// Frame source: `sim:PROFILE[:overrides]`.
+        #[arg(long, default_value = "sim:field-nz")]
+        source: String,
+        /// Frames to process.
+        #[arg(long, default_value_t = 300)]
+        frames: usize,
+        /// Motion controller: `sim` (the Galil simulator on loopback, real time),
+        /// `model` (the rails' kinematic model on the frames' clock), or HOST:PORT of a Galil DMC.
+        #[arg(long, default_value = "sim")]
+        galil: String,
+        /// Target strategy: thesis or lookahead.
+        #[arg(long, default_value = "thesis")]
+        strategy: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+    /// A Galil DMC simulator on 127.0.0.1:PORT (runs until stopped).
+    GalilSim {
+        #[arg(long, default_value_t = 2323)]
+        port: u16,
+    },
+    /// Calibrations from measurements.
+    Calibrate {
+        #[command(subcommand)]
+        what: CalibrateCmd,
+    },
     /// List the GPU adapters wgpu can see.
     Adapters {
         #[arg(long)]
@@ -164,7 +194,42 @@ enum Cmd {
 }
 
 #[derive(Subcommand)]
+enum CalibrateCmd {
+    /// Encoder λ (eq. 4.10) from a CSV of `distance_m,counts` rows (a header line is allowed).
+    Encoder {
+        #[arg(long)]
+        pairs: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Subcommand)]
 enum EvalCmd {
+    /// Section 5.4.2: the field trial, Table 5.4's three perspectives per ground speed.
+    Harvest {
+        #[arg(long, default_value = "0.3,0.5,0.7", value_delimiter = ',')]
+        speeds: Vec<f64>,
+        /// Test sections per speed (the thesis: two).
+        #[arg(long, default_value_t = 6)]
+        sections: usize,
+        /// Section length, metres.
+        #[arg(long, default_value_t = 10.0)]
+        length: f64,
+        /// Camera frame rate, frames/s (the thesis' pipeline delivered fewer than its Kinect's 30).
+        #[arg(long, default_value_t = 10.0)]
+        fps: f64,
+        /// Target strategy: thesis or lookahead.
+        #[arg(long, default_value = "thesis")]
+        strategy: String,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write recall and precision against speed here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Section 3.5.4: the dowel-grid experiment, before and after the CP filter (Table 3.2).
     CpFilter {
         /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
@@ -707,6 +772,139 @@ fn main() -> anyhow::Result<()> {
                 }
             }
         }
+        Cmd::Eval {
+            what:
+                EvalCmd::Harvest {
+                    speeds,
+                    sections,
+                    length,
+                    fps,
+                    strategy,
+                    seed,
+                    plot,
+                    json,
+                },
+        } => {
+            let mut ecfg = engine_config(&cfg);
+            ecfg.arm.strategy = strategy.parse().map_err(anyhow::Error::msg)?;
+            let e = asparagus_vision::eval::harvest::HarvestEval {
+                speeds,
+                sections,
+                section_length: length,
+                fps,
+                seed,
+            };
+            let rows =
+                asparagus_vision::eval::harvest::run(&e, &ecfg, |d, t| eprint!("\reval harvest: section {d}/{t}"))?;
+            eprintln!();
+            if let Some(p) = &plot {
+                asparagus_vision::eval::harvest::plot(&rows, p)?;
+            }
+            if json {
+                println!("{}", json!({ "strategy": strategy, "speeds": rows }));
+            } else {
+                println!("strategy {strategy}; detector: truth boxes (perfect; the CNN is not built yet)");
+                type Pick =
+                    fn(&asparagus_vision::eval::harvest::SpeedResult) -> &asparagus_vision::eval::harvest::Block;
+                let blocks: [(&str, Pick); 3] = [
+                    ("All Detections", |r| &r.all_detections),
+                    ("Targets Only", |r| &r.targets_only),
+                    ("Harvests", |r| &r.harvests),
+                ];
+                for (name, f) in blocks {
+                    println!("{name}");
+                    println!(
+                        "{:>11} {:>8} {:>10} {:>8}",
+                        "speed m/s", "entries", "precision", "recall"
+                    );
+                    for r in &rows {
+                        let b = f(r);
+                        println!(
+                            "{:>11.1} {:>8} {:>10.3} {:>8.3}",
+                            r.speed, b.entries, b.precision, b.recall
+                        );
+                    }
+                }
+                println!(
+                    "{:>11} {:>7} {:>9} {:>14} {:>16} {:>8} {:>6}",
+                    "speed m/s", "spears", "eligible", "base err mm", "frames/spear", "targets", "grips"
+                );
+                for r in &rows {
+                    println!(
+                        "{:>11.1} {:>7} {:>9} {:>14.1} {:>16.1} {:>8} {:>6}",
+                        r.speed, r.spears, r.eligible, r.base_error_median_mm, r.frames_per_spear, r.targets, r.grips
+                    );
+                }
+            }
+        }
+        Cmd::Run {
+            source,
+            frames,
+            galil,
+            strategy,
+            seed,
+            json,
+        } => {
+            let mut ecfg = engine_config(&cfg);
+            ecfg.arm.strategy = strategy.parse().map_err(anyhow::Error::msg)?;
+            let summary = run_engine(&ecfg, &source, frames, &galil, seed, json)?;
+            if json {
+                println!("{summary}");
+            } else {
+                println!(
+                    "ran {} frames ({} dropped, {} skipped to keep up) in {:.1} s: {} detections, {} spears confirmed, {} targets, {} harvested; backend cpu",
+                    summary["frames"], summary["dropped"], summary["skipped"], summary["seconds"].as_f64().unwrap_or(0.0),
+                    summary["detections"], summary["confirmed"], summary["targets"], summary["harvested"]
+                );
+            }
+        }
+        Cmd::GalilSim { port } => {
+            let sim = asparagus_vision::io::galil::GalilSim::start(port)?;
+            eprintln!("galil-sim listening on {} (Ctrl-C stops it)", sim.addr);
+            loop {
+                std::thread::sleep(std::time::Duration::from_secs(3600));
+            }
+        }
+        Cmd::Calibrate {
+            what: CalibrateCmd::Encoder { pairs, json },
+        } => {
+            let text = std::fs::read_to_string(&pairs).with_context(|| format!("{}", pairs.display()))?;
+            let mut v = Vec::new();
+            for (n, line) in text.lines().enumerate() {
+                let line = line.trim();
+                if line.is_empty() || line.starts_with('#') {
+                    continue;
+                }
+                let f: Vec<&str> = line.split(',').map(str::trim).collect();
+                match (
+                    f.len(),
+                    f.first().and_then(|x| x.parse::<f64>().ok()),
+                    f.get(1).and_then(|x| x.parse::<f64>().ok()),
+                ) {
+                    (2, Some(d), Some(c)) => v.push((d, c)),
+                    _ if n == 0 => continue, // a header
+                    _ => bail!(
+                        "{}:{}: expected `distance_m,counts`, got {line:?}",
+                        pairs.display(),
+                        n + 1
+                    ),
+                }
+            }
+            let lambda = asparagus_vision::io::qsb::calibrate_lambda(&v)?;
+            let rms = (v.iter().map(|(d, c)| (d - lambda * c).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
+            if json {
+                println!(
+                    "{}",
+                    json!({"lambda_m_per_count": lambda, "pairs": v.len(), "rms_m": rms})
+                );
+            } else {
+                println!(
+                    "lambda = {lambda:.9e} m/count from {} pairs (rms {:.4} m)",
+                    v.len(),
+                    rms
+                );
+            }
+        }
         Cmd::Adapters { json } => {
             let list = list_adapters();
             if json {
@@ -725,4 +923,167 @@ fn main() -> anyhow::Result<()> {
         }
     }
     Ok(())
+}
+
+fn engine_config(cfg: &Config) -> asparagus_vision::engine::EngineConfig {
+    let mut e = asparagus_vision::engine::EngineConfig {
+        arm_rate_hz: 100.0,
+        ..Default::default()
+    };
+    e.pipeline.soil = cfg.soil.clone();
+    e.pipeline.cluster = cfg.cluster.clone();
+    e.pipeline.cp_filter = cfg.cp_filter.clone();
+    e.pipeline.model = cfg.model.clone();
+    // Far spears show few points; the thesis' 100 is for near clouds.
+    e.pipeline.cluster.min_size = e.pipeline.cluster.min_size.min(15);
+    e
+}
+
+/// `run`: the engine on a simulated source, in real time against a Galil
+/// controller (the loopback simulator by default) or on the frames' clock
+/// against the rails model.
+fn run_engine(
+    ecfg: &asparagus_vision::engine::EngineConfig,
+    source: &str,
+    frames: usize,
+    galil: &str,
+    seed: u64,
+    json: bool,
+) -> anyhow::Result<serde_json::Value> {
+    use asparagus_vision::engine::{BoxMask, Engine, Mount};
+    use asparagus_vision::io::galil::{GalilClient, GalilSim, MotionController};
+    use asparagus_vision::track::arm::SimRails;
+    let profile = source
+        .strip_prefix("sim:")
+        .with_context(|| format!("source {source:?}: only sim:PROFILE sources exist so far"))?;
+    if frames == 0 {
+        bail!("--frames must be at least 1");
+    }
+    let sim = Simulator::new(Profile::parse(profile)?, TofConfig::default(), seed, frames * 4 + 1)?;
+    let p = sim.profile.clone();
+    let mount = Mount {
+        height: p.camera_height,
+        tilt_deg: p.tilt_deg,
+        start_x: p.start_x,
+    };
+    let spears: std::collections::HashSet<u16> = sim
+        .scene
+        .objects
+        .iter()
+        .filter(|o| o.class == sim::scene::ObjectClass::Spear)
+        .map(|o| o.label)
+        .collect();
+    let modulus = 1u32 << 24;
+    eprintln!("backend: cpu (the one-submission GPU pipeline is not built yet); source {source}; controller {galil}");
+    fn drive<M: MotionController>(
+        mut engine: Engine<M>,
+        sim: &Simulator,
+        spears: &std::collections::HashSet<u16>,
+        frames: usize,
+        realtime: bool,
+        json: bool,
+        set_clock: &mut dyn FnMut(&mut M, f64),
+    ) -> anyhow::Result<serde_json::Value> {
+        let p = &sim.profile;
+        let start = std::time::Instant::now();
+        let (mut k, mut done, mut skipped, mut last_line) = (0usize, 0usize, 0usize, 0.0f64);
+        while done < frames {
+            let t = if realtime {
+                // Real time: the frame the camera would deliver now; the ones missed are skipped.
+                let now = start.elapsed().as_secs_f64();
+                let want = (now * p.fps) as usize;
+                if want > k {
+                    skipped += want - k;
+                    k = want;
+                }
+                now
+            } else {
+                k as f64 / p.fps
+            };
+            let (depth, labels) = sim.depth_frame_labelled(k);
+            let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
+            let count = counts.rem_euclid(1i64 << 24) as u32;
+            if let Err(e) = engine.frame(
+                t,
+                &depth,
+                count,
+                BoxMask::Labels {
+                    labels: &labels,
+                    spears,
+                },
+            ) {
+                tracing::warn!("frame {k} dropped: {e}");
+            }
+            let t_arm = if realtime {
+                start.elapsed().as_secs_f64()
+            } else {
+                t + 0.5 / p.fps
+            };
+            engine.tick_arm(t_arm, set_clock)?;
+            done += 1;
+            k += 1;
+            let el = start.elapsed().as_secs_f64();
+            if !json && el - last_line >= 1.0 {
+                last_line = el;
+                eprintln!(
+                    "t {:6.1} s  {:5.1} fps  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}",
+                    el,
+                    done as f64 / el,
+                    engine.stats.dropped,
+                    skipped,
+                    engine.all_entries().filter(|e| e.confirmed).count(),
+                    engine.arm.targets,
+                    engine.arm.grips.len()
+                );
+            }
+        }
+        let el = start.elapsed().as_secs_f64();
+        Ok(json!({
+            "frames": done, "dropped": engine.stats.dropped, "skipped": skipped, "seconds": el,
+            "fps": done as f64 / el, "detections": engine.stats.detections,
+            "confirmed": engine.all_entries().filter(|e| e.confirmed).count(),
+            "targets": engine.arm.targets, "harvested": engine.arm.grips.len(), "aborted": engine.arm.aborted,
+            "robot_x": engine.robot_x, "backend": "cpu",
+        }))
+    }
+    let lambda = 1.0 / p.counts_per_metre;
+    let calib = sim::kinect_v2();
+    match galil {
+        "model" => {
+            let rails = SimRails::new(ecfg.arm.rails.clone());
+            let engine = Engine::new(ecfg.clone(), calib, mount, lambda, modulus, rails)?;
+            drive(
+                engine,
+                &sim,
+                &spears,
+                frames,
+                false,
+                json,
+                &mut |r: &mut SimRails, t| r.now = t,
+            )
+        }
+        other => {
+            let (_sim_handle, addr) = if other == "sim" {
+                let g = GalilSim::start(0)?;
+                let a = g.addr;
+                (Some(g), a)
+            } else {
+                let a: std::net::SocketAddr = other
+                    .parse()
+                    .with_context(|| format!("--galil {other:?}: expected sim, model or HOST:PORT"))?;
+                (None, a)
+            };
+            let client = GalilClient::connect(addr, ecfg.arm.rails.clone())?;
+            let engine = Engine::new(ecfg.clone(), calib, mount, lambda, modulus, client)?;
+            drive(
+                engine,
+                &sim,
+                &spears,
+                frames,
+                true,
+                json,
+                &mut |_: &mut GalilClient<std::net::TcpStream>, _| {},
+            )
+        }
+    }
 }

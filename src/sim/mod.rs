@@ -165,6 +165,23 @@ impl Simulator {
         }
     }
 
+    /// Frame k's depth image and depth labels (no RGB, no truth): what the
+    /// engine's simulated camera and its stand-in detector need.
+    pub fn depth_frame_labelled(&self, k: usize) -> (DepthFrame, Vec<u16>) {
+        let fseed = crate::rng::hash64(self.seed, 0xF4A3_0000 + k as u64);
+        let dcam = self.depth_camera(k);
+        let (_, _, data, labels) = self.render_depth(&dcam, fseed);
+        (
+            DepthFrame {
+                width: dcam.calib.width,
+                height: dcam.calib.height,
+                data,
+                timestamp: k as f64 / self.profile.fps,
+            },
+            labels,
+        )
+    }
+
     /// Render frame k.
     pub fn frame(&self, k: usize) -> SimFrame {
         let fseed = crate::rng::hash64(self.seed, 0xF4A3_0000 + k as u64);

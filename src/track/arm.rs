@@ -242,7 +242,10 @@ impl Arm {
                         jaws: [bl + p[0] + self.cfg.d_g, p[1]],
                         estimate,
                     });
-                    reg.remove(id);
+                    if let Some(e) = reg.get_mut(id) {
+                        e.harvested = true;
+                        e.attainable = false;
+                    }
                     rails.move_to([p[0], p[1], 0.0])?;
                     self.state = ArmState::DropOff {
                         until: t + self.cfg.t_drop,
@@ -404,7 +407,7 @@ mod tests {
         // The jaws close on the spear: within 5 mm along the row, on its y.
         assert!((g.jaws[0] - 2.0).abs() < 0.005, "{g:?}");
         assert!((g.jaws[1] - 0.1).abs() < 1e-9, "{g:?}");
-        assert!(reg.entries.is_empty(), "harvested spears leave the register");
+        assert!(reg.entries[0].harvested, "the register records the harvest");
         assert_eq!(rails.outputs, 0, "gripper released after the drop-off");
         // Every commanded target was inside the workspace.
         assert!(rails.log.iter().all(|p| cfg.rails.workspace.check(*p).is_ok()));

@@ -46,6 +46,8 @@ pub struct Entry {
     pub confirmed: bool,
     /// Set false by the scheduler when the arm cannot reach it in time.
     pub attainable: bool,
+    /// The arm has gripped it (it stays until cropped, for the record).
+    pub harvested: bool,
 }
 
 /// The register.
@@ -108,18 +110,21 @@ impl Register {
                     harvestable: length >= self.cfg.h_t,
                     confirmed: 1 > self.cfg.t_r,
                     attainable: true,
+                    harvested: false,
                 });
                 Detection::Primary(id)
             }
         }
     }
 
-    /// Drop every entry whose base x (along the row) is below `x_behind`:
-    /// behind the arm's reach. Returns how many went.
-    pub fn crop(&mut self, x_behind: f64) -> usize {
-        let n = self.entries.len();
-        self.entries.retain(|e| e.base[0] >= x_behind);
-        n - self.entries.len()
+    /// Take out every entry whose base x (along the row) is below
+    /// `x_behind`: behind the arm's reach. Returns them.
+    pub fn crop(&mut self, x_behind: f64) -> Vec<Entry> {
+        let (gone, kept) = std::mem::take(&mut self.entries)
+            .into_iter()
+            .partition(|e| e.base[0] < x_behind);
+        self.entries = kept;
+        gone
     }
 
     pub fn get(&self, id: u64) -> Option<&Entry> {
@@ -130,7 +135,7 @@ impl Register {
         self.entries.iter_mut().find(|e| e.id == id)
     }
 
-    /// Remove an entry (harvested).
+    /// Remove an entry.
     pub fn remove(&mut self, id: u64) -> Option<Entry> {
         let i = self.entries.iter().position(|e| e.id == id)?;
         Some(self.entries.remove(i))
@@ -171,7 +176,7 @@ mod tests {
         }
         assert!(!r.get(1).unwrap().harvestable);
         r.detect([0.5, 0.0, 0.0], 0.3);
-        assert_eq!(r.crop(1.0), 1);
+        assert_eq!(r.crop(1.0).len(), 1);
         assert_eq!(r.entries.len(), 1);
         assert_eq!(r.entries[0].id, 1);
         // Each detection goes to the nearest entry within d_T.

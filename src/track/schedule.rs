@@ -37,7 +37,7 @@ impl std::str::FromStr for Strategy {
 }
 
 fn qualifies(e: &Entry) -> bool {
-    e.harvestable && e.attainable && e.confirmed
+    e.harvestable && e.attainable && e.confirmed && !e.harvested
 }
 
 /// δ_RHS of eq. 4.6: (V_g T_cy d_f, W, H), metres.
@@ -311,7 +311,7 @@ mod tests {
         assert!(!r.get(3).unwrap().attainable);
         assert!(r.get(4).unwrap().attainable && r.get(2).unwrap().attainable);
         // Next cycle: 2 harvested, 3 excluded, so 4.
-        r.remove(2);
+        r.get_mut(2).unwrap().harvested = true;
         assert_eq!(select_thesis(&mut r, 2.5, zone), Some(4));
     }
 }

@@ -1,0 +1,222 @@
+//! The engine end to end, per frame: odometry from the wheel encoder →
+//! depth frame → cloud → box mask → soil plane → clusters → CP filter →
+//! spear models ([`crate::spear::observe`]) → world base points into the
+//! asparagus register → the arm coordinator, ticked between frames.
+//!
+//! The CNN detector is not built yet (issue 6): the mask comes from a
+//! [`BoxMask`] — on simulated frames the truth's spear boxes (a perfect
+//! detector), or none.
+
+use std::collections::HashSet;
+
+use glam::DVec3;
+use serde::{Deserialize, Serialize};
+
+use crate::calib::CameraCalibration;
+use crate::error::Result;
+use crate::frame::{DepthFrame, OrganisedCloud};
+use crate::io::galil::MotionController;
+use crate::io::qsb::Odometer;
+use crate::pipeline::{Backend, CloudStage};
+use crate::sim::render::{mount_rotation, PosedCamera};
+use crate::spear::{observe, SpearPipelineConfig};
+use crate::track::arm::{Arm, ArmConfig};
+use crate::track::register::{Entry, Register, RegisterConfig};
+
+/// Everything the engine is configured with.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EngineConfig {
+    pub pipeline: SpearPipelineConfig,
+    pub register: RegisterConfig,
+    pub arm: ArmConfig,
+    /// Arm ticks per second between frames (default 100).
+    pub arm_rate_hz: f64,
+}
+
+/// Where the depth camera sits on the robot (the AHR-1 mount).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mount {
+    pub height: f64,
+    pub tilt_deg: f64,
+    /// World x of the camera when the encoder reads its first count.
+    pub start_x: f64,
+}
+
+/// Which depth pixels may hold spears.
+pub enum BoxMask<'a> {
+    /// Every pixel.
+    None,
+    /// Pixels inside the boxes (grown by 4 px) of these labels (simulated truth).
+    Labels {
+        labels: &'a [u16],
+        spears: &'a HashSet<u16>,
+    },
+}
+
+/// Running counts.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct EngineStats {
+    pub frames: u64,
+    /// Frames that failed (a corrupt frame, a stage error): dropped and counted.
+    pub dropped: u64,
+    pub detections: u64,
+    pub primaries: u64,
+}
+
+/// The engine.
+pub struct Engine<M: MotionController> {
+    pub cfg: EngineConfig,
+    mount: Mount,
+    calib: CameraCalibration,
+    stage: CloudStage,
+    pub register: Register,
+    /// Entries cropped from the register (behind the arm), for the record.
+    pub archive: Vec<Entry>,
+    pub arm: Arm,
+    pub rails: M,
+    odometer: Odometer,
+    last: Option<(f64, f64)>,
+    /// Ground speed estimate, m/s.
+    pub speed: f64,
+    pub robot_x: f64,
+    t_arm: f64,
+    pub stats: EngineStats,
+}
+
+impl<M: MotionController> Engine<M> {
+    /// An engine on the CPU backend for `calib`'s camera at `mount`, counting
+    /// `lambda` metres per encoder count modulo `modulus`.
+    pub fn new(
+        cfg: EngineConfig,
+        calib: CameraCalibration,
+        mount: Mount,
+        lambda: f64,
+        modulus: u32,
+        rails: M,
+    ) -> Result<Self> {
+        let stage = CloudStage::new(&Backend::Cpu, &calib, &Default::default())?;
+        Ok(Engine {
+            register: Register::new(cfg.register.clone()),
+            arm: Arm::new(cfg.arm.clone()),
+            cfg,
+            robot_x: mount.start_x,
+            mount,
+            calib,
+            stage,
+            archive: Vec::new(),
+            rails,
+            odometer: Odometer::new(lambda, modulus),
+            last: None,
+            speed: 0.0,
+            t_arm: f64::NEG_INFINITY,
+            stats: EngineStats::default(),
+        })
+    }
+
+    fn camera(&self, robot_x: f64) -> PosedCamera {
+        PosedCamera::new(
+            self.calib.clone(),
+            mount_rotation(self.mount.tilt_deg),
+            DVec3::new(robot_x, 0.0, self.mount.height),
+        )
+    }
+
+    /// Tick the arm up to time `t`, dead-reckoning the robot from the last
+    /// odometry at the estimated speed; `set_clock` sets a simulated
+    /// controller's clock (a real one runs on its own).
+    pub fn tick_arm(&mut self, t: f64, set_clock: &mut dyn FnMut(&mut M, f64)) -> Result<()> {
+        let dt = 1.0 / self.cfg.arm_rate_hz.max(1.0);
+        if !self.t_arm.is_finite() {
+            self.t_arm = t;
+        }
+        let (t0, x0) = self.last.unwrap_or((t, self.robot_x));
+        while self.t_arm <= t {
+            let ta = self.t_arm;
+            set_clock(&mut self.rails, ta);
+            let x = x0 + self.speed * (ta - t0);
+            self.arm.step(ta, x, self.speed, &mut self.register, &mut self.rails)?;
+            self.t_arm += dt;
+        }
+        Ok(())
+    }
+
+    /// One frame at time `t` with the encoder reading `count`. A frame the
+    /// pipeline cannot process is dropped and counted (its error returned).
+    pub fn frame(&mut self, t: f64, depth: &DepthFrame, count: u32, mask: BoxMask) -> Result<()> {
+        self.stats.frames += 1;
+        let x = self.mount.start_x + self.odometer.update(count);
+        if let Some((t0, x0)) = self.last {
+            if t > t0 {
+                // Smoothed: encoders at one count per quadrature cycle are coarse.
+                let v = (x - x0) / (t - t0);
+                self.speed = if self.stats.frames <= 2 {
+                    v
+                } else {
+                    0.7 * self.speed + 0.3 * v
+                };
+            }
+        }
+        self.last = Some((t, x));
+        self.robot_x = x;
+        let result = self.perceive(depth, mask, x);
+        if result.is_err() {
+            self.stats.dropped += 1;
+        }
+        // Crop what is behind the rails' back end.
+        let behind = self.arm.base_link_x(x) + self.cfg.arm.rails.workspace.min[0] - 0.1;
+        let gone = self.register.crop(behind);
+        self.archive.extend(gone);
+        result
+    }
+
+    fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
+        let cloud = self.stage.run(depth)?;
+        let masked = apply_mask(&cloud, &mask);
+        let (_, models) = observe(&self.cfg.pipeline, &cloud, &masked)?;
+        let cam = self.camera(robot_x);
+        for m in models {
+            let b = cam.to_world(DVec3::from_array(m.base));
+            self.stats.detections += 1;
+            if let crate::track::register::Detection::Primary(_) = self.register.detect(b.to_array(), m.length) {
+                self.stats.primaries += 1;
+            }
+        }
+        Ok(())
+    }
+
+    /// Every entry seen so far: archived and current.
+    pub fn all_entries(&self) -> impl Iterator<Item = &Entry> {
+        self.archive.iter().chain(&self.register.entries)
+    }
+}
+
+/// The cloud with pixels outside the mask invalidated.
+fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
+    let BoxMask::Labels { labels, spears } = mask else {
+        return cloud.clone();
+    };
+    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    let mut boxes: std::collections::HashMap<u16, [usize; 4]> = Default::default();
+    for (i, &l) in labels.iter().enumerate().take(w * h) {
+        let l = l & !crate::sim::tof::FLYING_BIT;
+        if spears.contains(&l) {
+            let (u, v) = (i % w, i / w);
+            let b = boxes.entry(l).or_insert([u, v, u, v]);
+            *b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
+        }
+    }
+    let mut keep = vec![false; w * h];
+    for b in boxes.values() {
+        for v in b[1].saturating_sub(4)..(b[3] + 5).min(h) {
+            keep[v * w + b[0].saturating_sub(4)..v * w + (b[2] + 5).min(w)].fill(true);
+        }
+    }
+    let mut out = cloud.clone();
+    for (p, k) in out.points.iter_mut().zip(keep) {
+        if !k {
+            *p = glam::Vec4::ZERO;
+        }
+    }
+    out
+}

@@ -1,0 +1,317 @@
+//! `eval harvest`: the thesis' field trial of AHR-2 (section 5.4.2, lines
+//! ~7485-8060, Table 5.4) on simulated `field-nz` rows. Per ground speed,
+//! `sections` test sections of `section_length` metres, each its own seeded
+//! row with a run-up so that the robot is at speed and the register and arm
+//! are in their steady state before the section; the engine runs end to end
+//! on the CPU backend with the rails as a kinematic model ([`SimRails`]),
+//! and the ground truth is the simulator's: every spear whose base lies in
+//! the section, eligible when its z-height is at least h_t (the thesis used
+//! z-height as its ground truth too).
+//!
+//! The three perspectives of Table 5.4 (definitions at lines ~7764-7860):
+//! - All Detections: TP = detected and classified right (harvestable and
+//!   eligible, or not harvestable and not eligible), FP = detected and
+//!   classified wrong, FN = not detected;
+//! - Targets Only: TP = eligible and classified harvestable, FP = not
+//!   eligible and classified harvestable, FN = eligible and not detected;
+//! - Harvests: TP = eligible and gripped, FP = not eligible and gripped,
+//!   FN = eligible and not gripped.
+//!
+//! A spear is detected when a confirmed register entry lies within 50 mm of
+//! its base (each entry matches one spear, nearest first); it is gripped
+//! when the jaws close within 30 mm along and 20 mm across the row of its
+//! base (assumed jaw capture window).
+//!
+//! The detector stage is not built yet: the mask is the truth's spear boxes
+//! (a perfect detector), so these figures are an upper bound on what the
+//! thesis' CNN would allow.
+
+use std::collections::HashSet;
+
+use serde::Serialize;
+
+use crate::engine::{BoxMask, Engine, EngineConfig, Mount};
+use crate::error::{Error, Result};
+use crate::sim::scene::ObjectClass;
+use crate::sim::{Profile, Simulator, TofConfig};
+use crate::track::arm::SimRails;
+
+/// What to run.
+#[derive(Clone, Debug)]
+pub struct HarvestEval {
+    pub speeds: Vec<f64>,
+    pub sections: usize,
+    pub section_length: f64,
+    /// Camera frame rate, frames/s.
+    pub fps: f64,
+    pub seed: u64,
+}
+
+/// TP, FP, FN and the ratios.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Block {
+    pub entries: usize,
+    pub tp: usize,
+    pub fp: usize,
+    pub fn_: usize,
+    pub precision: f64,
+    pub recall: f64,
+}
+
+impl Block {
+    fn finish(mut self) -> Self {
+        self.entries = self.tp + self.fp + self.fn_;
+        self.precision = self.tp as f64 / (self.tp + self.fp).max(1) as f64;
+        self.recall = self.tp as f64 / (self.tp + self.fn_).max(1) as f64;
+        self
+    }
+    fn add(&mut self, o: &Block) {
+        self.tp += o.tp;
+        self.fp += o.fp;
+        self.fn_ += o.fn_;
+    }
+}
+
+/// One speed's figures.
+#[derive(Clone, Debug, Serialize)]
+pub struct SpeedResult {
+    pub speed: f64,
+    pub spears: usize,
+    pub eligible: usize,
+    pub all_detections: Block,
+    pub targets_only: Block,
+    pub harvests: Block,
+    /// Median distance (x, y) of matched entries' base points from the truth, mm.
+    pub base_error_median_mm: f64,
+    /// Mean detections per matched entry.
+    pub frames_per_spear: f64,
+    pub frames: u64,
+    pub dropped_frames: u64,
+    pub targets: u64,
+    pub grips: usize,
+}
+
+/// Run every speed; `progress(done, total)` after each section.
+pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, usize)) -> Result<Vec<SpeedResult>> {
+    if e.speeds.is_empty() || e.sections == 0 || !(e.fps > 0.0) || !(e.section_length > 0.0) {
+        return Err(Error::Config(
+            "eval harvest needs speeds, at least one section, a positive fps and section length".into(),
+        ));
+    }
+    let total = e.speeds.len() * e.sections;
+    let mut out = Vec::new();
+    for (si, &speed) in e.speeds.iter().enumerate() {
+        if !(speed > 0.0 && speed < 3.0) {
+            return Err(Error::Config(format!("speed {speed} m/s is outside (0, 3)")));
+        }
+        let mut blocks = [Block::default(), Block::default(), Block::default()];
+        let (mut errs, mut dets, mut spears, mut eligible) = (Vec::new(), Vec::new(), 0, 0);
+        let (mut frames, mut dropped, mut targets, mut grips) = (0, 0, 0, 0);
+        for s in 0..e.sections {
+            let r = section(e, cfg, speed, e.seed + 1000 * si as u64 + s as u64)?;
+            for (b, o) in blocks.iter_mut().zip(&r.blocks) {
+                b.add(o);
+            }
+            errs.extend(r.base_errors);
+            dets.extend(r.detections);
+            spears += r.spears;
+            eligible += r.eligible;
+            frames += r.frames;
+            dropped += r.dropped;
+            targets += r.targets;
+            grips += r.grips;
+            progress(si * e.sections + s + 1, total);
+        }
+        errs.sort_by(f64::total_cmp);
+        let [a, t, h] = blocks;
+        out.push(SpeedResult {
+            speed,
+            spears,
+            eligible,
+            all_detections: a.finish(),
+            targets_only: t.finish(),
+            harvests: h.finish(),
+            base_error_median_mm: errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN),
+            frames_per_spear: dets.iter().sum::<f64>() / dets.len().max(1) as f64,
+            frames,
+            dropped_frames: dropped,
+            targets,
+            grips,
+        });
+    }
+    Ok(out)
+}
+
+struct SectionResult {
+    blocks: [Block; 3],
+    base_errors: Vec<f64>,
+    detections: Vec<f64>,
+    spears: usize,
+    eligible: usize,
+    frames: u64,
+    dropped: u64,
+    targets: u64,
+    grips: usize,
+}
+
+fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result<SectionResult> {
+    let run_up = 3.0;
+    let (a, b) = (run_up, run_up + e.section_length);
+    // Run until the arm's home has passed the section's end.
+    let x_end = b + cfg.arm.camera_ahead + 0.5;
+    let frames = (x_end / speed * e.fps).ceil() as usize + 1;
+    let profile = Profile::parse(&format!("field-nz:speed={speed},fps={},length={}", e.fps, x_end + 4.0))?;
+    let sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
+    let p = &sim.profile;
+    let mount = Mount {
+        height: p.camera_height,
+        tilt_deg: p.tilt_deg,
+        start_x: p.start_x,
+    };
+    let modulus = 1u32 << 24;
+    let rails = SimRails::new(cfg.arm.rails.clone());
+    let mut engine = Engine::new(
+        cfg.clone(),
+        crate::sim::kinect_v2(),
+        mount,
+        1.0 / p.counts_per_metre,
+        modulus,
+        rails,
+    )?;
+    let spear_labels: HashSet<u16> = sim
+        .scene
+        .objects
+        .iter()
+        .filter(|o| o.class == ObjectClass::Spear)
+        .map(|o| o.label)
+        .collect();
+    for k in 0..frames {
+        let t = k as f64 / e.fps;
+        let (depth, labels) = sim.depth_frame_labelled(k);
+        let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
+        let count = counts.rem_euclid(modulus as i64) as u32;
+        let mask = BoxMask::Labels {
+            labels: &labels,
+            spears: &spear_labels,
+        };
+        // A dropped frame is counted by the engine; the run goes on.
+        let _ = engine.frame(t, &depth, count, mask);
+        engine.tick_arm(t + 0.5 / e.fps, &mut |r: &mut SimRails, t| r.now = t)?;
+    }
+    // The truth of the section.
+    let h_t = cfg.register.h_t;
+    let truth: Vec<(usize, [f64; 2], bool)> = sim
+        .scene
+        .spears
+        .iter()
+        .enumerate()
+        .filter(|(_, s)| (a..b).contains(&s.base.x))
+        .map(|(i, s)| (i, [s.base.x, s.base.y], s.z_height >= h_t))
+        .collect();
+    // Confirmed entries matched to truth spears, nearest pairs first.
+    let entries: Vec<_> = engine.all_entries().filter(|e| e.confirmed).collect();
+    let mut pairs = Vec::new();
+    for (ti, (_, tb, _)) in truth.iter().enumerate() {
+        for (ei, en) in entries.iter().enumerate() {
+            let d = ((en.base[0] - tb[0]).powi(2) + (en.base[1] - tb[1]).powi(2)).sqrt();
+            if d <= 0.05 {
+                pairs.push((d, ti, ei));
+            }
+        }
+    }
+    pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
+    let (mut t_used, mut e_used) = (vec![None; truth.len()], vec![false; entries.len()]);
+    let (mut base_errors, mut detections) = (Vec::new(), Vec::new());
+    for (d, ti, ei) in pairs {
+        if t_used[ti].is_none() && !e_used[ei] {
+            t_used[ti] = Some(ei);
+            e_used[ei] = true;
+            base_errors.push(d * 1e3);
+            detections.push(entries[ei].points.len() as f64);
+        }
+    }
+    // Gripped spears: the nearest spear inside the jaws' window.
+    let mut gripped = HashSet::new();
+    for g in &engine.arm.grips {
+        let hit = sim
+            .scene
+            .spears
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| (s.base.x - g.jaws[0]).abs() <= 0.03 && (s.base.y - g.jaws[1]).abs() <= 0.02)
+            .min_by(|x, y| {
+                let dx = |s: &crate::sim::scene::Spear| (s.base.x - g.jaws[0]).hypot(s.base.y - g.jaws[1]);
+                dx(x.1).total_cmp(&dx(y.1))
+            });
+        if let Some((i, _)) = hit {
+            gripped.insert(i);
+        }
+    }
+    let mut blocks = [Block::default(), Block::default(), Block::default()];
+    for (ti, &(si, _, elig)) in truth.iter().enumerate() {
+        let green = t_used[ti].map(|ei| entries[ei].harvestable);
+        match green {
+            Some(g) if g == elig => blocks[0].tp += 1,
+            Some(_) => blocks[0].fp += 1,
+            None => blocks[0].fn_ += 1,
+        }
+        match (elig, green) {
+            (true, Some(true)) => blocks[1].tp += 1,
+            (false, Some(true)) => blocks[1].fp += 1,
+            (true, None) => blocks[1].fn_ += 1,
+            _ => {}
+        }
+        match (elig, gripped.contains(&si)) {
+            (true, true) => blocks[2].tp += 1,
+            (false, true) => blocks[2].fp += 1,
+            (true, false) => blocks[2].fn_ += 1,
+            _ => {}
+        }
+    }
+    Ok(SectionResult {
+        blocks,
+        base_errors,
+        detections,
+        spears: truth.len(),
+        eligible: truth.iter().filter(|t| t.2).count(),
+        frames: engine.stats.frames,
+        dropped: engine.stats.dropped,
+        targets: engine.arm.targets,
+        grips: engine.arm.grips.len(),
+    })
+}
+
+/// Recall and precision against speed, one panel per perspective.
+pub fn plot(results: &[SpeedResult], path: &std::path::Path) -> Result<()> {
+    use super::plot::{write_panels, Panel, Series};
+    let series = |f: &dyn Fn(&SpeedResult) -> &Block| {
+        vec![
+            Series {
+                label: "RECALL".into(),
+                color: [200, 40, 40],
+                dashed: false,
+                points: results.iter().map(|r| (r.speed, f(r).recall)).collect(),
+            },
+            Series {
+                label: "PRECISION".into(),
+                color: [40, 40, 200],
+                dashed: true,
+                points: results.iter().map(|r| (r.speed, f(r).precision)).collect(),
+            },
+        ]
+    };
+    let panel = |title: &str, f: &dyn Fn(&SpeedResult) -> &Block| Panel {
+        title: title.into(),
+        x_label: "SPEED M/S".into(),
+        y_label: "RATIO".into(),
+        series: series(f),
+    };
+    write_panels(
+        path,
+        &[
+            panel("ALL DETECTIONS", &|r| &r.all_detections),
+            panel("TARGETS ONLY", &|r| &r.targets_only),
+            panel("HARVESTS", &|r| &r.harvests),
+        ],
+    )
+}

@@ -1,0 +1,84 @@
+//! The engine end to end from the command line: `run` against the Galil
+//! simulator (real time) and the rails model, `eval harvest` deterministic
+//! per seed, `calibrate encoder`.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+fn run(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("binary runs");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn json(args: &[&str]) -> Value {
+    let (ok, out, err) = run(args);
+    assert!(ok, "{args:?} failed: {err}");
+    serde_json::from_str(&out).unwrap_or_else(|e| panic!("{args:?}: not JSON ({e}): {out}"))
+}
+
+#[test]
+fn run_completes_against_the_galil_simulator_and_the_rails_model() {
+    for galil in ["sim", "model"] {
+        let v = json(&["run", "--frames", "40", "--galil", galil, "--json"]);
+        assert_eq!(v["frames"], 40, "{v}");
+        assert_eq!(v["dropped"], 0, "{v}");
+        assert!(v["detections"].as_u64().unwrap() > 0, "{v}");
+        assert!(v["robot_x"].as_f64().unwrap() > 0.0, "{v}");
+    }
+    let (ok, _, err) = run(&["run", "--frames", "5", "--galil", "nonsense"]);
+    assert!(!ok && err.contains("expected sim, model or HOST:PORT"), "{err}");
+    let (ok, _, err) = run(&["run", "--frames", "5", "--source", "camera:0"]);
+    assert!(!ok && err.contains("only sim:PROFILE"), "{err}");
+}
+
+#[test]
+fn eval_harvest_is_deterministic_per_seed() {
+    let args = [
+        "eval",
+        "harvest",
+        "--speeds",
+        "0.7",
+        "--sections",
+        "1",
+        "--length",
+        "2",
+        "--fps",
+        "6",
+        "--json",
+    ];
+    let a = json(&args);
+    let b = json(&args);
+    assert_eq!(a, b);
+    let s = &a["speeds"][0];
+    for block in ["all_detections", "targets_only", "harvests"] {
+        let e = s[block]["entries"].as_u64().unwrap();
+        let sum: u64 = ["tp", "fp", "fn_"].iter().map(|k| s[block][k].as_u64().unwrap()).sum();
+        assert_eq!(e, sum, "{block}: {s}");
+    }
+    assert_eq!(s["all_detections"]["entries"], s["spears"], "{s}");
+    assert!(s["spears"].as_u64().unwrap() > 5, "{s}");
+    let mut other = args.to_vec();
+    other.extend(["--seed", "2"]);
+    assert_ne!(json(&other), a, "another seed, another row");
+}
+
+#[test]
+fn calibrate_encoder_fits_lambda() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("pairs.csv");
+    std::fs::write(&p, "distance_m,counts\n1.0,2000\n2.0,4001\n0.5,999\n").unwrap();
+    let v = json(&["calibrate", "encoder", "--pairs", p.to_str().unwrap(), "--json"]);
+    assert!((v["lambda_m_per_count"].as_f64().unwrap() - 0.0005).abs() < 1e-6, "{v}");
+    std::fs::write(&p, "1.0,2000\nnot,a number\n").unwrap();
+    let (ok, _, err) = run(&["calibrate", "encoder", "--pairs", p.to_str().unwrap()]);
+    assert!(!ok && err.contains(":2: expected `distance_m,counts`"), "{err}");
+}
