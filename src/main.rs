@@ -195,6 +195,17 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum CalibrateCmd {
+    /// Hand-eye A_HE (eqs. 4.11-4.14) from a CSV of `cam_x,cam_y,cam_z,base_x,base_y,base_z` rows
+    /// (camera-mount point, base-link point, metres; a header line is allowed).
+    HandEye {
+        #[arg(long)]
+        pairs: PathBuf,
+        /// Write the transform here (TOML: rotation rows, translation).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Encoder λ (eq. 4.10) from a CSV of `distance_m,counts` rows (a header line is allowed).
     Encoder {
         #[arg(long)]
@@ -866,30 +877,40 @@ fn main() -> anyhow::Result<()> {
             }
         }
         Cmd::Calibrate {
+            what: CalibrateCmd::HandEye { pairs, out, json },
+        } => {
+            use asparagus_vision::track::frames::{fit_rigid, rms, BaseLink, CameraMount, Point};
+            let rows = read_csv(&pairs, 6)?;
+            let cam: Vec<Point<CameraMount>> = rows.iter().map(|r| Point::new(r[0], r[1], r[2])).collect();
+            let base: Vec<Point<BaseLink>> = rows.iter().map(|r| Point::new(r[3], r[4], r[5])).collect();
+            let t = fit_rigid(&cam, &base)?;
+            let e = rms(&t, &cam, &base);
+            let rot = t.rotation.transpose().to_cols_array_2d(); // rows
+            let v =
+                json!({"rotation_rows": rot, "translation": t.translation.to_array(), "pairs": rows.len(), "rms_m": e});
+            if let Some(o) = &out {
+                let text = format!(
+                    "# Hand-eye A_HE (camera mount -> base link), from {} pairs, rms {:.6} m\n[hand_eye]\nrotation_rows = {:?}\ntranslation = {:?}\n",
+                    rows.len(), e, rot, t.translation.to_array()
+                );
+                std::fs::write(o, text).with_context(|| format!("{}", o.display()))?;
+            }
+            if json {
+                println!("{v}");
+            } else {
+                println!(
+                    "A_HE from {} pairs, rms {:.4} mm: R rows {:?}, T {:?}",
+                    rows.len(),
+                    e * 1e3,
+                    rot,
+                    t.translation.to_array()
+                );
+            }
+        }
+        Cmd::Calibrate {
             what: CalibrateCmd::Encoder { pairs, json },
         } => {
-            let text = std::fs::read_to_string(&pairs).with_context(|| format!("{}", pairs.display()))?;
-            let mut v = Vec::new();
-            for (n, line) in text.lines().enumerate() {
-                let line = line.trim();
-                if line.is_empty() || line.starts_with('#') {
-                    continue;
-                }
-                let f: Vec<&str> = line.split(',').map(str::trim).collect();
-                match (
-                    f.len(),
-                    f.first().and_then(|x| x.parse::<f64>().ok()),
-                    f.get(1).and_then(|x| x.parse::<f64>().ok()),
-                ) {
-                    (2, Some(d), Some(c)) => v.push((d, c)),
-                    _ if n == 0 => continue, // a header
-                    _ => bail!(
-                        "{}:{}: expected `distance_m,counts`, got {line:?}",
-                        pairs.display(),
-                        n + 1
-                    ),
-                }
-            }
+            let v: Vec<(f64, f64)> = read_csv(&pairs, 2)?.into_iter().map(|r| (r[0], r[1])).collect();
             let lambda = asparagus_vision::io::qsb::calibrate_lambda(&v)?;
             let rms = (v.iter().map(|(d, c)| (d - lambda * c).powi(2)).sum::<f64>() / v.len() as f64).sqrt();
             if json {
@@ -1086,4 +1107,30 @@ fn run_engine(
             )
         }
     }
+}
+
+/// Rows of `n` numbers from a CSV file; a first line that is not numbers is a header.
+fn read_csv(path: &std::path::Path, n: usize) -> anyhow::Result<Vec<Vec<f64>>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let mut rows = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let f: Option<Vec<f64>> = line
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+            .collect();
+        match f {
+            Some(f) if f.len() == n => rows.push(f),
+            _ if k == 0 => continue, // a header
+            _ => bail!(
+                "{}:{}: expected {n} comma-separated numbers, got {line:?}",
+                path.display(),
+                k + 1
+            ),
+        }
+    }
+    Ok(rows)
 }

@@ -80,5 +80,61 @@ fn calibrate_encoder_fits_lambda() {
     assert!((v["lambda_m_per_count"].as_f64().unwrap() - 0.0005).abs() < 1e-6, "{v}");
     std::fs::write(&p, "1.0,2000\nnot,a number\n").unwrap();
     let (ok, _, err) = run(&["calibrate", "encoder", "--pairs", p.to_str().unwrap()]);
-    assert!(!ok && err.contains(":2: expected `distance_m,counts`"), "{err}");
+    assert!(!ok && err.contains(":2: expected 2 comma-separated numbers"), "{err}");
+}
+
+#[test]
+fn calibrate_hand_eye_recovers_a_known_transform() {
+    // Base = R_z(90°) cam + (1, 2, 3): (x, y, z) -> (-y + 1, x + 2, z + 3).
+    let cam = [
+        [0.1, 0.2, 1.0],
+        [0.3, -0.1, 1.2],
+        [-0.2, 0.0, 0.9],
+        [0.0, 0.3, 1.1],
+        [0.25, 0.25, 1.3],
+    ];
+    let mut csv = String::from("cx,cy,cz,bx,by,bz\n");
+    for c in cam {
+        csv += &format!(
+            "{},{},{},{},{},{}\n",
+            c[0],
+            c[1],
+            c[2],
+            -c[1] + 1.0,
+            c[0] + 2.0,
+            c[2] + 3.0
+        );
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("he.csv");
+    let out = dir.path().join("he.toml");
+    std::fs::write(&p, csv).unwrap();
+    let v = json(&[
+        "calibrate",
+        "hand-eye",
+        "--pairs",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(v["rms_m"].as_f64().unwrap() < 1e-9, "{v}");
+    let t: Vec<f64> = v["translation"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!(
+        (t[0] - 1.0).abs() < 1e-9 && (t[1] - 2.0).abs() < 1e-9 && (t[2] - 3.0).abs() < 1e-9,
+        "{v}"
+    );
+    let r0: Vec<f64> = v["rotation_rows"][0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    assert!((r0[1] + 1.0).abs() < 1e-9, "first row is (0, -1, 0): {v}");
+    assert!(std::fs::read_to_string(&out).unwrap().contains("[hand_eye]"));
 }

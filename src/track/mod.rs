@@ -3,6 +3,7 @@
 //! and target scheduling (4.3.5, 5.3).
 
 pub mod arm;
+pub mod frames;
 pub mod register;
 pub mod schedule;
 pub mod sync;
