@@ -1,4 +1,5 @@
-//! The engine end to end, per frame: odometry from the wheel encoder →
+//! The engine end to end, per frame (cloud, plane and clusters on the chosen
+//! backend; CP filter and models on the CPU): odometry from the wheel encoder →
 //! depth frame → cloud → box mask → soil plane → clusters → CP filter →
 //! spear models ([`crate::spear::observe`]) → world base points into the
 //! asparagus register → the arm coordinator, ticked between frames.
@@ -69,6 +70,7 @@ pub struct Engine<M: MotionController> {
     pub cfg: EngineConfig,
     mount: Mount,
     calib: CameraCalibration,
+    backend: Backend,
     stage: CloudStage,
     pub register: Register,
     /// Entries cropped from the register (behind the arm), for the record.
@@ -85,17 +87,19 @@ pub struct Engine<M: MotionController> {
 }
 
 impl<M: MotionController> Engine<M> {
-    /// An engine on the CPU backend for `calib`'s camera at `mount`, counting
+    /// An engine on `backend` for `calib`'s camera at `mount`, counting
     /// `lambda` metres per encoder count modulo `modulus`.
+    #[allow(clippy::too_many_arguments)]
     pub fn new(
         cfg: EngineConfig,
+        backend: Backend,
         calib: CameraCalibration,
         mount: Mount,
         lambda: f64,
         modulus: u32,
         rails: M,
     ) -> Result<Self> {
-        let stage = CloudStage::new(&Backend::Cpu, &calib, &Default::default())?;
+        let stage = CloudStage::new(&backend, &calib, &Default::default())?;
         Ok(Engine {
             register: Register::new(cfg.register.clone()),
             arm: Arm::new(cfg.arm.clone()),
@@ -103,6 +107,7 @@ impl<M: MotionController> Engine<M> {
             robot_x: mount.start_x,
             mount,
             calib,
+            backend,
             stage,
             archive: Vec::new(),
             rails,
@@ -173,7 +178,7 @@ impl<M: MotionController> Engine<M> {
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
         let cloud = self.stage.run(depth)?;
         let masked = apply_mask(&cloud, &mask);
-        let (_, models) = observe(&self.cfg.pipeline, &cloud, &masked)?;
+        let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
         let cam = self.camera(robot_x);
         for m in models {
             let b = cam.to_world(DVec3::from_array(m.base));

@@ -171,6 +171,9 @@ enum Cmd {
         /// Target strategy: thesis or lookahead.
         #[arg(long, default_value = "thesis")]
         strategy: String,
+        /// auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any adapter, lavapipe included).
+        #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+        backend: BackendChoice,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         #[arg(long)]
@@ -853,19 +856,22 @@ fn main() -> anyhow::Result<()> {
             frames,
             galil,
             strategy,
+            backend,
             seed,
             json,
         } => {
             let mut ecfg = engine_config(&cfg);
             ecfg.arm.strategy = strategy.parse().map_err(anyhow::Error::msg)?;
-            let summary = run_engine(&ecfg, &source, frames, &galil, seed, json)?;
+            let backend = Backend::select(backend, &cfg.gpu)?;
+            let summary = run_engine(&ecfg, backend, &source, frames, &galil, seed, json)?;
             if json {
                 println!("{summary}");
             } else {
                 println!(
-                    "ran {} frames ({} dropped, {} skipped to keep up) in {:.1} s: {} detections, {} spears confirmed, {} targets, {} harvested; backend cpu",
+                    "ran {} frames ({} dropped, {} skipped to keep up) in {:.1} s: {} detections, {} spears confirmed, {} targets, {} harvested; backend {}",
                     summary["frames"], summary["dropped"], summary["skipped"], summary["seconds"].as_f64().unwrap_or(0.0),
-                    summary["detections"], summary["confirmed"], summary["targets"], summary["harvested"]
+                    summary["detections"], summary["confirmed"], summary["targets"], summary["harvested"],
+                    summary["backend"].as_str().unwrap_or("?")
                 );
             }
         }
@@ -965,6 +971,7 @@ fn engine_config(cfg: &Config) -> asparagus_vision::engine::EngineConfig {
 /// against the rails model.
 fn run_engine(
     ecfg: &asparagus_vision::engine::EngineConfig,
+    backend: Backend,
     source: &str,
     frames: usize,
     galil: &str,
@@ -995,7 +1002,14 @@ fn run_engine(
         .map(|o| o.label)
         .collect();
     let modulus = 1u32 << 24;
-    eprintln!("backend: cpu (the one-submission GPU pipeline is not built yet); source {source}; controller {galil}");
+    let backend_name = match &backend {
+        Backend::Cpu => "cpu".to_string(),
+        Backend::Gpu(ctx) => format!("gpu ({})", ctx.adapter_name()),
+    };
+    eprintln!(
+        "backend: {backend_name} for cloud, plane and clusters, CP filter and models on the CPU ({}); source {source}; controller {galil}",
+        if matches!(backend, Backend::Cpu) { "no hardware GPU found or asked for" } else { "not yet one submission" }
+    );
     fn drive<M: MotionController>(
         mut engine: Engine<M>,
         sim: &Simulator,
@@ -1003,6 +1017,7 @@ fn run_engine(
         frames: usize,
         realtime: bool,
         json: bool,
+        backend_name: &str,
         set_clock: &mut dyn FnMut(&mut M, f64),
     ) -> anyhow::Result<serde_json::Value> {
         let p = &sim.profile;
@@ -1064,7 +1079,7 @@ fn run_engine(
             "fps": done as f64 / el, "detections": engine.stats.detections,
             "confirmed": engine.all_entries().filter(|e| e.confirmed).count(),
             "targets": engine.arm.targets, "harvested": engine.arm.grips.len(), "aborted": engine.arm.aborted,
-            "robot_x": engine.robot_x, "backend": "cpu",
+            "robot_x": engine.robot_x, "backend": backend_name,
         }))
     }
     let lambda = 1.0 / p.counts_per_metre;
@@ -1072,7 +1087,7 @@ fn run_engine(
     match galil {
         "model" => {
             let rails = SimRails::new(ecfg.arm.rails.clone());
-            let engine = Engine::new(ecfg.clone(), calib, mount, lambda, modulus, rails)?;
+            let engine = Engine::new(ecfg.clone(), backend, calib, mount, lambda, modulus, rails)?;
             drive(
                 engine,
                 &sim,
@@ -1080,6 +1095,7 @@ fn run_engine(
                 frames,
                 false,
                 json,
+                &backend_name,
                 &mut |r: &mut SimRails, t| r.now = t,
             )
         }
@@ -1095,7 +1111,7 @@ fn run_engine(
                 (None, a)
             };
             let client = GalilClient::connect(addr, ecfg.arm.rails.clone())?;
-            let engine = Engine::new(ecfg.clone(), calib, mount, lambda, modulus, client)?;
+            let engine = Engine::new(ecfg.clone(), backend, calib, mount, lambda, modulus, client)?;
             drive(
                 engine,
                 &sim,
@@ -1103,6 +1119,7 @@ fn run_engine(
                 frames,
                 true,
                 json,
+                &backend_name,
                 &mut |_: &mut GalilClient<std::net::TcpStream>, _| {},
             )
         }

@@ -367,19 +367,24 @@ pub struct SpearPipelineConfig {
 /// One frame's spears (camera frame) and the soil plane: the plane is fitted
 /// on `cloud`, the spears are modelled from `masked` (the cloud after the
 /// detector's box mask; pass `cloud` again when there is none).
+///
+/// The soil plane and the clusters run on `backend` (GPU kernels or their
+/// CPU twins, identical results); the CP filter and the models run on the
+/// CPU here (their kernels are not yet chained into one GPU submission).
 pub fn observe(
     cfg: &SpearPipelineConfig,
+    backend: &crate::pipeline::Backend,
     cloud: &crate::frame::OrganisedCloud,
     masked: &crate::frame::OrganisedCloud,
 ) -> crate::Result<(Option<[f64; 4]>, Vec<SpearObservation>)> {
-    let fit = crate::soil::fit_plane(&crate::pipeline::Backend::Cpu, cfg.soil.method, &cfg.soil, cloud)?;
+    let fit = crate::soil::fit_plane(backend, cfg.soil.method, &cfg.soil, cloud)?;
     let Some(plane) = fit.plane else {
         return Ok((None, Vec::new()));
     };
     let (rest, _) = crate::soil::remove_plane_cpu(plane, cfg.soil.band_below, cfg.soil.band_above, &masked.points);
     // Points below the soil band are not spears.
     let rest: Vec<Vec4> = rest.into_iter().filter(|p| height(&plane, v3(*p)) > 0.0).collect();
-    let clusters = crate::cluster::extract(&crate::pipeline::Backend::Cpu, &cfg.cluster, &rest)?;
+    let clusters = crate::cluster::extract(backend, &cfg.cluster, &rest)?;
     let mut out = Vec::new();
     for (id, c) in clusters.iter().enumerate() {
         let kept = if cfg.no_cp_filter {

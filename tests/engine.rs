@@ -1,5 +1,5 @@
 //! The engine end to end from the command line: `run` against the Galil
-//! simulator (real time) and the rails model, `eval harvest` deterministic
+//! simulator (real time) and the rails model, on the CPU and on lavapipe, `eval harvest` deterministic
 //! per seed, `calibrate encoder`.
 
 use std::process::Command;
@@ -33,6 +33,13 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
         assert_eq!(v["dropped"], 0, "{v}");
         assert!(v["detections"].as_u64().unwrap() > 0, "{v}");
         assert!(v["robot_x"].as_f64().unwrap() > 0.0, "{v}");
+    }
+    // On lavapipe (cloud, plane and clusters as GPU kernels) the same detections as on the CPU.
+    let cpu = json(&["run", "--frames", "8", "--galil", "model", "--backend", "cpu", "--json"]);
+    let gpu = json(&["run", "--frames", "8", "--galil", "model", "--backend", "gpu", "--json"]);
+    assert!(gpu["backend"].as_str().unwrap().starts_with("gpu"), "{gpu}");
+    for k in ["detections", "confirmed", "targets", "frames"] {
+        assert_eq!(cpu[k], gpu[k], "{k}: cpu {cpu} gpu {gpu}");
     }
     let (ok, _, err) = run(&["run", "--frames", "5", "--galil", "nonsense"]);
     assert!(!ok && err.contains("expected sim, model or HOST:PORT"), "{err}");

@@ -172,6 +172,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     let rails = SimRails::new(cfg.arm.rails.clone());
     let mut engine = Engine::new(
         cfg.clone(),
+        crate::pipeline::Backend::Cpu,
         crate::sim::kinect_v2(),
         mount,
         1.0 / p.counts_per_metre,

@@ -115,7 +115,7 @@ pub fn run(
         let cloud = stage.run(&frame.depth)?;
         let mut masked = cloud.clone();
         truth_box_mask(&frame, &mut masked);
-        let (_, models) = observe(cfg, &cloud, &masked)?;
+        let (_, models) = observe(cfg, &Backend::Cpu, &cloud, &masked)?;
         let t = &frame.truth;
         let cam = sim.depth_camera(f * 90);
         let (w, h) = (frame.depth.width as f64, frame.depth.height as f64);
