@@ -1010,6 +1010,7 @@ fn run_engine(
         "backend: {backend_name} for cloud, plane and clusters, CP filter and models on the CPU ({}); source {source}; controller {galil}",
         if matches!(backend, Backend::Cpu) { "no hardware GPU found or asked for" } else { "not yet one submission" }
     );
+    #[allow(clippy::too_many_arguments)]
     fn drive<M: MotionController>(
         mut engine: Engine<M>,
         sim: &Simulator,
