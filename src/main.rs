@@ -1022,8 +1022,23 @@ fn run_engine(
         set_clock: &mut dyn FnMut(&mut M, f64),
     ) -> anyhow::Result<serde_json::Value> {
         let p = &sim.profile;
+        // The wheel encoder: the QSB-D simulator on a pseudo-terminal, read
+        // through the real client each frame (the simulator holds the count
+        // the wheel has turned to).
+        let qsb_sims = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+        let q2 = qsb_sims.clone();
+        let mut qsb = asparagus_vision::io::qsb::QsbClient::with_opener(
+            "sim",
+            Default::default(),
+            Box::new(move || {
+                let (s, port) = asparagus_vision::io::qsb::QsbSim::start(80.0)?;
+                q2.lock().unwrap_or_else(|e| e.into_inner()).push(s);
+                Ok(port)
+            }),
+        )?;
         let start = std::time::Instant::now();
         let (mut k, mut done, mut skipped, mut last_line) = (0usize, 0usize, 0usize, 0.0f64);
+        let mut enc_failures = 0;
         while done < frames {
             let t = if realtime {
                 // Real time: the frame the camera would deliver now; the ones missed are skipped.
@@ -1039,7 +1054,23 @@ fn run_engine(
             };
             let (depth, labels) = sim.depth_frame_labelled(k);
             let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
-            let count = counts.rem_euclid(1i64 << 24) as u32;
+            if let Some(s) = qsb_sims.lock().unwrap_or_else(|e| e.into_inner()).last() {
+                s.state.lock().unwrap_or_else(|e| e.into_inner()).count = counts.rem_euclid(1i64 << 24) as u32;
+            }
+            let count = match qsb.read_count() {
+                Ok(r) => r.count,
+                Err(e) => {
+                    // Counted by the client; the frame is dropped (no odometry for it).
+                    tracing::warn!("frame {k}: encoder: {e}");
+                    enc_failures += 1;
+                    if enc_failures > 100 {
+                        bail!("the encoder failed 100 times in a row; last: {e}");
+                    }
+                    k += 1;
+                    continue;
+                }
+            };
+            enc_failures = 0;
             if let Err(e) = engine.frame(
                 t,
                 &depth,
@@ -1080,7 +1111,7 @@ fn run_engine(
             "fps": done as f64 / el, "detections": engine.stats.detections,
             "confirmed": engine.all_entries().filter(|e| e.confirmed).count(),
             "targets": engine.arm.targets, "harvested": engine.arm.grips.len(), "aborted": engine.arm.aborted,
-            "robot_x": engine.robot_x, "backend": backend_name,
+            "robot_x": engine.robot_x, "backend": backend_name, "encoder": qsb.stats,
         }))
     }
     let lambda = 1.0 / p.counts_per_metre;
