@@ -63,9 +63,11 @@ impl Workspace {
 pub struct GalilConfig {
     /// Encoder counts per metre of the A, B, C axes.
     pub counts_per_m: [f64; 3],
-    /// Axis speeds, m/s (RHS-2: the x axis a little over 1 m/s, thesis chapter 5; y and z assumed).
+    /// Axis speeds, m/s. RHS-2: the x axis "a little over 1 m/s" (thesis line
+    /// ~7083); y and z have "much higher acceleration and maximum speed"
+    /// (same place), assumed 1.5 m/s.
     pub speed: [f64; 3],
-    /// Accelerations and decelerations, m/s² (assumed).
+    /// Accelerations and decelerations, m/s² (assumed: x 4, y and z 10).
     pub accel: [f64; 3],
     /// Per-command reply timeout, milliseconds (default 500).
     pub timeout_ms: u64,
@@ -76,8 +78,8 @@ impl Default for GalilConfig {
     fn default() -> Self {
         GalilConfig {
             counts_per_m: [40_000.0, 40_000.0, 40_000.0],
-            speed: [1.1, 0.8, 0.8],
-            accel: [4.0, 4.0, 6.0],
+            speed: [1.1, 1.5, 1.5],
+            accel: [4.0, 10.0, 10.0],
             timeout_ms: 500,
             workspace: Workspace {
                 min: [0.0, -0.35, 0.0],

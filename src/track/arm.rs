@@ -26,7 +26,8 @@ pub struct ArmConfig {
     pub rails: GalilConfig,
     /// Camera mount ahead of the arm's home along x, metres (assumed 1.2).
     pub camera_ahead: f64,
-    /// d_d: the spear this far ahead of the end-effector starts the down move, metres (assumed 0.10).
+    /// d_d: margin by which the spear is still beyond the grip point when
+    /// the end-effector is down, metres (assumed 0.03; see [`ArmConfig::d_down`]).
     pub d_d: f64,
     /// d_g: the grip closes with the spear this far ahead of the end-effector reference, metres (assumed 0.02).
     pub d_g: f64,
@@ -45,12 +46,15 @@ pub struct ArmConfig {
 }
 
 impl ArmConfig {
-    /// The down threshold at ground speed `v`: d_d plus the distance the
-    /// spear travels during the down move, so that it is still d_d ahead
-    /// when the end-effector is down (AHR-2 made its thresholds functions
-    /// of ground speed, thesis line ~7100).
+    /// The down threshold at ground speed `v`: the spear must still be d_d
+    /// beyond the grip point d_g + V t_g (eq. 5.3) when the end-effector is
+    /// down, so the down move starts the distance it travels during the
+    /// move earlier (AHR-2 made its thresholds functions of ground speed,
+    /// thesis line ~7100).
     pub fn d_down(&self, v: f64) -> f64 {
-        self.d_d + v * schedule::move_time(self.z_down, self.rails.speed[2], self.rails.accel[2])
+        self.d_d
+            + schedule::grab_offset(self.d_g, v, self.t_g)
+            + v * schedule::move_time(self.z_down, self.rails.speed[2], self.rails.accel[2])
     }
 }
 
@@ -59,7 +63,7 @@ impl Default for ArmConfig {
         ArmConfig {
             rails: GalilConfig::default(),
             camera_ahead: 1.2,
-            d_d: 0.10,
+            d_d: 0.03,
             d_g: 0.02,
             t_g: 0.15,
             z_down: 0.25,
