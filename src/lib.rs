@@ -20,6 +20,7 @@ pub mod error;
 pub mod eval;
 pub mod frame;
 pub mod gpu;
+pub mod homography;
 pub mod io;
 pub mod layout;
 pub mod pipeline;

@@ -198,6 +198,17 @@ enum Cmd {
 
 #[derive(Subcommand)]
 enum CalibrateCmd {
+    /// RGB → depth homography H_p (eqs. 4.7-4.9): normalised DLT then Levenberg-Marquardt,
+    /// from a CSV of `rgb_u,rgb_v,depth_u,depth_v` rows (a header line is allowed).
+    Homography {
+        #[arg(long)]
+        pairs: PathBuf,
+        /// Write the result here (TOML), e.g. calibration/homography.toml.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Hand-eye A_HE (eqs. 4.11-4.14) from a CSV of `cam_x,cam_y,cam_z,base_x,base_y,base_z` rows
     /// (camera-mount point, base-link point, metres; a header line is allowed).
     HandEye {
@@ -880,6 +891,23 @@ fn main() -> anyhow::Result<()> {
             eprintln!("galil-sim listening on {} (Ctrl-C stops it)", sim.addr);
             loop {
                 std::thread::sleep(std::time::Duration::from_secs(3600));
+            }
+        }
+        Cmd::Calibrate {
+            what: CalibrateCmd::Homography { pairs, out, json },
+        } => {
+            use asparagus_vision::homography;
+            let rows = read_csv(&pairs, 4)?;
+            let pp: Vec<homography::Pair> = rows.iter().map(|r| ((r[0], r[1]), (r[2], r[3]))).collect();
+            let h = homography::fit(&pp)?;
+            let e = homography::rmse(&h, &pp);
+            if let Some(o) = &out {
+                std::fs::write(o, homography::to_toml(&h, pp.len(), e)).with_context(|| format!("{}", o.display()))?;
+            }
+            if json {
+                println!("{}", json!({"rgb_to_depth": h, "pairs": pp.len(), "rmse_px": e}));
+            } else {
+                println!("H_p from {} pairs, reprojection RMSE {e:.4} px: {h:?}", pp.len());
             }
         }
         Cmd::Calibrate {

@@ -1,6 +1,6 @@
 //! The engine end to end from the command line: `run` against the Galil
 //! simulator (real time) and the rails model, on the CPU and on lavapipe, `eval harvest` deterministic
-//! per seed, `calibrate encoder`.
+//! per seed, `calibrate encoder | hand-eye | homography`.
 
 use std::process::Command;
 
@@ -144,4 +144,31 @@ fn calibrate_hand_eye_recovers_a_known_transform() {
         .collect();
     assert!((r0[1] + 1.0).abs() < 1e-9, "first row is (0, -1, 0): {v}");
     assert!(std::fs::read_to_string(&out).unwrap().contains("[hand_eye]"));
+}
+
+#[test]
+fn calibrate_homography_fits_exact_pairs() {
+    // u' = 0.5 u + 10, v' = 0.5 v + 20 (a scaling homography).
+    let mut csv = String::from("ru,rv,du,dv\n");
+    for k in 0..12 {
+        let (u, v) = (40.0 * (k % 4) as f64, 30.0 * (k / 4) as f64);
+        csv += &format!("{u},{v},{},{}\n", 0.5 * u + 10.0, 0.5 * v + 20.0);
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("h.csv");
+    let out = dir.path().join("h.toml");
+    std::fs::write(&p, csv).unwrap();
+    let v = json(&[
+        "calibrate",
+        "homography",
+        "--pairs",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(v["rmse_px"].as_f64().unwrap() < 1e-6, "{v}");
+    assert!((v["rgb_to_depth"][0][0].as_f64().unwrap() - 0.5).abs() < 1e-9, "{v}");
+    let t: toml::Value = toml::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert!(t["homography"]["rgb_to_depth"].as_array().unwrap().len() == 3);
 }
