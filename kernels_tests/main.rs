@@ -11,6 +11,7 @@ mod common;
 mod cp_filter;
 mod depth_to_points;
 mod layout;
+mod mask_warp;
 mod mhm_group;
 mod mhm_normals;
 mod plane_filter;

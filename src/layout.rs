@@ -109,6 +109,18 @@ pub struct CpFilterParams {
 }
 shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold });
 
+/// Uniform of `mask_warp` (keep in sync with `shaders/mask_warp.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct MaskWarpParams {
+    pub n_pixels: u32,
+    pub n_boxes: u32,
+    /// Boxes grow by this many RGB pixels on every side.
+    pub margin: f32,
+    pub _pad: u32,
+}
+shader_struct!(MaskWarpParams in "mask_warp" { n_pixels, n_boxes, margin, _pad });
+
 /// Uniform of `spear_model` (keep in sync with `shaders/spear_model.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
@@ -160,6 +172,7 @@ pub fn all() -> Vec<StructLayout> {
         MhmParams::layout(),
         ClusterParams::layout(),
         CpFilterParams::layout(),
+        MaskWarpParams::layout(),
         SpearModelParams::layout(),
         SpearOut::layout(),
     ]

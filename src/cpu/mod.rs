@@ -4,6 +4,7 @@
 pub mod cluster;
 pub mod cp_filter;
 pub mod depth_to_points;
+pub mod mask_warp;
 pub mod mhm_group;
 pub mod mhm_normals;
 pub mod plane_filter;

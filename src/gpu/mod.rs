@@ -6,6 +6,7 @@ pub mod context;
 pub mod cp_filter;
 pub mod depth_to_points;
 pub mod kernel;
+pub mod mask_warp;
 pub mod mhm_group;
 pub mod mhm_normals;
 pub mod plane_filter;

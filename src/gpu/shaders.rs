@@ -13,6 +13,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("common", include_str!("../../shaders/common.wgsl")),
     ("cp_filter", include_str!("../../shaders/cp_filter.wgsl")),
     ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
+    ("mask_warp", include_str!("../../shaders/mask_warp.wgsl")),
     ("mhm_common", include_str!("../../shaders/mhm_common.wgsl")),
     ("mhm_group", include_str!("../../shaders/mhm_group.wgsl")),
     ("mhm_normals", include_str!("../../shaders/mhm_normals.wgsl")),

@@ -1,0 +1,50 @@
+//! CPU twin of `shaders/mask_warp.wgsl`: the same comparisons per depth
+//! pixel, in parallel. Also the host-side table maker both backends use.
+
+use glam::{Vec2, Vec4};
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::layout::MaskWarpParams;
+
+/// The RGB pixel of every depth pixel (u, v) of a `width` x `height` image,
+/// through the inverse of `rgb_to_depth` (thesis eq. 4.7), computed in f64.
+/// A near-singular homography is an error; pixels mapped behind the RGB
+/// camera (w <= 0) get (-1e30, -1e30), inside no box.
+pub fn rgb_table(rgb_to_depth: &crate::homography::H, width: u32, height: u32) -> Result<Vec<Vec2>> {
+    let inv = crate::homography::invert(rgb_to_depth)?;
+    Ok((0..width as usize * height as usize)
+        .into_par_iter()
+        .map(|i| {
+            let (u, v) = ((i % width as usize) as f64, (i / width as usize) as f64);
+            let w = inv[2][0] * u + inv[2][1] * v + inv[2][2];
+            if !(w > 1e-12) {
+                return Vec2::splat(-1e30);
+            }
+            let x = (inv[0][0] * u + inv[0][1] * v + inv[0][2]) / w;
+            let y = (inv[1][0] * u + inv[1][1] * v + inv[1][2]) / w;
+            if x.is_finite() && y.is_finite() {
+                Vec2::new(x as f32, y as f32)
+            } else {
+                Vec2::splat(-1e30)
+            }
+        })
+        .collect())
+}
+
+/// The kept points (zero elsewhere), as the kernel writes them.
+pub fn mask_warp(params: &MaskWarpParams, rgb_of: &[Vec2], boxes: &[Vec4], points: &[Vec4], out: &mut [Vec4]) {
+    let m = params.margin;
+    let boxes = &boxes[..params.n_boxes as usize];
+    out[..params.n_pixels as usize]
+        .par_iter_mut()
+        .enumerate()
+        .for_each(|(i, o)| {
+            let (p, q) = (points[i], rgb_of[i]);
+            let keep = p.w != 0.0
+                && boxes.iter().any(|r| {
+                    r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m
+                });
+            *o = if keep { p } else { Vec4::ZERO };
+        });
+}
