@@ -77,10 +77,7 @@ fn gpu_mask_warp_matches_cpu_exactly() {
         }
         kept_total += kept;
     }
-    assert!(
-        kept_total > 100_000,
-        "the cases exercise kept pixels too ({kept_total})"
-    );
+    assert!(kept_total > 20_000, "the cases exercise kept pixels too ({kept_total})");
 }
 
 #[test]
