@@ -15,6 +15,7 @@ pub mod calib;
 pub mod cluster;
 pub mod config;
 pub mod cpu;
+pub mod detect;
 pub mod engine;
 pub mod error;
 pub mod eval;

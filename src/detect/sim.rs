@@ -1,0 +1,181 @@
+//! The simulated detector: the simulator's spear boxes through an error
+//! model of the thesis' failure classes (section 5.6, Table 5.5) — misses
+//! (SE1, more likely for small spears), partial boxes over only the top of
+//! a spear (SE2), false positives on weeds, clods and stones (SE4), and box
+//! jitter — with a score per box. Profiles: `perfect` (the truth boxes,
+//! score 1) and `thesis`, calibrated so that `eval detector --sim-profile
+//! thesis` measures the maximum F1 of the thesis' frcnn_usaNet1 (0.73,
+//! line ~5370).
+
+use serde::{Deserialize, Serialize};
+
+use super::{BoxSource, DetBox, TruthBoxes};
+use crate::error::{Error, Result};
+use crate::frame::RgbFrame;
+use crate::rng;
+use crate::sim::scene::ObjectClass;
+use crate::sim::truth::MIN_BOX_PIXELS;
+
+/// The error model.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimDetectorConfig {
+    /// Miss probability of a large spear (SE1).
+    pub miss: f64,
+    /// Extra miss probability of a small spear: `miss_small` x exp(−h / `small_px`), h the box height.
+    pub miss_small: f64,
+    pub small_px: f64,
+    /// Probability that a box covers only the top `partial_fraction` of a spear (SE2).
+    pub partial: f64,
+    pub partial_fraction: (f64, f64),
+    /// Probability of a false positive on each weed, clod or stone in view (SE4).
+    pub false_positive: f64,
+    /// Box edges move by this fraction of the box size (σ).
+    pub jitter: f64,
+    /// Scores of boxes on spears: 1 − `spread_tp` · u³; on distractors: 1 − `spread_fp` · u^0.5.
+    pub spread_tp: f64,
+    pub spread_fp: f64,
+}
+
+impl SimDetectorConfig {
+    /// `thesis` or `perfect`.
+    pub fn profile(name: &str) -> Result<Self> {
+        match name {
+            "perfect" => Ok(SimDetectorConfig {
+                miss: 0.0,
+                miss_small: 0.0,
+                small_px: 1.0,
+                partial: 0.0,
+                partial_fraction: (1.0, 1.0),
+                false_positive: 0.0,
+                jitter: 0.0,
+                spread_tp: 0.0,
+                spread_fp: 0.0,
+            }),
+            "thesis" => Ok(SimDetectorConfig::default()),
+            other => Err(Error::Config(format!(
+                "simulated detector profile {other:?}: expected thesis or perfect"
+            ))),
+        }
+    }
+}
+
+impl Default for SimDetectorConfig {
+    /// The `thesis` profile.
+    fn default() -> Self {
+        SimDetectorConfig {
+            miss: 0.08,
+            miss_small: 0.5,
+            small_px: 25.0,
+            partial: 0.12,
+            partial_fraction: (0.3, 0.6),
+            false_positive: 0.12,
+            jitter: 0.06,
+            spread_tp: 0.12,
+            spread_fp: 0.5,
+        }
+    }
+}
+
+/// The detector.
+pub struct SimDetector {
+    pub cfg: SimDetectorConfig,
+    pub profile: String,
+}
+
+impl SimDetector {
+    pub fn new(profile: &str) -> Result<Self> {
+        Ok(SimDetector {
+            cfg: SimDetectorConfig::profile(profile)?,
+            profile: profile.into(),
+        })
+    }
+}
+
+/// The truth a simulated frame offers: spear boxes as the VOC files have them
+/// (seen by at least [`MIN_BOX_PIXELS`] RGB pixels) and the distractors' boxes.
+pub fn truth_boxes(frame: &crate::sim::SimFrame, seed: u64) -> TruthBoxes {
+    let spears = frame
+        .truth
+        .spears
+        .iter()
+        .filter(|s| s.rgb_pixels >= MIN_BOX_PIXELS)
+        .filter_map(|s| s.rgb_box)
+        .collect();
+    let distractor: std::collections::HashSet<u16> = frame
+        .truth
+        .objects
+        .iter()
+        .filter(|o| matches!(o.class, ObjectClass::Weed | ObjectClass::Clod | ObjectClass::Stone))
+        .map(|o| o.label)
+        .collect();
+    let w = frame.rgb.width as usize;
+    let mut boxes: std::collections::BTreeMap<u16, ([u32; 4], usize)> = Default::default();
+    for (i, &l) in frame.rgb_labels.iter().enumerate() {
+        if distractor.contains(&l) {
+            let (u, v) = ((i % w) as u32, (i / w) as u32);
+            let e = boxes.entry(l).or_insert(([u, v, u, v], 0));
+            e.0 = [e.0[0].min(u), e.0[1].min(v), e.0[2].max(u), e.0[3].max(v)];
+            e.1 += 1;
+        }
+    }
+    TruthBoxes {
+        spears,
+        distractors: boxes
+            .into_values()
+            .filter(|(_, n)| *n >= MIN_BOX_PIXELS)
+            .map(|(b, _)| b)
+            .collect(),
+        seed: rng::hash64(seed, frame.truth.frame as u64),
+    }
+}
+
+impl BoxSource for SimDetector {
+    fn name(&self) -> String {
+        format!("sim:{}", self.profile)
+    }
+
+    fn detect(&mut self, rgb: &RgbFrame, truth: Option<&TruthBoxes>) -> Result<Vec<DetBox>> {
+        let t = truth.ok_or_else(|| Error::Config("the simulated detector needs the simulator's truth".into()))?;
+        let c = &self.cfg;
+        let u = |stream: u64, k: u64| rng::uniform(t.seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15), k);
+        let g = |stream: u64, k: u64| crate::sim::tof::gaussian(t.seed ^ stream.wrapping_mul(0xC2B2_AE3D_27D4_EB4F), k);
+        let (w, h) = (rgb.width as f32, rgb.height as f32);
+        let jitter = |b: DetBox, k: u64| {
+            let (bw, bh) = ((b.x1 - b.x0) as f64, (b.y1 - b.y0) as f64);
+            let j = |e: u64, s: f64| (g(10 + e, k) * c.jitter * s) as f32;
+            DetBox {
+                x0: (b.x0 + j(0, bw)).clamp(0.0, w),
+                y0: (b.y0 + j(1, bh)).clamp(0.0, h),
+                x1: (b.x1 + j(2, bw)).clamp(0.0, w),
+                y1: (b.y1 + j(3, bh)).clamp(0.0, h),
+                ..b
+            }
+        };
+        let mut out = Vec::new();
+        for (k, &sb) in t.spears.iter().enumerate() {
+            let k = k as u64;
+            let mut b = DetBox::from_voc(sb, 1.0, 1);
+            let height = (b.y1 - b.y0) as f64;
+            if u(1, k) < c.miss + c.miss_small * (-height / c.small_px).exp() {
+                continue; // SE1
+            }
+            if u(2, k) < c.partial {
+                // SE2: only the top of the spear (small y is up in the image).
+                let f = c.partial_fraction.0 + (c.partial_fraction.1 - c.partial_fraction.0) * u(3, k);
+                b.y1 = b.y0 + (height * f) as f32;
+            }
+            b.score = (1.0 - c.spread_tp * u(4, k).powi(3)) as f32;
+            out.push(jitter(b, k));
+        }
+        for (k, &db) in t.distractors.iter().enumerate() {
+            let k = 1_000_000 + k as u64;
+            if u(5, k) < c.false_positive {
+                let mut b = DetBox::from_voc(db, 1.0, 1);
+                b.score = (1.0 - c.spread_fp * u(6, k).sqrt()) as f32;
+                out.push(jitter(b, k));
+            }
+        }
+        Ok(out)
+    }
+}
