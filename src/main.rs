@@ -231,6 +231,34 @@ enum CalibrateCmd {
 
 #[derive(Subcommand)]
 enum EvalCmd {
+    /// Section 4.3.2.2: the detector's precision-recall over C_t and its maximum F1.
+    Detector {
+        /// Simulated detector profile on simulated field-nz frames: thesis or perfect.
+        #[arg(long)]
+        sim_profile: Option<String>,
+        /// Simulated frames (0.3 m apart).
+        #[arg(long, default_value_t = 500)]
+        frames: usize,
+        /// A folder of RGB PNG images (with --labels and --model).
+        #[arg(long)]
+        images: Option<PathBuf>,
+        /// Their PASCAL VOC XML labels.
+        #[arg(long)]
+        labels: Option<PathBuf>,
+        /// The ONNX model (Faster R-CNN signature).
+        #[arg(long)]
+        model: Option<PathBuf>,
+        /// Minimum IOU of a match.
+        #[arg(long, default_value_t = 0.5)]
+        min_iou: f64,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Write the PR curve here.
+        #[arg(long)]
+        plot: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// Section 5.4.2: the field trial, Table 5.4's three perspectives per ground speed.
     Harvest {
         #[arg(long, default_value = "0.3,0.5,0.7", value_delimiter = ',')]
@@ -795,6 +823,56 @@ fn main() -> anyhow::Result<()> {
                         }
                     );
                 }
+            }
+        }
+        Cmd::Eval {
+            what:
+                EvalCmd::Detector {
+                    sim_profile,
+                    frames,
+                    images,
+                    labels,
+                    model,
+                    min_iou,
+                    seed,
+                    plot,
+                    json,
+                },
+        } => {
+            use asparagus_vision::eval::detector;
+            let e = match (sim_profile, images, labels, model) {
+                (Some(p), None, None, None) => detector::run_sim(&p, frames, seed, min_iou)?,
+                (None, Some(i), Some(l), Some(m)) => detector::run_images(&i, &l, &m, min_iou)?,
+                _ => bail!("eval detector needs either --sim-profile thesis|perfect, or --images DIR --labels DIR --model M.onnx"),
+            };
+            if let Some(p) = &plot {
+                detector::plot(&e, p)?;
+            }
+            if json {
+                println!("{}", serde_json::to_string(&e)?);
+            } else {
+                println!(
+                    "{} on {} images, {} labels, min IOU {}",
+                    e.detector, e.images, e.labels, e.min_iou
+                );
+                println!(
+                    "{:>6} {:>6} {:>6} {:>6} {:>9} {:>7} {:>6}",
+                    "Ct", "TP", "FP", "FN", "precision", "recall", "F1"
+                );
+                for p in e
+                    .curve
+                    .iter()
+                    .filter(|p| (p.ct * 100.0).round() as i32 % 10 == 0 || p.ct >= 0.9)
+                {
+                    println!(
+                        "{:>6.3} {:>6} {:>6} {:>6} {:>9.3} {:>7.3} {:>6.3}",
+                        p.ct, p.tp, p.fp, p.fn_, p.precision, p.recall, p.f1
+                    );
+                }
+                println!(
+                    "max F1 {:.3} at Ct {:.3} (precision {:.3}, recall {:.3})",
+                    e.best.f1, e.best.ct, e.best.precision, e.best.recall
+                );
             }
         }
         Cmd::Eval {

@@ -172,3 +172,67 @@ fn calibrate_homography_fits_exact_pairs() {
     let t: toml::Value = toml::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert!(t["homography"]["rgb_to_depth"].as_array().unwrap().len() == 3);
 }
+
+#[test]
+fn eval_detector_on_simulated_frames() {
+    let v = json(&[
+        "eval",
+        "detector",
+        "--sim-profile",
+        "perfect",
+        "--frames",
+        "8",
+        "--json",
+    ]);
+    assert_eq!(v["best"]["f1"].as_f64().unwrap(), 1.0, "{}", v["best"]);
+    assert!(v["labels"].as_u64().unwrap() > 20);
+    // The thesis profile is calibrated on 500 frames (README); a few frames land near it.
+    let v = json(&[
+        "eval",
+        "detector",
+        "--sim-profile",
+        "thesis",
+        "--frames",
+        "30",
+        "--json",
+    ]);
+    let f1 = v["best"]["f1"].as_f64().unwrap();
+    assert!((0.6..0.86).contains(&f1), "{f1}");
+    let (ok, _, err) = run(&["eval", "detector", "--sim-profile", "clairvoyant", "--frames", "1"]);
+    assert!(!ok && err.contains("expected thesis or perfect"), "{err}");
+}
+
+/// The ONNX path end to end: two simulated frames written by `sim`, the
+/// committed test model; and without the library, a clear error.
+#[test]
+fn eval_detector_through_onnx_runtime() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let (ok, _, err) = run(&["sim", "--frames", "2", "--out", d]);
+    assert!(ok, "{err}");
+    let args = [
+        "eval",
+        "detector",
+        "--images",
+        d,
+        "--labels",
+        d,
+        "--model",
+        "models/test_detector.onnx",
+        "--json",
+    ];
+    let v = json(&args);
+    assert_eq!(v["images"], 2, "{v}");
+    assert!(v["detector"].as_str().unwrap().starts_with("onnx:"), "{v}");
+    let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("ORT_DYLIB_PATH")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("ONNX Runtime library not found"),
+        "{err}"
+    );
+}

@@ -64,15 +64,15 @@ impl Default for SimDetectorConfig {
     /// The `thesis` profile.
     fn default() -> Self {
         SimDetectorConfig {
-            miss: 0.08,
+            miss: 0.13,
             miss_small: 0.5,
             small_px: 25.0,
-            partial: 0.12,
+            partial: 0.14,
             partial_fraction: (0.3, 0.6),
-            false_positive: 0.12,
+            false_positive: 0.45,
             jitter: 0.06,
-            spread_tp: 0.12,
-            spread_fp: 0.5,
+            spread_tp: 0.06,
+            spread_fp: 0.3,
         }
     }
 }

@@ -1,6 +1,7 @@
 //! The thesis' experiments, run on the simulator: `asparagus-vision eval …`.
 
 pub mod cp_filter;
+pub mod detector;
 pub mod harvest;
 pub mod plane;
 pub mod plot;
