@@ -4,9 +4,9 @@
 //! spear models ([`crate::spear::observe`]) → world base points into the
 //! asparagus register → the arm coordinator, ticked between frames.
 //!
-//! The CNN detector is not built yet (issue 6): the mask comes from a
-//! [`BoxMask`] — on simulated frames the truth's spear boxes (a perfect
-//! detector), or none.
+//! The mask comes from a [`BoxMask`]: a detector's boxes warped through the
+//! homography (the `mask_warp` kernel), or on simulated frames the truth's
+//! spear boxes in depth space directly, or none.
 
 use std::collections::HashSet;
 
@@ -53,6 +53,15 @@ pub enum BoxMask<'a> {
         labels: &'a [u16],
         spears: &'a HashSet<u16>,
     },
+    /// A detector's RGB boxes (inclusive pixel index boxes x0, y0, x1, y1),
+    /// warped into depth space through the homography: `rgb_of` is the RGB
+    /// pixel of every depth pixel ([`crate::cpu::mask_warp::rgb_table`]).
+    /// Runs as the `mask_warp` kernel on the GPU backend, its twin on the CPU.
+    Boxes {
+        boxes: &'a [glam::Vec4],
+        rgb_of: &'a [glam::Vec2],
+        margin: f32,
+    },
 }
 
 /// Running counts.
@@ -83,6 +92,7 @@ pub struct Engine<M: MotionController> {
     pub speed: f64,
     pub robot_x: f64,
     t_arm: f64,
+    mask_kernel: Option<crate::gpu::mask_warp::MaskWarp>,
     pub stats: EngineStats,
 }
 
@@ -115,6 +125,7 @@ impl<M: MotionController> Engine<M> {
             last: None,
             speed: 0.0,
             t_arm: f64::NEG_INFINITY,
+            mask_kernel: None,
             stats: EngineStats::default(),
         })
     }
@@ -177,7 +188,43 @@ impl<M: MotionController> Engine<M> {
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
         let cloud = self.stage.run(depth)?;
-        let masked = apply_mask(&cloud, &mask);
+        let masked = match &mask {
+            BoxMask::Boxes { boxes, rgb_of, margin } => {
+                let n = cloud.points.len();
+                if rgb_of.len() != n {
+                    return Err(crate::Error::Frame(format!(
+                        "mask table has {} pixels, the frame {n}",
+                        rgb_of.len()
+                    )));
+                }
+                let params = crate::layout::MaskWarpParams {
+                    n_pixels: n as u32,
+                    n_boxes: boxes.len() as u32,
+                    margin: *margin,
+                    _pad: 0,
+                };
+                let points = match &self.backend {
+                    Backend::Gpu(ctx) => {
+                        let k = match &self.mask_kernel {
+                            Some(k) => k,
+                            None => self.mask_kernel.insert(crate::gpu::mask_warp::MaskWarp::new(ctx)?),
+                        };
+                        k.run(ctx, &params, rgb_of, boxes, &cloud.points)?
+                    }
+                    Backend::Cpu => {
+                        let mut out = vec![glam::Vec4::ZERO; n];
+                        crate::cpu::mask_warp::mask_warp(&params, rgb_of, boxes, &cloud.points, &mut out);
+                        out
+                    }
+                };
+                OrganisedCloud {
+                    width: cloud.width,
+                    height: cloud.height,
+                    points,
+                }
+            }
+            _ => apply_mask(&cloud, &mask),
+        };
         let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
         let cam = self.camera(robot_x);
         for m in models {
@@ -224,4 +271,21 @@ fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
         }
     }
     out
+}
+
+/// A detector's boxes on a simulated frame, above C_t `confidence`, as the
+/// inclusive pixel boxes [`BoxMask::Boxes`] takes.
+pub fn detector_boxes(
+    det: &mut dyn crate::detect::BoxSource,
+    frame: &crate::sim::SimFrame,
+    seed: u64,
+    confidence: f32,
+) -> Result<Vec<glam::Vec4>> {
+    let truth = crate::detect::sim::truth_boxes(frame, seed);
+    Ok(det
+        .detect(&frame.rgb, Some(&truth))?
+        .into_iter()
+        .filter(|b| b.score > confidence)
+        .map(|b| glam::Vec4::new(b.x0, b.y0, b.x1 - 1.0, b.y1 - 1.0))
+        .collect())
 }

@@ -174,6 +174,9 @@ enum Cmd {
         /// auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any adapter, lavapipe included).
         #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
         backend: BackendChoice,
+        /// Detector: thesis or perfect (simulated boxes through the homography), or truth.
+        #[arg(long, default_value = "thesis")]
+        detector: String,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         #[arg(long)]
@@ -275,6 +278,12 @@ enum EvalCmd {
         /// Target strategy: thesis or lookahead.
         #[arg(long, default_value = "thesis")]
         strategy: String,
+        /// Detector: thesis or perfect (simulated boxes through the homography), or truth.
+        #[arg(long, default_value = "thesis")]
+        detector: String,
+        /// C_t for the detector's boxes (where `eval detector --sim-profile thesis` measures its max F1).
+        #[arg(long, default_value_t = 0.94)]
+        confidence: f32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Write recall and precision against speed here.
@@ -883,6 +892,8 @@ fn main() -> anyhow::Result<()> {
                     length,
                     fps,
                     strategy,
+                    detector,
+                    confidence,
                     seed,
                     plot,
                     json,
@@ -896,6 +907,8 @@ fn main() -> anyhow::Result<()> {
                 section_length: length,
                 fps,
                 seed,
+                detector: detector.clone(),
+                confidence,
             };
             let rows =
                 asparagus_vision::eval::harvest::run(&e, &ecfg, |d, t| eprint!("\reval harvest: section {d}/{t}"))?;
@@ -906,7 +919,7 @@ fn main() -> anyhow::Result<()> {
             if json {
                 println!("{}", json!({ "strategy": strategy, "speeds": rows }));
             } else {
-                println!("strategy {strategy}; detector: truth boxes (perfect; the CNN is not built yet)");
+                println!("strategy {strategy}; detector {detector} (C_t {confidence})");
                 type Pick =
                     fn(&asparagus_vision::eval::harvest::SpeedResult) -> &asparagus_vision::eval::harvest::Block;
                 let blocks: [(&str, Pick); 3] = [
@@ -929,13 +942,20 @@ fn main() -> anyhow::Result<()> {
                     }
                 }
                 println!(
-                    "{:>11} {:>7} {:>9} {:>14} {:>16} {:>8} {:>6}",
-                    "speed m/s", "spears", "eligible", "base err mm", "frames/spear", "targets", "grips"
+                    "{:>11} {:>7} {:>9} {:>14} {:>16} {:>8} {:>6} {:>12}",
+                    "speed m/s", "spears", "eligible", "base err mm", "frames/spear", "targets", "grips", "harvested/m"
                 );
                 for r in &rows {
                     println!(
-                        "{:>11.1} {:>7} {:>9} {:>14.1} {:>16.1} {:>8} {:>6}",
-                        r.speed, r.spears, r.eligible, r.base_error_median_mm, r.frames_per_spear, r.targets, r.grips
+                        "{:>11.1} {:>7} {:>9} {:>14.1} {:>16.1} {:>8} {:>6} {:>12.2}",
+                        r.speed,
+                        r.spears,
+                        r.eligible,
+                        r.base_error_median_mm,
+                        r.frames_per_spear,
+                        r.targets,
+                        r.grips,
+                        r.harvested_per_m
                     );
                 }
             }
@@ -946,13 +966,14 @@ fn main() -> anyhow::Result<()> {
             galil,
             strategy,
             backend,
+            detector,
             seed,
             json,
         } => {
             let mut ecfg = engine_config(&cfg);
             ecfg.arm.strategy = strategy.parse().map_err(anyhow::Error::msg)?;
             let backend = Backend::select(backend, &cfg.gpu)?;
-            let summary = run_engine(&ecfg, backend, &source, frames, &galil, seed, json)?;
+            let summary = run_engine(&ecfg, backend, &source, frames, &galil, &detector, seed, json)?;
             if json {
                 println!("{summary}");
             } else {
@@ -1075,12 +1096,14 @@ fn engine_config(cfg: &Config) -> asparagus_vision::engine::EngineConfig {
 /// `run`: the engine on a simulated source, in real time against a Galil
 /// controller (the loopback simulator by default) or on the frames' clock
 /// against the rails model.
+#[allow(clippy::too_many_arguments)]
 fn run_engine(
     ecfg: &asparagus_vision::engine::EngineConfig,
     backend: Backend,
     source: &str,
     frames: usize,
     galil: &str,
+    detector: &str,
     seed: u64,
     json: bool,
 ) -> anyhow::Result<serde_json::Value> {
@@ -1113,14 +1136,21 @@ fn run_engine(
         Backend::Gpu(ctx) => format!("gpu ({})", ctx.adapter_name()),
     };
     eprintln!(
-        "backend: {backend_name} for cloud, plane and clusters, CP filter and models on the CPU ({}); source {source}; controller {galil}",
+        "backend: {backend_name} for cloud, plane and clusters, CP filter and models on the CPU ({}); source {source}; detector {detector}; controller {galil}",
         if matches!(backend, Backend::Cpu) { "no hardware GPU found or asked for" } else { "not yet one submission" }
     );
+    /// What the simulated camera feeds the engine with besides depth.
+    struct Feed {
+        spears: std::collections::HashSet<u16>,
+        detector: Option<asparagus_vision::detect::sim::SimDetector>,
+        rgb_of: Vec<glam::Vec2>,
+        seed: u64,
+    }
     #[allow(clippy::too_many_arguments)]
     fn drive<M: MotionController>(
         mut engine: Engine<M>,
         sim: &Simulator,
-        spears: &std::collections::HashSet<u16>,
+        feed: &mut Feed,
         frames: usize,
         realtime: bool,
         json: bool,
@@ -1158,7 +1188,6 @@ fn run_engine(
             } else {
                 k as f64 / p.fps
             };
-            let (depth, labels) = sim.depth_frame_labelled(k);
             let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
             if let Some(s) = qsb_sims.lock().unwrap_or_else(|e| e.into_inner()).last() {
                 s.state.lock().unwrap_or_else(|e| e.into_inner()).count = counts.rem_euclid(1i64 << 24) as u32;
@@ -1177,15 +1206,27 @@ fn run_engine(
                 }
             };
             enc_failures = 0;
-            if let Err(e) = engine.frame(
-                t,
-                &depth,
-                count,
-                BoxMask::Labels {
-                    labels: &labels,
-                    spears,
-                },
-            ) {
+            let result = match feed.detector.as_mut() {
+                None => {
+                    let (depth, labels) = sim.depth_frame_labelled(k);
+                    let mask = BoxMask::Labels {
+                        labels: &labels,
+                        spears: &feed.spears,
+                    };
+                    engine.frame(t, &depth, count, mask)
+                }
+                Some(d) => {
+                    let frame = sim.frame(k);
+                    let boxes = asparagus_vision::engine::detector_boxes(d, &frame, feed.seed, 0.94)?;
+                    let mask = BoxMask::Boxes {
+                        boxes: &boxes,
+                        rgb_of: &feed.rgb_of,
+                        margin: 4.0,
+                    };
+                    engine.frame(t, &frame.depth, count, mask)
+                }
+            };
+            if let Err(e) = result {
                 tracing::warn!("frame {k} dropped: {e}");
             }
             let t_arm = if realtime {
@@ -1222,6 +1263,15 @@ fn run_engine(
     }
     let lambda = 1.0 / p.counts_per_metre;
     let calib = sim::kinect_v2();
+    let mut feed = Feed {
+        detector: match detector {
+            "truth" => None,
+            other => Some(asparagus_vision::detect::sim::SimDetector::new(other)?),
+        },
+        rgb_of: asparagus_vision::cpu::mask_warp::rgb_table(&sim.homography, calib.width, calib.height)?,
+        spears,
+        seed,
+    };
     match galil {
         "model" => {
             let rails = SimRails::new(ecfg.arm.rails.clone());
@@ -1229,7 +1279,7 @@ fn run_engine(
             drive(
                 engine,
                 &sim,
-                &spears,
+                &mut feed,
                 frames,
                 false,
                 json,
@@ -1253,7 +1303,7 @@ fn run_engine(
             drive(
                 engine,
                 &sim,
-                &spears,
+                &mut feed,
                 frames,
                 true,
                 json,

@@ -22,9 +22,11 @@
 //! when the jaws close within 30 mm along and 20 mm across the row of its
 //! base (assumed jaw capture window).
 //!
-//! The detector stage is not built yet: the mask is the truth's spear boxes
-//! (a perfect detector), so these figures are an upper bound on what the
-//! thesis' CNN would allow.
+//! The detector is the simulated one ([`crate::detect::sim::SimDetector`]):
+//! its `thesis` profile (calibrated to the thesis' max F1 of 0.73) by
+//! default, `perfect`, or `truth` (the truth's spear boxes straight in depth
+//! space, no homography); its boxes, above C_t, mask the depth image through
+//! the RGB → depth homography (the `mask_warp` stage, 4 px margin).
 
 use std::collections::HashSet;
 
@@ -45,6 +47,11 @@ pub struct HarvestEval {
     /// Camera frame rate, frames/s.
     pub fps: f64,
     pub seed: u64,
+    /// `thesis` or `perfect` (the simulated detector's boxes in RGB, warped
+    /// through the homography), or `truth` (the truth's spear boxes in depth space).
+    pub detector: String,
+    /// C_t for the simulated detector's boxes.
+    pub confidence: f32,
 }
 
 /// TP, FP, FN and the ratios.
@@ -89,6 +96,8 @@ pub struct SpeedResult {
     pub dropped_frames: u64,
     pub targets: u64,
     pub grips: usize,
+    /// Eligible spears harvested per metre of test section (throughput).
+    pub harvested_per_m: f64,
 }
 
 /// Run every speed; `progress(done, total)` after each section.
@@ -124,19 +133,21 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         }
         errs.sort_by(f64::total_cmp);
         let [a, t, h] = blocks;
+        let h = h.finish();
         out.push(SpeedResult {
             speed,
             spears,
             eligible,
             all_detections: a.finish(),
             targets_only: t.finish(),
-            harvests: h.finish(),
+            harvests: h.clone(),
             base_error_median_mm: errs.get(errs.len() / 2).copied().unwrap_or(f64::NAN),
             frames_per_spear: dets.iter().sum::<f64>() / dets.len().max(1) as f64,
             frames,
             dropped_frames: dropped,
             targets,
             grips,
+            harvested_per_m: h.tp as f64 / (e.sections as f64 * e.section_length),
         });
     }
     Ok(out)
@@ -186,17 +197,37 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
         .filter(|o| o.class == ObjectClass::Spear)
         .map(|o| o.label)
         .collect();
+    let mut detector = match e.detector.as_str() {
+        "truth" => None,
+        other => Some(crate::detect::sim::SimDetector::new(other)?),
+    };
+    let cam = sim.depth_camera(0);
+    let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, cam.calib.width, cam.calib.height)?;
     for k in 0..frames {
         let t = k as f64 / e.fps;
-        let (depth, labels) = sim.depth_frame_labelled(k);
         let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
         let count = counts.rem_euclid(modulus as i64) as u32;
-        let mask = BoxMask::Labels {
-            labels: &labels,
-            spears: &spear_labels,
-        };
         // A dropped frame is counted by the engine; the run goes on.
-        let _ = engine.frame(t, &depth, count, mask);
+        match detector.as_mut() {
+            None => {
+                let (depth, labels) = sim.depth_frame_labelled(k);
+                let mask = BoxMask::Labels {
+                    labels: &labels,
+                    spears: &spear_labels,
+                };
+                let _ = engine.frame(t, &depth, count, mask);
+            }
+            Some(d) => {
+                let frame = sim.frame(k);
+                let boxes = crate::engine::detector_boxes(d, &frame, seed, e.confidence)?;
+                let mask = BoxMask::Boxes {
+                    boxes: &boxes,
+                    rgb_of: &rgb_of,
+                    margin: 4.0,
+                };
+                let _ = engine.frame(t, &frame.depth, count, mask);
+            }
+        }
         engine.tick_arm(t + 0.5 / e.fps, &mut |r: &mut SimRails, t| r.now = t)?;
     }
     // The truth of the section.
