@@ -409,6 +409,154 @@ pub fn bench_kernel_on(
     ))
 }
 
+/// The clusters of `cloud` after its RANSAC plane is removed: (plane, points
+/// left, cluster label of each, number of clusters).
+fn clustered(cloud: &crate::frame::OrganisedCloud) -> Result<([f64; 4], Vec<glam::Vec4>, Vec<u32>, usize)> {
+    let plane = crate::soil::ransac_cpu(&Default::default(), &cloud.points)
+        .plane
+        .ok_or_else(|| crate::Error::Frame("bench: no soil plane in the frame".into()))?;
+    let (rest, _) = crate::soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
+    let cfg = crate::cluster::ClusterConfig {
+        min_size: 15,
+        ..Default::default()
+    };
+    let clusters = crate::cluster::extract(&Backend::Cpu, &cfg, &rest)?;
+    let mut labels = vec![u32::MAX; rest.len()];
+    for (c, idx) in clusters.iter().enumerate() {
+        for &i in idx {
+            labels[i as usize] = c as u32;
+        }
+    }
+    Ok((plane, rest, labels, clusters.len()))
+}
+
+/// Time `cp_filter` or `spear_model` over every cluster of `cloud` at once
+/// (the kernels and their f32 CPU twins).
+pub fn bench_spear_kernel_on(
+    stage: &str,
+    backend: &Backend,
+    cloud: &crate::frame::OrganisedCloud,
+    iters: usize,
+) -> Result<BenchRow> {
+    let (plane, rest, labels, nc) = clustered(cloud)?;
+    let cp = crate::spear::CpFilterConfig::default();
+    let cpp = crate::layout::CpFilterParams {
+        plane: plane.map(|v| v as f32),
+        n_points: rest.len() as u32,
+        n_clusters: nc as u32,
+        n_bands: cp.bands as u32,
+        threshold: cp.threshold,
+    };
+    let smp = crate::spear::SpearModelConfig::default().params(plane, rest.len(), nc);
+    let ms = match (backend, stage) {
+        (Backend::Cpu, "cp_filter") => {
+            let mut keep = vec![0u32; rest.len()];
+            time_ms(2, iters, || {
+                crate::cpu::cp_filter::cp_filter(&cpp, &rest, &labels, &mut keep);
+                Ok(())
+            })?
+        }
+        (Backend::Cpu, _) => {
+            let mut out = vec![crate::layout::SpearOut::default(); nc];
+            time_ms(2, iters, || {
+                crate::cpu::spear_model::spear_model(&smp, &rest, &labels, &mut out);
+                Ok(())
+            })?
+        }
+        (Backend::Gpu(ctx), "cp_filter") => {
+            let k = crate::gpu::cp_filter::CpFilter::new(ctx)?;
+            time_ms(2, iters, || k.keep(ctx, &cpp, &rest, &labels).map(|_| ()))?
+        }
+        (Backend::Gpu(ctx), _) => {
+            let k = crate::gpu::spear_model::SpearModel::new(ctx)?;
+            time_ms(2, iters, || k.models(ctx, &smp, &rest, &labels).map(|_| ()))?
+        }
+    };
+    Ok(BenchRow::new(
+        stage,
+        backend.name(),
+        backend.adapter(),
+        (cloud.width, cloud.height),
+        iters,
+        ms,
+    ))
+}
+
+/// Time `mask_warp` on a `width x height` frame with 24 boxes.
+pub fn bench_mask_warp(backend: &Backend, width: u32, height: u32, iters: usize) -> Result<BenchRow> {
+    let cloud = CloudStage::new(&Backend::Cpu, &synthetic_camera(width, height), &CloudConfig::default())?
+        .run(&synthetic_depth(width, height, 7))?;
+    let h = [[0.9, 0.02, 10.0], [-0.01, 0.9, 12.0], [1e-5, 2e-5, 1.0]];
+    let table = crate::cpu::mask_warp::rgb_table(&h, width, height)?;
+    let boxes: Vec<glam::Vec4> = (0..24)
+        .map(|k| {
+            let (x, y) = (
+                rng::uniform(3, 2 * k) as f32 * width as f32,
+                rng::uniform(3, 2 * k + 1) as f32 * height as f32,
+            );
+            glam::Vec4::new(x, y, x + 20.0, y + 80.0)
+        })
+        .collect();
+    let params = crate::layout::MaskWarpParams {
+        n_pixels: width * height,
+        n_boxes: boxes.len() as u32,
+        margin: 4.0,
+        _pad: 0,
+    };
+    let ms = match backend {
+        Backend::Cpu => {
+            let mut out = vec![glam::Vec4::ZERO; cloud.points.len()];
+            time_ms(3, iters, || {
+                crate::cpu::mask_warp::mask_warp(&params, &table, &boxes, &cloud.points, &mut out);
+                Ok(())
+            })?
+        }
+        Backend::Gpu(ctx) => {
+            let k = crate::gpu::mask_warp::MaskWarp::new(ctx)?;
+            time_ms(3, iters, || {
+                k.run(ctx, &params, &table, &boxes, &cloud.points).map(|_| ())
+            })?
+        }
+    };
+    Ok(BenchRow::new(
+        "mask_warp",
+        backend.name(),
+        backend.adapter(),
+        (width, height),
+        iters,
+        ms,
+    ))
+}
+
+/// Time the ONNX detector on one simulated RGB frame (CPU execution
+/// provider). `model` defaults to the committed test model, which measures
+/// the ONNX Runtime path (resize, tensor, run, parse), not a Faster R-CNN.
+pub fn bench_detector(model: Option<&std::path::Path>, iters: usize) -> Result<BenchRow> {
+    use crate::detect::BoxSource;
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let path = model.map_or_else(|| root.join("models/test_detector.onnx"), |p| p.to_path_buf());
+    let mut det = crate::detect::onnx::OnnxDetector::new(crate::detect::onnx::OnnxConfig {
+        model: path.clone(),
+        ..Default::default()
+    })?;
+    let sim = crate::sim::Simulator::new(
+        crate::sim::Profile::parse("field-nz")?,
+        crate::sim::TofConfig::default(),
+        1,
+        1,
+    )?;
+    let rgb = sim.frame(0).rgb;
+    let ms = time_ms(2, iters, || det.detect(&rgb, None).map(|_| ()))?;
+    Ok(BenchRow::new(
+        "detector",
+        "cpu",
+        format!("onnxruntime ({})", path.display()),
+        (rgb.width, rgb.height),
+        iters,
+        ms,
+    ))
+}
+
 /// The per-kernel stages of the soil plane.
 pub const SOIL_KERNELS: &[&str] = &[
     "ransac_hypotheses",
@@ -431,6 +579,10 @@ pub const STAGES: &[&str] = &[
     "plane_fit",
     "mhm_normals",
     "mhm_group",
+    "cp_filter",
+    "spear_model",
+    "mask_warp",
+    "detector",
 ];
 
 /// Run one named stage.
@@ -441,6 +593,9 @@ pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iter
         "ransac" | "mhm" | "plane_filter" => bench_soil(stage, backend, width, height, iters),
         "cluster" => bench_cluster_on(backend, &bench_cloud(width, height)?, None, iters),
         s if SOIL_KERNELS.contains(&s) => bench_kernel_on(s, backend, &bench_cloud(width, height)?, iters),
+        "cp_filter" | "spear_model" => bench_spear_kernel_on(stage, backend, &bench_cloud(width, height)?, iters),
+        "mask_warp" => bench_mask_warp(backend, width, height, iters),
+        "detector" => bench_detector(None, iters),
         other => Err(crate::Error::Config(format!(
             "unknown stage {other:?}; known stages: {}",
             STAGES.join(", ")

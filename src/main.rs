@@ -483,6 +483,9 @@ fn main() -> anyhow::Result<()> {
             for st in &stages {
                 for &(w, h) in &sizes {
                     for b in &backends {
+                        if st == "detector" && !matches!(b, Backend::Cpu) {
+                            continue; // ONNX Runtime's CPU provider only
+                        }
                         eprintln!("bench {st} {w}x{h} on {} ({})…", b.name(), b.adapter());
                         let row = match (&input_cloud, st.as_str()) {
                             (Some(c), "ransac" | "mhm" | "plane_filter") => bench::bench_soil_on(st, b, c, iterations)?,
