@@ -411,7 +411,9 @@ pub fn bench_kernel_on(
 
 /// The clusters of `cloud` after its RANSAC plane is removed: (plane, points
 /// left, cluster label of each, number of clusters).
-fn clustered(cloud: &crate::frame::OrganisedCloud) -> Result<([f64; 4], Vec<glam::Vec4>, Vec<u32>, usize)> {
+type Clustered = ([f64; 4], Vec<glam::Vec4>, Vec<u32>, usize);
+
+fn clustered(cloud: &crate::frame::OrganisedCloud) -> Result<Clustered> {
     let plane = crate::soil::ransac_cpu(&Default::default(), &cloud.points)
         .plane
         .ok_or_else(|| crate::Error::Frame("bench: no soil plane in the frame".into()))?;
