@@ -56,7 +56,7 @@ enum Cmd {
     },
     /// Per-stage timings on the CPU and GPU backends.
     Bench {
-        /// Stages to time, comma-separated (default: all).
+        /// Stages to time, comma-separated (default: all but `detector`, which needs ONNX Runtime).
         #[arg(long, value_delimiter = ',')]
         stage: Vec<String>,
         /// Comma-separated backends.
@@ -76,6 +76,9 @@ enum Cmd {
         /// The plane the cluster stage removes (a,b,c,d); default: the RANSAC plane.
         #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
         plane: Vec<f64>,
+        /// The ONNX model the `detector` stage times (default: the committed test model).
+        #[arg(long)]
+        model: Option<PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -453,6 +456,7 @@ fn main() -> anyhow::Result<()> {
             input,
             calib,
             plane,
+            model,
             json,
         } => {
             let given_plane = match plane.len() {
@@ -465,7 +469,11 @@ fn main() -> anyhow::Result<()> {
                 None => None,
             };
             let stages: Vec<String> = if stage.is_empty() {
-                bench::STAGES.iter().map(|s| s.to_string()).collect()
+                bench::STAGES
+                    .iter()
+                    .filter(|s| **s != "detector")
+                    .map(|s| s.to_string())
+                    .collect()
             } else {
                 stage
             };
@@ -490,6 +498,7 @@ fn main() -> anyhow::Result<()> {
                         let row = match (&input_cloud, st.as_str()) {
                             (Some(c), "ransac" | "mhm" | "plane_filter") => bench::bench_soil_on(st, b, c, iterations)?,
                             (Some(c), "cluster") => bench::bench_cluster_on(b, c, given_plane, iterations)?,
+                            (_, "detector") => bench::bench_detector(model.as_deref(), iterations)?,
                             (None, "cluster") => {
                                 bench::bench_cluster_on(b, &bench::bench_cloud(w, h)?, given_plane, iterations)?
                             }
