@@ -245,9 +245,17 @@ impl<M: MotionController> Engine<M> {
 
 /// The cloud with pixels outside the mask invalidated.
 fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
-    let BoxMask::Labels { labels, spears } = mask else {
-        return cloud.clone();
-    };
+    let mut out = cloud.clone();
+    if let BoxMask::Labels { labels, spears } = mask {
+        truth_label_mask(labels, spears, &mut out);
+    }
+    out
+}
+
+/// Invalidate every point outside the depth-image boxes (grown by 4 px) of
+/// the pixels labelled with one of `spears` (flying pixels included): the
+/// simulator's truth standing in for a detector.
+pub fn truth_label_mask(labels: &[u16], spears: &HashSet<u16>, cloud: &mut OrganisedCloud) {
     let (w, h) = (cloud.width as usize, cloud.height as usize);
     let mut boxes: std::collections::HashMap<u16, [usize; 4]> = Default::default();
     for (i, &l) in labels.iter().enumerate().take(w * h) {
@@ -264,13 +272,11 @@ fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
             keep[v * w + b[0].saturating_sub(4)..v * w + (b[2] + 5).min(w)].fill(true);
         }
     }
-    let mut out = cloud.clone();
-    for (p, k) in out.points.iter_mut().zip(keep) {
+    for (p, k) in cloud.points.iter_mut().zip(keep) {
         if !k {
             *p = glam::Vec4::ZERO;
         }
     }
-    out
 }
 
 /// A detector's boxes on a simulated frame, above C_t `confidence`, as the

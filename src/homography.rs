@@ -134,7 +134,9 @@ pub fn fit(pairs: &[Pair]) -> Result<H> {
             for (i, row) in a.iter_mut().enumerate() {
                 row[i] *= 1.0 + lambda;
             }
-            let Some(step) = solve(a, jtr.map(|x| -x)) else { break };
+            let Some(step) = solve8(a, jtr.map(|x| -x), 1e-300) else {
+                break;
+            };
             let mut q = p;
             for i in 0..8 {
                 q[i] += step[i];
@@ -157,10 +159,12 @@ pub fn fit(pairs: &[Pair]) -> Result<H> {
     Ok(hm(&p))
 }
 
-fn solve(mut a: [[f64; 8]; 8], mut b: [f64; 8]) -> Option<[f64; 8]> {
+/// Gauss-Jordan with partial pivoting on an 8x8 system; `None` when a pivot
+/// is at most `eps` or the solution is not finite (also the DLT's solver).
+pub(crate) fn solve8(mut a: [[f64; 8]; 8], mut b: [f64; 8], eps: f64) -> Option<[f64; 8]> {
     for c in 0..8 {
         let p = (c..8).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() < 1e-300 {
+        if !(a[p][c].abs() > eps) {
             return None;
         }
         a.swap(c, p);

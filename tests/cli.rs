@@ -3,28 +3,10 @@
 
 use std::process::Command;
 
-use serde_json::Value;
-
 const FRAME: &str = "data/depth_frames/pcl_openni_2012/frame_20121214T142256.332395_depth.tiff";
 
-fn run(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("binary runs");
-    (
-        out.status.success(),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-        String::from_utf8_lossy(&out.stderr).into_owned(),
-    )
-}
-
-fn json(args: &[&str]) -> Value {
-    let (ok, out, err) = run(args);
-    assert!(ok, "{args:?} failed: {err}");
-    serde_json::from_str(&out).unwrap_or_else(|e| panic!("{args:?}: not JSON ({e}): {out}"))
-}
+mod common;
+use common::{json, run};
 
 #[test]
 fn cloud_on_the_openni_frame_both_backends() {

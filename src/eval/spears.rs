@@ -53,30 +53,8 @@ pub struct SpearRecord {
 
 /// Invalidate every point outside the truth spears' depth boxes (grown by 4 px).
 pub fn truth_box_mask(frame: &crate::sim::SimFrame, cloud: &mut crate::frame::OrganisedCloud) {
-    let (w, h) = (frame.depth.width as usize, frame.depth.height as usize);
     let spears: std::collections::HashSet<u16> = frame.truth.spears.iter().map(|s| s.label).collect();
-    let mut boxes: std::collections::HashMap<u16, [usize; 4]> = Default::default();
-    for (i, &l) in frame.depth_labels.iter().enumerate() {
-        let l = l & !crate::sim::tof::FLYING_BIT;
-        if spears.contains(&l) {
-            let (u, v) = (i % w, i / w);
-            let b = boxes.entry(l).or_insert([u, v, u, v]);
-            *b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
-        }
-    }
-    let mut keep = vec![false; w * h];
-    for b in boxes.values() {
-        for v in b[1].saturating_sub(4)..(b[3] + 5).min(h) {
-            for u in b[0].saturating_sub(4)..(b[2] + 5).min(w) {
-                keep[v * w + u] = true;
-            }
-        }
-    }
-    for (p, k) in cloud.points.iter_mut().zip(keep) {
-        if !k {
-            *p = glam::Vec4::ZERO;
-        }
-    }
+    crate::engine::truth_label_mask(&frame.depth_labels, &spears, cloud);
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {

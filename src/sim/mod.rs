@@ -331,7 +331,7 @@ pub fn fit_homography(pairs: &[PointPair]) -> Option<[[f64; 3]; 3]> {
             }
         }
     }
-    let h = solve8(ata, atb)?;
+    let h = crate::homography::solve8(ata, atb, 1e-12)?;
     let hn = DMat3::from_cols(
         DVec3::new(h[0], h[3], h[6]),
         DVec3::new(h[1], h[4], h[7]),
@@ -344,30 +344,4 @@ pub fn fit_homography(pairs: &[PointPair]) -> Option<[[f64; 3]; 3]> {
         [m.x_axis.y, m.y_axis.y, m.z_axis.y],
         [m.x_axis.z, m.y_axis.z, m.z_axis.z],
     ])
-}
-
-fn solve8(mut a: [[f64; 8]; 8], mut b: [f64; 8]) -> Option<[f64; 8]> {
-    for c in 0..8 {
-        let p = (c..8).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
-        if a[p][c].abs() < 1e-12 {
-            return None;
-        }
-        a.swap(c, p);
-        b.swap(c, p);
-        for r in 0..8 {
-            if r != c {
-                let f = a[r][c] / a[c][c];
-                let pivot = a[c];
-                for (x, p) in a[r].iter_mut().zip(pivot).skip(c) {
-                    *x -= f * p;
-                }
-                b[r] -= f * b[c];
-            }
-        }
-    }
-    let mut x = [0f64; 8];
-    for i in 0..8 {
-        x[i] = b[i] / a[i][i];
-    }
-    Some(x)
 }
