@@ -109,6 +109,7 @@ impl<M: MotionController> Engine<M> {
         modulus: u32,
         rails: M,
     ) -> Result<Self> {
+        cfg.arm.rails.validate()?;
         let stage = CloudStage::new(&backend, &calib, &Default::default())?;
         Ok(Engine {
             register: Register::new(cfg.register.clone()),

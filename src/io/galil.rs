@@ -89,6 +89,36 @@ impl Default for GalilConfig {
     }
 }
 
+impl GalilConfig {
+    /// Speeds, accelerations and counts per metre finite and positive; the
+    /// workspace a box (min <= max); a timeout.
+    pub fn validate(&self) -> Result<()> {
+        for i in 0..3 {
+            for (what, v) in [
+                ("speed", self.speed[i]),
+                ("accel", self.accel[i]),
+                ("counts_per_m", self.counts_per_m[i]),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(Error::Config(format!(
+                        "rails: {what}[{i}] = {v} must be finite and positive"
+                    )));
+                }
+            }
+            let (lo, hi) = (self.workspace.min[i], self.workspace.max[i]);
+            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                return Err(Error::Config(format!(
+                    "rails: workspace axis {i} [{lo}, {hi}] is not a range"
+                )));
+            }
+        }
+        if self.timeout_ms == 0 {
+            return Err(Error::Config("rails: timeout_ms must be at least 1".into()));
+        }
+        Ok(())
+    }
+}
+
 const AXES: [char; 3] = ['A', 'B', 'C'];
 
 /// A Galil client over a byte stream.
@@ -104,6 +134,7 @@ pub struct GalilClient<T: Read + Write> {
 impl GalilClient<TcpStream> {
     /// Connect over TCP and send the speeds and accelerations.
     pub fn connect(addr: SocketAddr, cfg: GalilConfig) -> Result<Self> {
+        cfg.validate()?;
         let timeout = Duration::from_millis(cfg.timeout_ms.max(1));
         let open = move || -> std::io::Result<TcpStream> {
             let s = TcpStream::connect_timeout(&addr, timeout)?;
@@ -128,6 +159,7 @@ impl GalilClient<TcpStream> {
 impl<T: Read + Write> GalilClient<T> {
     /// A client over an open stream (a serial port with its read timeout set).
     pub fn over(io: T, name: &str, cfg: GalilConfig) -> Result<Self> {
+        cfg.validate()?;
         let mut c = GalilClient {
             cfg,
             io,
@@ -622,6 +654,18 @@ mod tests {
         );
         // The boundary itself is inside.
         c.move_to([1.2, 0.35, 0.3]).unwrap();
+    }
+
+    #[test]
+    fn bad_rail_settings_are_refused() {
+        let sim = GalilSim::start(0).unwrap();
+        let mut cfg = GalilConfig::default();
+        cfg.speed[1] = 0.0;
+        let e = GalilClient::connect(sim.addr, cfg).err().unwrap().to_string();
+        assert!(e.contains("speed[1]"), "{e}");
+        let mut cfg = GalilConfig::default();
+        cfg.workspace.min[2] = 1.0;
+        assert!(GalilClient::connect(sim.addr, cfg).is_err());
     }
 
     #[test]
