@@ -147,7 +147,7 @@ pub fn bench_sim(iters: usize) -> Result<BenchRow> {
 
 /// The cloud a plane benchmark runs on: 512x424 is a simulated `field-nz`
 /// frame (Kinect v2), 640x480 the vendored OpenNI frame (real data), any
-/// other size a synthetic floor.
+/// other size the same `field-nz` scene through a Kinect v2 scaled to it.
 pub fn bench_cloud(width: u32, height: u32) -> Result<crate::frame::OrganisedCloud> {
     let (calib, frame) = match (width, height) {
         (512, 424) => {
@@ -168,7 +168,31 @@ pub fn bench_cloud(width: u32, height: u32) -> Result<crate::frame::OrganisedClo
             )?;
             (calib, f)
         }
-        _ => (synthetic_camera(width, height), synthetic_depth(width, height, 7)),
+        _ => {
+            // The field-nz scene through a Kinect v2 scaled to the size.
+            let k = crate::sim::kinect_v2();
+            let (sx, sy) = (width as f64 / k.width as f64, height as f64 / k.height as f64);
+            let calib = CameraCalibration {
+                name: format!("Kinect v2 scaled to {width}x{height}"),
+                width,
+                height,
+                fx: k.fx * sx,
+                fy: k.fy * sy,
+                cx: (k.cx + 0.5) * sx - 0.5,
+                cy: (k.cy + 0.5) * sy - 0.5,
+                ..k
+            };
+            let sim = crate::sim::Simulator::with_cameras(
+                crate::sim::Profile::parse("field-nz")?,
+                crate::sim::TofConfig::default(),
+                1,
+                1,
+                calib.clone(),
+                crate::sim::rgb_camera(),
+            )?;
+            let f = sim.depth_frame(0);
+            (calib, f)
+        }
     };
     CloudStage::new(&Backend::Cpu, &calib, &CloudConfig::default())?.run(&frame)
 }
