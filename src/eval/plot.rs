@@ -116,6 +116,24 @@ impl Canvas {
 }
 
 /// Write panels side by side into one PNG.
+/// The smallest of 1, 2, 2.5, 5 x 10^k at least `raw` (k integer), and the
+/// decimals that print it exactly.
+fn nice_step(raw: f64) -> (f64, usize) {
+    let raw = if raw.is_finite() && raw > 0.0 { raw } else { 1.0 };
+    let k = raw.log10().floor();
+    let base = 10f64.powf(k);
+    let m = [1.0, 2.0, 2.5, 5.0, 10.0]
+        .into_iter()
+        .find(|m| m * base >= raw * (1.0 - 1e-9))
+        .unwrap_or(10.0);
+    let step = m * base;
+    let mut dec = 0usize;
+    while dec < 6 && ((step * 10f64.powi(dec as i32)).round() - step * 10f64.powi(dec as i32)).abs() > 1e-6 {
+        dec += 1;
+    }
+    (step, dec)
+}
+
 pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
     let (pw, ph) = (560usize, 420usize);
     let mut cv = Canvas {
@@ -142,7 +160,9 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
         if x1 <= x0 {
             x1 = x0 + 1.0;
         }
-        let y1 = if y1 > 0.0 { y1 * 1.1 } else { 1.0 };
+        // Four y ticks at a round step; x ticks at a round step over the data's range.
+        let (ystep, ydec) = nice_step(if y1 > 0.0 { y1 * 1.05 / 4.0 } else { 0.25 });
+        let y1 = 4.0 * ystep;
         let map = |x: f64, y: f64| {
             (
                 l + ((x - x0) / (x1 - x0) * (r - l) as f64) as i64,
@@ -155,14 +175,16 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
             let yv = y1 * i as f64 / 4.0;
             let (_, yy) = map(x0, yv);
             cv.line((l - 4, yy), (l, yy), black, false);
-            cv.text(ox + 4, yy - 4, &format!("{yv:.1}"), black);
+            cv.text(ox + 4, yy - 4, &format!("{yv:.ydec$}"), black);
         }
-        let steps = ((x1 - x0).round() as i64).clamp(1, 10);
-        for i in 0..=steps {
-            let xv = x0 + (x1 - x0) * i as f64 / steps as f64;
+        let (xstep, xdec) = nice_step((x1 - x0) / 8.0);
+        let first = (x0 / xstep - 1e-9).ceil() as i64;
+        let last = (x1 / xstep + 1e-9).floor() as i64;
+        for i in first..=last {
+            let xv = i as f64 * xstep;
             let (xx, _) = map(xv, 0.0);
             cv.line((xx, b), (xx, b + 4), black, false);
-            cv.text(xx - 4, b + 8, &format!("{xv:.0}"), black);
+            cv.text(xx - 4, b + 8, &format!("{xv:.xdec$}"), black);
         }
         cv.text(l, 12, &p.title, black);
         cv.text((l + r) / 2 - 20, b + 28, &p.x_label, black);
@@ -187,4 +209,16 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
         .map_err(|e| Error::format(path, format!("PNG: {e}")))?;
     wr.write_image_data(&cv.px)
         .map_err(|e| Error::format(path, format!("PNG: {e}")))
+}
+
+#[cfg(test)]
+mod tick_tests {
+    #[test]
+    fn round_steps() {
+        assert_eq!(super::nice_step(0.26), (0.5, 1));
+        assert_eq!(super::nice_step(0.25), (0.25, 2));
+        assert_eq!(super::nice_step(0.05), (0.05, 2));
+        assert_eq!(super::nice_step(0.75), (1.0, 0));
+        assert_eq!(super::nice_step(3.0), (5.0, 0));
+    }
 }
