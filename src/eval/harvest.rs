@@ -98,6 +98,19 @@ pub struct SpeedResult {
     pub grips: usize,
     /// Eligible spears harvested per metre of test section (throughput).
     pub harvested_per_m: f64,
+    /// Eligible spears never detected (Targets Only FN), by what the truth
+    /// says of them: planted in a close pair (CE2), hidden behind another
+    /// (CE1), malformed (CE3), or none of these.
+    pub undetected_eligible: Undetected,
+}
+
+/// Why eligible spears went undetected, as far as the truth can say.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Undetected {
+    pub pair: usize,
+    pub hidden: usize,
+    pub malformed: usize,
+    pub other: usize,
 }
 
 /// Run every speed; `progress(done, total)` after each section.
@@ -116,11 +129,16 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         let mut blocks = [Block::default(), Block::default(), Block::default()];
         let (mut errs, mut dets, mut spears, mut eligible) = (Vec::new(), Vec::new(), 0, 0);
         let (mut frames, mut dropped, mut targets, mut grips) = (0, 0, 0, 0);
+        let mut undetected = Undetected::default();
         for s in 0..e.sections {
             let r = section(e, cfg, speed, e.seed + 1000 * si as u64 + s as u64)?;
             for (b, o) in blocks.iter_mut().zip(&r.blocks) {
                 b.add(o);
             }
+            undetected.pair += r.undetected.pair;
+            undetected.hidden += r.undetected.hidden;
+            undetected.malformed += r.undetected.malformed;
+            undetected.other += r.undetected.other;
             errs.extend(r.base_errors);
             dets.extend(r.detections);
             spears += r.spears;
@@ -148,6 +166,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             targets,
             grips,
             harvested_per_m: h.tp as f64 / (e.sections as f64 * e.section_length),
+            undetected_eligible: undetected,
         });
     }
     Ok(out)
@@ -155,6 +174,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
 
 struct SectionResult {
     blocks: [Block; 3],
+    undetected: Undetected,
     base_errors: Vec<f64>,
     detections: Vec<f64>,
     spears: usize,
@@ -280,8 +300,18 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
         }
     }
     let mut blocks = [Block::default(), Block::default(), Block::default()];
+    let mut undetected = Undetected::default();
     for (ti, &(si, _, elig)) in truth.iter().enumerate() {
         let green = t_used[ti].map(|ei| entries[ei].harvestable);
+        if elig && green.is_none() {
+            let f = &sim.scene.spears[si].flags;
+            match (f.pair, f.hidden, f.malformed) {
+                (true, _, _) => undetected.pair += 1,
+                (_, true, _) => undetected.hidden += 1,
+                (_, _, true) => undetected.malformed += 1,
+                _ => undetected.other += 1,
+            }
+        }
         match green {
             Some(g) if g == elig => blocks[0].tp += 1,
             Some(_) => blocks[0].fp += 1,
@@ -302,6 +332,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     }
     Ok(SectionResult {
         blocks,
+        undetected,
         base_errors,
         detections,
         spears: truth.len(),
