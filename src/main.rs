@@ -970,6 +970,13 @@ fn main() -> anyhow::Result<()> {
                         r.harvested_per_m
                     );
                 }
+                for r in &rows {
+                    let u = &r.undetected_eligible;
+                    println!(
+                        "{:.1} m/s: eligible spears never detected: {} in pairs (CE2), {} hidden (CE1), {} malformed (CE3), {} other",
+                        r.speed, u.pair, u.hidden, u.malformed, u.other
+                    );
+                }
             }
         }
         Cmd::Run {
