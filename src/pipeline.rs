@@ -1,8 +1,9 @@
 //! The per-frame pipeline (thesis Figure 3.14), one stage per line.
 //!
-//! Today it has its first stage: depth → organised cloud. The stages after
-//! it (plane removal, CNN mask, clustering, CP filter, spear models) are
-//! tracked as issues and are not built yet; see the README.
+//! Today it holds its first stage: depth → organised cloud. The stages after
+//! it run one by one from `src/engine.rs` (mask, plane, clusters, CP filter,
+//! spear models; see `spear::observe`); chaining them here into one GPU
+//! submission per frame is still to do (see the README).
 
 use std::sync::Arc;
 

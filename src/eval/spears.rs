@@ -6,10 +6,10 @@
 //! base and tip at least 5 px inside the depth image, and stands within
 //! `max_range` of the camera along its optical axis.
 //!
-//! The detector stage (CNN boxes warped into depth space) is not built yet;
-//! this evaluation stands in a perfect detector: each spear's depth-image
-//! bounding box from the truth, grown by 4 pixels, masks the cloud, as the
-//! thesis' box mask does (section 3.5.2) — soil inside the boxes stays.
+//! The detector is kept out of this measurement: a perfect one stands in —
+//! each spear's depth-image bounding box from the truth, grown by 4 pixels,
+//! masks the cloud, as the thesis' box mask does (section 3.5.2); soil
+//! inside the boxes stays. (`eval harvest` measures with the simulated CNN.)
 
 use serde::Serialize;
 
