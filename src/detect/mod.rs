@@ -62,7 +62,7 @@ impl DetBox {
 /// What a detector may use besides the image: the simulator's truth.
 #[derive(Clone, Debug, Default)]
 pub struct TruthBoxes {
-    /// Spear boxes (VOC, inclusive) with their share of the spear visible (0..1].
+    /// Spear boxes (VOC: inclusive pixel indices).
     pub spears: Vec<[u32; 4]>,
     /// Weeds, clods and stones in view: where false positives come from.
     pub distractors: Vec<[u32; 4]>,
@@ -158,7 +158,7 @@ pub fn match_boxes(dets: &[DetBox], labels: &[DetBox], ct: f32, min_iou: f64) ->
             let &(best, _) = voters
                 .iter()
                 .max_by(|a, b| a.1.total_cmp(&b.1).then(b.0.cmp(&a.0)))
-                .expect("a label with votes");
+                .expect("a label with votes"); // ok: by_label only holds labels that got a vote
             selected[best] = Some(t);
             taken[t] = true;
             for &(k, _) in &voters {

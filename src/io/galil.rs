@@ -331,30 +331,11 @@ impl Axis {
     /// Position (counts) and whether moving, `dt` seconds after the start.
     fn at(&self, now: Instant) -> (f64, bool) {
         let Some(t0) = self.t0 else { return (self.from, false) };
-        let d = self.to - self.from;
+        // Symmetric profile at the smaller of AC and DC (counts, counts/s, counts/s²).
         let (v, a) = (self.speed.max(1.0), self.accel.min(self.decel).max(1.0));
-        let dist = d.abs();
-        // Triangle or trapezoid profile (symmetric, the smaller of AC and DC).
-        let (t_acc, v_peak) = if dist < v * v / a {
-            ((dist / a).sqrt(), (dist * a).sqrt())
-        } else {
-            (v / a, v)
-        };
-        let cruise = (dist - v_peak * t_acc) / v_peak;
-        let total = 2.0 * t_acc + cruise.max(0.0);
         let t = now.duration_since(t0).as_secs_f64();
-        if t >= total {
-            return (self.to, false);
-        }
-        let s = if t < t_acc {
-            0.5 * a * t * t
-        } else if t < t_acc + cruise {
-            0.5 * a * t_acc * t_acc + v_peak * (t - t_acc)
-        } else {
-            let r = total - t;
-            dist - 0.5 * a * r * r
-        };
-        (self.from + d.signum() * s, true)
+        let (s, moving) = crate::track::schedule::trapezoid(self.to - self.from, v, a, t);
+        (self.from + s, moving)
     }
 }
 
@@ -593,6 +574,7 @@ mod tests {
         }
         let p = c.position().unwrap();
         assert!((0..3).all(|i| (p[i] - [0.2, 0.05, 0.1][i]).abs() < 1e-4), "{p:?}");
+        assert_eq!(sim.positions(), [8000.0, 2000.0, 4000.0]);
         // 0.2 m at 1.1 m/s with 4 m/s²: at least the trapezoid's time.
         assert!(t0.elapsed() >= Duration::from_millis(200));
         let log = sim.state.lock().unwrap().log.clone();

@@ -170,7 +170,7 @@ impl Arm {
                     Strategy::Lookahead => schedule::select_lookahead(reg, bl, speed, p, &self.cfg),
                 };
                 let Some(id) = pick else { return Ok(()) };
-                let (xs, ys) = spear(reg, id).expect("selected from the register");
+                let (xs, ys) = spear(reg, id).expect("selected from the register"); // ok: just picked from reg
                 let x_r = schedule::down_position(
                     xs,
                     self.cfg.d_down(speed),
@@ -301,28 +301,8 @@ impl SimRails {
 
     fn at(&self, i: usize) -> (f64, bool) {
         let m = self.axes[i];
-        let d = m.to - m.from;
-        let total = schedule::move_time(d, self.cfg.speed[i], self.cfg.accel[i]);
-        let t = self.now - m.t0;
-        if t >= total || d == 0.0 {
-            return (m.to, false);
-        }
-        let (v, a) = (self.cfg.speed[i], self.cfg.accel[i]);
-        let dist = d.abs();
-        let (t_acc, v_peak) = if dist < v * v / a {
-            ((dist / a).sqrt(), (dist * a).sqrt())
-        } else {
-            (v / a, v)
-        };
-        let s = if t < t_acc {
-            0.5 * a * t * t
-        } else if t < total - t_acc {
-            0.5 * a * t_acc * t_acc + v_peak * (t - t_acc)
-        } else {
-            let r = total - t;
-            dist - 0.5 * a * r * r
-        };
-        (m.from + d.signum() * s, true)
+        let (s, moving) = schedule::trapezoid(m.to - m.from, self.cfg.speed[i], self.cfg.accel[i], self.now - m.t0);
+        (m.from + s, moving)
     }
 }
 

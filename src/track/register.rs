@@ -134,12 +134,6 @@ impl Register {
     pub fn get_mut(&mut self, id: u64) -> Option<&mut Entry> {
         self.entries.iter_mut().find(|e| e.id == id)
     }
-
-    /// Remove an entry.
-    pub fn remove(&mut self, id: u64) -> Option<Entry> {
-        let i = self.entries.iter().position(|e| e.id == id)?;
-        Some(self.entries.remove(i))
-    }
 }
 
 #[cfg(test)]

@@ -171,6 +171,32 @@ pub fn move_time(dist: f64, v: f64, a: f64) -> f64 {
     }
 }
 
+/// A rest-to-rest move of `d` (signed) with speed `v` and acceleration `a`
+/// (triangle when too short to reach `v`), `t` seconds after its start: the
+/// distance covered so far and whether it is still moving. The rails model
+/// and the Galil simulator both move their axes by it.
+pub fn trapezoid(d: f64, v: f64, a: f64, t: f64) -> (f64, bool) {
+    let total = move_time(d, v, a);
+    if !(t < total) || d == 0.0 {
+        return (d, false);
+    }
+    let dist = d.abs();
+    let (t_acc, v_peak) = if dist < v * v / a {
+        ((dist / a).sqrt(), (dist * a).sqrt())
+    } else {
+        (v / a, v)
+    };
+    let s = if t < t_acc {
+        0.5 * a * t * t
+    } else if t < total - t_acc {
+        0.5 * a * t_acc * t_acc + v_peak * (t - t_acc)
+    } else {
+        let r = total - t;
+        dist - 0.5 * a * r * r
+    };
+    (d.signum() * s.max(0.0), true)
+}
+
 /// The down position X_r of eqs. 5.1-5.2: X_r = X_p − X_d − d_d with X_d the
 /// distance the spear travels towards the arm while the end-effector moves
 /// from `x_now` to X_r, X_d = T(X_r) V_AHR. With constant speed from x_now = 0

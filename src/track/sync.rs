@@ -193,13 +193,13 @@ impl<P, S: Clone> FrameSync<P, S> {
                 break;
             }
             // Step 4.
-            let p = self.primary.pop_front().expect("front checked above");
+            let p = self.primary.pop_front().expect("front checked above"); // ok: the loop saw a front
             self.decided_until = tp;
             if complete {
                 let secondary = picks
                     .iter()
                     .zip(&self.secondary)
-                    .map(|(i, b)| b[i.expect("complete")].clone())
+                    .map(|(i, b)| b[i.expect("complete")].clone()) // ok: every pick is Some when complete
                     .collect();
                 self.stats.matched += 1;
                 out.push(DataFrame { primary: p, secondary });
