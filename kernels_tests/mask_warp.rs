@@ -62,7 +62,7 @@ fn gpu_mask_warp_matches_cpu_exactly() {
             _pad: 0,
         };
         let mut cpu = vec![Vec4::ONE; (w * h) as usize];
-        mask_warp(&params, &table, &boxes, &points, &mut cpu);
+        mask_warp(&params, &table, &boxes, &points, &mut cpu).unwrap();
         let gpu = k.run(ctx, &params, &table, &boxes, &points).unwrap();
         assert_eq!(gpu.len(), cpu.len());
         let bad = (0..cpu.len()).find(|&i| gpu[i] != cpu[i]);
@@ -96,7 +96,7 @@ fn a_hand_checked_box_and_a_singular_homography() {
     };
     let boxes = [Vec4::new(10.0, -1.0, 19.0, 1.0)];
     let mut out = vec![Vec4::ZERO; 100];
-    mask_warp(&params, &table, &boxes, &points, &mut out);
+    mask_warp(&params, &table, &boxes, &points, &mut out).unwrap();
     let kept: Vec<usize> = (0..100).filter(|&i| out[i].w != 0.0).collect();
     assert_eq!(kept, [9, 10, 11, 12, 13, 14, 16, 17, 18, 19, 20]);
     let g = MaskWarp::new(gpu())
@@ -104,6 +104,14 @@ fn a_hand_checked_box_and_a_singular_homography() {
         .run(gpu(), &params, &table, &boxes, &points)
         .unwrap();
     assert_eq!(g, out);
+    // Too few boxes or table entries for what the params ask: errors, not panics.
+    let short = MaskWarpParams { n_boxes: 2, ..params };
+    assert!(mask_warp(&short, &table, &boxes, &points, &mut out).is_err());
+    assert!(MaskWarp::new(gpu())
+        .unwrap()
+        .run(gpu(), &short, &table, &boxes, &points)
+        .is_err());
+    assert!(mask_warp(&params, &table[..50], &boxes, &points, &mut out).is_err());
     let singular = [[1.0, 2.0, 0.0], [2.0, 4.0, 0.0], [0.0, 0.0, 1.0]];
     let e = rgb_table(&singular, 10, 10).unwrap_err().to_string();
     assert!(e.contains("singular"), "{e}");

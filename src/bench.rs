@@ -533,8 +533,7 @@ pub fn bench_mask_warp(backend: &Backend, width: u32, height: u32, iters: usize)
         Backend::Cpu => {
             let mut out = vec![glam::Vec4::ZERO; cloud.points.len()];
             time_ms(3, iters, || {
-                crate::cpu::mask_warp::mask_warp(&params, &table, &boxes, &cloud.points, &mut out);
-                Ok(())
+                crate::cpu::mask_warp::mask_warp(&params, &table, &boxes, &cloud.points, &mut out)
             })?
         }
         Backend::Gpu(ctx) => {

@@ -214,7 +214,7 @@ impl<M: MotionController> Engine<M> {
                     }
                     Backend::Cpu => {
                         let mut out = vec![glam::Vec4::ZERO; n];
-                        crate::cpu::mask_warp::mask_warp(&params, rgb_of, boxes, &cloud.points, &mut out);
+                        crate::cpu::mask_warp::mask_warp(&params, rgb_of, boxes, &cloud.points, &mut out)?;
                         out
                     }
                 };

@@ -32,8 +32,27 @@ pub fn rgb_table(rgb_to_depth: &crate::homography::H, width: u32, height: u32) -
         .collect())
 }
 
+/// The slices `params` describes must be there (both backends check).
+pub fn check_lengths(params: &MaskWarpParams, rgb_of: usize, boxes: usize, points: usize, out: usize) -> Result<()> {
+    let n = params.n_pixels as usize;
+    if rgb_of < n || points < n || out < n || boxes < params.n_boxes as usize {
+        return Err(crate::Error::Frame(format!(
+            "mask_warp: {n} pixels and {} boxes asked, but the table has {rgb_of}, the cloud {points}, the output {out} and the boxes {boxes}",
+            params.n_boxes
+        )));
+    }
+    Ok(())
+}
+
 /// The kept points (zero elsewhere), as the kernel writes them.
-pub fn mask_warp(params: &MaskWarpParams, rgb_of: &[Vec2], boxes: &[Vec4], points: &[Vec4], out: &mut [Vec4]) {
+pub fn mask_warp(
+    params: &MaskWarpParams,
+    rgb_of: &[Vec2],
+    boxes: &[Vec4],
+    points: &[Vec4],
+    out: &mut [Vec4],
+) -> Result<()> {
+    check_lengths(params, rgb_of.len(), boxes.len(), points.len(), out.len())?;
     let m = params.margin;
     let boxes = &boxes[..params.n_boxes as usize];
     out[..params.n_pixels as usize]
@@ -47,4 +66,5 @@ pub fn mask_warp(params: &MaskWarpParams, rgb_of: &[Vec2], boxes: &[Vec4], point
                 });
             *o = if keep { p } else { Vec4::ZERO };
         });
+    Ok(())
 }

@@ -30,6 +30,7 @@ impl MaskWarp {
         points: &[Vec4],
     ) -> Result<Vec<Vec4>> {
         let n = params.n_pixels as usize;
+        crate::cpu::mask_warp::check_lengths(params, rgb_of.len(), boxes.len(), points.len(), n)?;
         if n == 0 {
             return Ok(Vec::new());
         }
