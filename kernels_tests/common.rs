@@ -81,25 +81,9 @@ pub fn sim_clouds(n: usize, seed: u64) -> Vec<asparagus_vision::OrganisedCloud> 
 /// A cloud's points above its RANSAC plane (2 cm band; everything below
 /// dropped), clustered: (plane, points, clusters, label of each point or
 /// u32::MAX). `None` when the cloud has no plane.
-#[allow(clippy::type_complexity)] // test scaffolding: a tuple read at once by the caller
 pub fn clustered(
     cloud: &asparagus_vision::OrganisedCloud,
     min_size: usize,
-) -> Option<([f64; 4], Vec<glam::Vec4>, Vec<Vec<u32>>, Vec<u32>)> {
-    use asparagus_vision::{cluster, soil, Backend};
-    let plane = soil::ransac_cpu(&Default::default(), &cloud.points).plane?;
-    let (rest, _) = soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
-    let cfg = cluster::ClusterConfig {
-        tolerance: 0.02,
-        min_size,
-        max_size: 1_000_000,
-    };
-    let clusters = cluster::extract(&Backend::Cpu, &cfg, &rest).ok()?;
-    let mut labels = vec![u32::MAX; rest.len()];
-    for (c, idx) in clusters.iter().enumerate() {
-        for &i in idx {
-            labels[i as usize] = c as u32;
-        }
-    }
-    Some((plane, rest, clusters, labels))
+) -> Option<asparagus_vision::bench::Clustered> {
+    asparagus_vision::bench::clustered(cloud, min_size).ok()
 }

@@ -435,16 +435,22 @@ pub fn bench_kernel_on(
 
 /// The clusters of `cloud` after its RANSAC plane is removed: (plane, points
 /// left, cluster label of each, number of clusters).
-type Clustered = ([f64; 4], Vec<glam::Vec4>, Vec<u32>, usize);
+/// A frame cut into clusters: (soil plane, points left, the clusters'
+/// indices, the cluster label of each point, u32::MAX for none).
+pub type Clustered = ([f64; 4], Vec<glam::Vec4>, Vec<Vec<u32>>, Vec<u32>);
 
-fn clustered(cloud: &crate::frame::OrganisedCloud) -> Result<Clustered> {
+/// The clusters (at least `min_size` points, tolerance 0.02 m) of `cloud`
+/// after its RANSAC plane and everything below a 2 cm band are removed: the
+/// input of the spear kernels, for their bench rows and their tests.
+pub fn clustered(cloud: &crate::frame::OrganisedCloud, min_size: usize) -> Result<Clustered> {
     let plane = crate::soil::ransac_cpu(&Default::default(), &cloud.points)
         .plane
-        .ok_or_else(|| crate::Error::Frame("bench: no soil plane in the frame".into()))?;
+        .ok_or_else(|| crate::Error::Frame("no soil plane in the frame".into()))?;
     let (rest, _) = crate::soil::remove_plane_cpu(plane, 1.0, 0.02, &cloud.points);
     let cfg = crate::cluster::ClusterConfig {
-        min_size: 15,
-        ..Default::default()
+        tolerance: 0.02,
+        min_size,
+        max_size: 1_000_000,
     };
     let clusters = crate::cluster::extract(&Backend::Cpu, &cfg, &rest)?;
     let mut labels = vec![u32::MAX; rest.len()];
@@ -453,7 +459,7 @@ fn clustered(cloud: &crate::frame::OrganisedCloud) -> Result<Clustered> {
             labels[i as usize] = c as u32;
         }
     }
-    Ok((plane, rest, labels, clusters.len()))
+    Ok((plane, rest, clusters, labels))
 }
 
 /// Time `cp_filter` or `spear_model` over every cluster of `cloud` at once
@@ -464,7 +470,8 @@ pub fn bench_spear_kernel_on(
     cloud: &crate::frame::OrganisedCloud,
     iters: usize,
 ) -> Result<BenchRow> {
-    let (plane, rest, labels, nc) = clustered(cloud)?;
+    let (plane, rest, clusters, labels) = clustered(cloud, 15)?;
+    let nc = clusters.len();
     let cp = crate::spear::CpFilterConfig::default();
     let cpp = crate::layout::CpFilterParams {
         plane: plane.map(|v| v as f32),
