@@ -124,6 +124,138 @@ pub fn bench_depth_to_points(backend: &Backend, width: u32, height: u32, iters: 
     ))
 }
 
+/// Frames for the whole-pipeline bench: `(camera, depth frames, boxes per
+/// frame and the depth → RGB table, what they are)`. 640x480 is the three
+/// vendored OpenNI frames (real data, no RGB boxes: every pixel may hold a
+/// spear); any other size is `field-nz` (range noise and flying pixels on)
+/// through a Kinect v2 scaled to it, masked by the `thesis` simulated
+/// detector's boxes above C_t 0.94 warped through the scene's homography.
+#[allow(clippy::type_complexity)]
+pub fn pipeline_frames(
+    width: u32,
+    height: u32,
+    n: usize,
+) -> Result<(
+    CameraCalibration,
+    Vec<DepthFrame>,
+    Option<(Vec<Vec<glam::Vec4>>, Vec<glam::Vec2>)>,
+    String,
+)> {
+    if (width, height) == (640, 480) {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+        let calib = CameraCalibration::load(&root.join("calibration/openni_525.toml"))?;
+        let dir = root.join("data/depth_frames/pcl_openni_2012");
+        let mut frames = Vec::new();
+        for stamp in ["142255.814212", "142256.068683", "142256.332395"] {
+            frames.push(crate::io::depth_image::read_depth_for(
+                &dir.join(format!("frame_20121214T{stamp}_depth.tiff")),
+                &calib,
+            )?);
+        }
+        return Ok((calib, frames, None, "3 OpenNI frames (real), no mask".into()));
+    }
+    let k = crate::sim::kinect_v2();
+    let calib = if (width, height) == (k.width, k.height) {
+        k
+    } else {
+        let (sx, sy) = (width as f64 / k.width as f64, height as f64 / k.height as f64);
+        CameraCalibration {
+            name: format!("Kinect v2 scaled to {width}x{height}"),
+            width,
+            height,
+            fx: k.fx * sx,
+            fy: k.fy * sy,
+            cx: (k.cx + 0.5) * sx - 0.5,
+            cy: (k.cy + 0.5) * sy - 0.5,
+            ..k
+        }
+    };
+    let sim = crate::sim::Simulator::with_cameras(
+        crate::sim::Profile::parse("field-nz")?,
+        crate::sim::TofConfig::default(),
+        1,
+        n * 10,
+        calib.clone(),
+        crate::sim::rgb_camera(),
+    )?;
+    let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, width, height)?;
+    let mut det = crate::detect::sim::SimDetector::new("thesis")?;
+    let (mut frames, mut boxes) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let f = sim.frame(i * 10);
+        boxes.push(crate::engine::detector_boxes(&mut det, &f, 1, 0.94)?);
+        frames.push(f.depth);
+    }
+    Ok((
+        calib,
+        frames,
+        Some((boxes, rgb_of)),
+        format!("{n} field-nz frames, thesis detector boxes"),
+    ))
+}
+
+/// Time the CPU backend's whole frame ([`crate::pipeline::FramePipeline`]:
+/// depth → cloud → plane → band, below-soil and mask removal → clusters →
+/// CP filter → models; the detector's boxes are made beforehand) with the
+/// default configuration, cycling through [`pipeline_frames`]. Rows:
+/// `pipeline` (the whole frame) and `pipeline/STAGE` (each stage's median).
+pub fn bench_pipeline(cfg: &crate::config::Config, width: u32, height: u32, iters: usize) -> Result<Vec<BenchRow>> {
+    use crate::pipeline::{BoxMask, FramePipeline};
+    let (calib, frames, boxes, _what) = pipeline_frames(width, height, 8)?;
+    let spc = crate::spear::SpearPipelineConfig {
+        soil: cfg.soil.clone(),
+        cluster: cfg.cluster.clone(),
+        cp_filter: cfg.cp_filter.clone(),
+        model: cfg.model.clone(),
+        no_cp_filter: false,
+    };
+    let mut pipe = FramePipeline::new(&calib, &cfg.cloud, spc)?;
+    let mut k = 0;
+    let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
+    let whole = time_ms(frames.len(), iters, || {
+        let i = k % frames.len();
+        k += 1;
+        let mask = match &boxes {
+            Some((b, rgb_of)) => BoxMask::Boxes {
+                boxes: &b[i],
+                rgb_of,
+                margin: 4.0,
+            },
+            None => BoxMask::None,
+        };
+        let out = pipe.run(&frames[i], &mask)?;
+        let m = out.ms;
+        stages.push([m.cloud, m.plane, m.residual, m.cluster, m.models]);
+        Ok(())
+    })?;
+    let stages = &stages[frames.len().min(stages.len())..];
+    let adapter = format!("cpu ({} threads)", rayon::current_num_threads());
+    let mut rows = vec![BenchRow::new(
+        "pipeline",
+        "cpu",
+        adapter.clone(),
+        (width, height),
+        iters,
+        whole,
+    )];
+    for (j, name) in ["cloud", "plane", "residual", "cluster", "models"].iter().enumerate() {
+        let mut v: Vec<f64> = stages.iter().map(|s| s[j]).collect();
+        v.sort_by(f64::total_cmp);
+        if v.is_empty() {
+            continue;
+        }
+        rows.push(BenchRow::new(
+            &format!("pipeline/{name}"),
+            "cpu",
+            adapter.clone(),
+            (width, height),
+            iters,
+            (v[v.len() / 2], v[0]),
+        ));
+    }
+    Ok(rows)
+}
+
 /// Time the simulator: one 512x424 depth frame (with ToF effects) plus one
 /// 576x360 RGB frame of `field-nz` per call (`width`/`height` are ignored).
 pub fn bench_sim(iters: usize) -> Result<BenchRow> {
@@ -600,6 +732,7 @@ pub const SOIL_KERNELS: &[&str] = &[
 
 /// The stages `bench --stage` knows.
 pub const STAGES: &[&str] = &[
+    "pipeline",
     "depth_to_points",
     "sim",
     "ransac",

@@ -44,25 +44,7 @@ pub struct Mount {
     pub start_x: f64,
 }
 
-/// Which depth pixels may hold spears.
-pub enum BoxMask<'a> {
-    /// Every pixel.
-    None,
-    /// Pixels inside the boxes (grown by 4 px) of these labels (simulated truth).
-    Labels {
-        labels: &'a [u16],
-        spears: &'a HashSet<u16>,
-    },
-    /// A detector's RGB boxes (inclusive pixel index boxes x0, y0, x1, y1),
-    /// warped into depth space through the homography: `rgb_of` is the RGB
-    /// pixel of every depth pixel ([`crate::cpu::mask_warp::rgb_table`]).
-    /// Runs as the `mask_warp` kernel on the GPU backend, its twin on the CPU.
-    Boxes {
-        boxes: &'a [glam::Vec4],
-        rgb_of: &'a [glam::Vec2],
-        margin: f32,
-    },
-}
+pub use crate::pipeline::BoxMask;
 
 /// Running counts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]

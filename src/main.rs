@@ -382,6 +382,12 @@ fn main() -> anyhow::Result<()> {
         .with_env_filter(tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "warn".into()))
         .with_writer(std::io::stderr)
         .init();
+    // The main thread is worker 0 of rayon's pool, so the parallel sections
+    // of a frame it starts are local jobs (nothing injected, nothing
+    // allocated per frame; see tests/alloc.rs).
+    if let Err(e) = rayon::ThreadPoolBuilder::new().use_current_thread().build_global() {
+        tracing::warn!("rayon's pool: {e}");
+    }
     let cli = Cli::parse();
     let cfg = match &cli.config {
         Some(p) => Config::load(p)?,
@@ -493,6 +499,15 @@ fn main() -> anyhow::Result<()> {
                     for b in &backends {
                         if st == "detector" && !matches!(b, Backend::Cpu) {
                             continue; // ONNX Runtime's CPU provider only
+                        }
+                        if st == "pipeline" {
+                            if matches!(b, Backend::Cpu) {
+                                eprintln!("bench pipeline {w}x{h} on the CPU…");
+                                rows.extend(bench::bench_pipeline(&cfg, w, h, iterations)?);
+                            } else {
+                                eprintln!("bench pipeline {w}x{h}: the GPU stages are not chained into one frame yet; skipped");
+                            }
+                            continue;
                         }
                         eprintln!("bench {st} {w}x{h} on {} ({})…", b.name(), b.adapter());
                         let row = match (&input_cloud, st.as_str()) {

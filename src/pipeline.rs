@@ -1,9 +1,17 @@
 //! The per-frame pipeline (thesis Figure 3.14), one stage per line.
 //!
-//! Today it holds its first stage: depth → organised cloud. The stages after
-//! it run one by one from `src/engine.rs` (mask, plane, clusters, CP filter,
-//! spear models; see `spear::observe`); chaining them here into one GPU
-//! submission per frame is still to do (see the README).
+//! [`FramePipeline`] is the CPU backend's whole frame: depth → organised
+//! cloud → soil plane → soil band, points below it and points outside the
+//! CNN's boxes removed in one pass → Euclidean clusters → CP filter → spear
+//! models. Every buffer is allocated when the pipeline is built, for the
+//! camera's frame size, and reused: in the steady state a frame allocates
+//! nothing (`tests/alloc.rs` counts). Its results are the stage-by-stage
+//! reference's ([`crate::spear::observe`]) exactly (`tests/pipeline.rs`).
+//!
+//! On the GPU backend the stages still run one by one from
+//! `src/engine.rs` (cloud, mask, plane and clusters as kernels, each with its
+//! own submission); chaining them into one submission per frame is still to
+//! do (see the README).
 
 use std::sync::Arc;
 
@@ -14,6 +22,9 @@ use crate::error::{Error, Result};
 use crate::frame::{DepthFrame, OrganisedCloud};
 use crate::gpu::{self, GpuContext, GpuOptions};
 use crate::layout::DepthToPointsParams;
+use crate::layout::PlaneFilterParams;
+use crate::soil::{PlaneMethod, RansacWork};
+use crate::spear::{SpearObservation, SpearPipelineConfig, SpearScratch};
 
 /// Which backend the user asked for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
@@ -144,6 +155,14 @@ impl CloudStage {
         })
     }
 
+    /// The CPU backend's cloud of the last frame (`None` on the GPU backend).
+    pub fn cpu_points(&self) -> Option<&[glam::Vec4]> {
+        match &self.imp {
+            CloudImpl::Cpu(p) => Some(p),
+            CloudImpl::Gpu { .. } => None,
+        }
+    }
+
     /// Convert one frame and leave the result where the backend keeps it
     /// (for benchmarks and later stages): no readback, no allocation.
     pub fn run_in_place(&mut self, frame: &DepthFrame) -> Result<()> {
@@ -161,4 +180,293 @@ impl CloudStage {
             }
         }
     }
+}
+
+/// Which depth pixels may hold spears.
+pub enum BoxMask<'a> {
+    /// Every pixel.
+    None,
+    /// Pixels inside the boxes (grown by 4 px) of these labels (simulated truth).
+    Labels {
+        labels: &'a [u16],
+        spears: &'a std::collections::HashSet<u16>,
+    },
+    /// A detector's RGB boxes (inclusive pixel index boxes x0, y0, x1, y1),
+    /// warped into depth space through the homography: `rgb_of` is the RGB
+    /// pixel of every depth pixel ([`crate::cpu::mask_warp::rgb_table`]).
+    /// The test is the `mask_warp` kernel's.
+    Boxes {
+        boxes: &'a [glam::Vec4],
+        rgb_of: &'a [glam::Vec2],
+        margin: f32,
+    },
+}
+
+/// Milliseconds each stage of the last frame took (wall clock, this thread).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StageTimes {
+    pub cloud: f64,
+    pub plane: f64,
+    pub residual: f64,
+    pub cluster: f64,
+    pub models: f64,
+}
+
+/// What one frame gave.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct FrameOutput {
+    /// The soil plane (unit normal towards the camera), `None` when none was found.
+    pub plane: Option<[f64; 4]>,
+    /// Spear models, camera frame, in cluster order (largest cluster first).
+    pub spears: Vec<SpearObservation>,
+    /// Points left after the soil band, the points below it and the mask.
+    pub residual: usize,
+    /// Clusters within the size limits.
+    pub clusters: usize,
+    pub ms: StageTimes,
+}
+
+/// The CPU backend's whole frame, allocation-free in the steady state.
+pub struct FramePipeline {
+    pub cfg: SpearPipelineConfig,
+    cloud: CloudStage,
+    ransac: RansacWork,
+    /// Per pixel: 1 when the point survives the residual pass.
+    flags: Vec<u8>,
+    rest: Vec<glam::Vec4>,
+    rest_pixel: Vec<u32>,
+    voxels: cpu::cluster::VoxelWork,
+    size: Vec<u32>,
+    slot: Vec<u32>,
+    roots: Vec<u32>,
+    offsets: Vec<u32>,
+    members: Vec<u32>,
+    kept: Vec<u32>,
+    scratch: SpearScratch,
+    truth_mask: Option<OrganisedCloud>,
+    out: FrameOutput,
+}
+
+impl FramePipeline {
+    /// A pipeline for `calib`'s camera, every buffer sized for its frames.
+    pub fn new(calib: &CameraCalibration, cloud: &CloudConfig, cfg: SpearPipelineConfig) -> Result<Self> {
+        let n = calib.width as usize * calib.height as usize;
+        let c = cfg.cluster.max_size.min(n);
+        Ok(FramePipeline {
+            cloud: CloudStage::new(&Backend::Cpu, calib, cloud)?,
+            ransac: RansacWork::with_capacity(&cfg.soil.ransac, n),
+            flags: vec![0; n],
+            rest: Vec::with_capacity(n),
+            rest_pixel: Vec::with_capacity(n),
+            voxels: cpu::cluster::VoxelWork::with_capacity(n),
+            size: Vec::with_capacity(n),
+            slot: Vec::with_capacity(n),
+            roots: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
+            offsets: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 2),
+            members: Vec::with_capacity(n),
+            kept: Vec::with_capacity(c),
+            scratch: SpearScratch::with_capacity(c),
+            truth_mask: None,
+            out: FrameOutput {
+                spears: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
+                ..Default::default()
+            },
+            cfg,
+        })
+    }
+
+    /// One frame, Figure 3.14 top to bottom.
+    pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
+        let t = std::time::Instant::now();
+        self.out.spears.clear();
+        (self.out.residual, self.out.clusters) = (0, 0);
+        // Section 3.2: depth image → organised cloud (camera frame, metres).
+        self.cloud.run_in_place(depth)?;
+        let t1 = lap(&mut self.out.ms.cloud, t);
+        // Sections 3.3.4-3.3.5: the soil plane.
+        self.out.plane = self.soil_plane()?;
+        let t2 = lap(&mut self.out.ms.plane, t1);
+        let Some(plane) = self.out.plane else {
+            return Ok(&self.out);
+        };
+        // Sections 3.3 and 3.4: the soil band and what lies below it removed,
+        // and everything outside the CNN's boxes (warped into depth space by
+        // the homography), in one pass: the thesis' early removal of points.
+        self.residual(plane, mask)?;
+        let t3 = lap(&mut self.out.ms.residual, t2);
+        // Section 3.6: Euclidean clusters.
+        self.clusters();
+        let t4 = lap(&mut self.out.ms.cluster, t3);
+        // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per cluster.
+        self.models(plane);
+        lap(&mut self.out.ms.models, t4);
+        Ok(&self.out)
+    }
+
+    fn points(&self) -> &[glam::Vec4] {
+        self.cloud.cpu_points().unwrap_or(&[])
+    }
+
+    fn soil_plane(&mut self) -> Result<Option<[f64; 4]>> {
+        let soil = &self.cfg.soil;
+        let points = self.cloud.cpu_points().unwrap_or(&[]);
+        Ok(match soil.method {
+            PlaneMethod::Ransac => crate::soil::ransac_with(&soil.ransac, points, &mut self.ransac).plane,
+            PlaneMethod::Mhm => {
+                crate::soil::mhm_cpu(&soil.mhm, self.cloud.rays.width, self.cloud.rays.height, points)?.plane
+            }
+        })
+    }
+
+    /// Keep a point when it is valid, outside the soil band and above the
+    /// soil (`plane_filter`'s test, then a positive f64 height: the reference's
+    /// two steps) and inside the mask (`mask_warp`'s test).
+    fn residual(&mut self, plane: [f64; 4], mask: &BoxMask) -> Result<()> {
+        use rayon::prelude::*;
+        if let BoxMask::Labels { labels, spears } = mask {
+            let mut m = self.truth_mask.take().unwrap_or_else(|| OrganisedCloud {
+                width: self.cloud.rays.width,
+                height: self.cloud.rays.height,
+                points: Vec::new(),
+            });
+            m.points.clear();
+            m.points.extend_from_slice(self.points());
+            crate::engine::truth_label_mask(labels, spears, &mut m);
+            self.truth_mask = Some(m);
+        }
+        let band = PlaneFilterParams {
+            plane: plane.map(|v| v as f32),
+            below: self.cfg.soil.band_below,
+            above: self.cfg.soil.band_above,
+            mode: 1,
+            n_points: 0,
+        };
+        let points = self.cloud.cpu_points().unwrap_or(&[]);
+        let n = points.len();
+        let boxes = match mask {
+            BoxMask::Boxes { boxes, rgb_of, margin } => {
+                if rgb_of.len() < n {
+                    return Err(Error::Frame(format!(
+                        "mask table has {} pixels, the frame {n}",
+                        rgb_of.len()
+                    )));
+                }
+                Some((*boxes, *rgb_of, *margin))
+            }
+            _ => None,
+        };
+        let truth = self
+            .truth_mask
+            .as_ref()
+            .filter(|_| matches!(mask, BoxMask::Labels { .. }));
+        const CHUNK: usize = 8192;
+        self.flags[..n].par_chunks_mut(CHUNK).enumerate().for_each(|(c, f)| {
+            for (k, flag) in f.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let p = points[i];
+                let mut keep = cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0;
+                if keep {
+                    if let Some((boxes, rgb_of, m)) = boxes {
+                        keep = cpu::mask_warp::inside(boxes, rgb_of[i], m);
+                    } else if let Some(t) = truth {
+                        keep = t.points[i].w != 0.0;
+                    }
+                }
+                *flag = keep as u8;
+            }
+        });
+        self.rest.clear();
+        self.rest_pixel.clear();
+        for (i, &f) in self.flags[..n].iter().enumerate() {
+            if f != 0 {
+                self.rest.push(points[i]);
+                self.rest_pixel.push(i as u32);
+            }
+        }
+        self.out.residual = self.rest.len();
+        Ok(())
+    }
+
+    /// Label the residual points, keep the clusters within the size limits
+    /// and lay their members out cluster by cluster (largest first, ties by
+    /// smallest index; members ascending: `clusters_from_labels`' order).
+    fn clusters(&mut self) {
+        let cfg = &self.cfg.cluster;
+        let n = self.rest.len();
+        let origin = cpu::cluster::min_corner(&self.rest);
+        self.voxels.run(&self.rest, cfg.tolerance, origin);
+        let labels = &self.voxels.labels;
+        self.size.clear();
+        self.size.resize(n, 0);
+        for &l in labels {
+            self.size[l as usize] += 1;
+        }
+        self.roots.clear();
+        self.roots.extend((0..n as u32).filter(|&i| {
+            labels[i as usize] == i && (cfg.min_size..=cfg.max_size).contains(&(self.size[i as usize] as usize))
+        }));
+        let size = &self.size;
+        self.roots
+            .sort_unstable_by_key(|&r| (std::cmp::Reverse(size[r as usize]), r));
+        self.slot.clear();
+        self.slot.resize(n, u32::MAX);
+        self.offsets.clear();
+        let mut acc = 0u32;
+        for (k, &r) in self.roots.iter().enumerate() {
+            self.slot[r as usize] = k as u32;
+            self.offsets.push(acc);
+            acc += size[r as usize];
+        }
+        self.offsets.push(acc);
+        self.members.clear();
+        self.members.resize(acc as usize, 0);
+        // Fill cursors start at each cluster's offset (reusing `size` for them).
+        for (k, &r) in self.roots.iter().enumerate() {
+            self.size[r as usize] = self.offsets[k];
+        }
+        for (i, &l) in labels.iter().enumerate() {
+            if self.slot[l as usize] != u32::MAX {
+                let c = &mut self.size[l as usize];
+                self.members[*c as usize] = i as u32;
+                *c += 1;
+            }
+        }
+        self.out.clusters = self.roots.len();
+    }
+
+    fn models(&mut self, plane: [f64; 4]) {
+        for k in 0..self.roots.len() {
+            let members = &self.members[self.offsets[k] as usize..self.offsets[k + 1] as usize];
+            let kept: &[u32] = if self.cfg.no_cp_filter {
+                members
+            } else {
+                crate::spear::cp_filter_with(
+                    &self.cfg.cp_filter,
+                    plane,
+                    &self.rest,
+                    members,
+                    &mut self.scratch,
+                    &mut self.kept,
+                );
+                &self.kept
+            };
+            if let Some(m) =
+                crate::spear::spear_model_with(&self.cfg.model, plane, &self.rest, kept, k, &mut self.scratch)
+            {
+                self.out.spears.push(m);
+            }
+        }
+    }
+
+    /// The residual points of the last frame (camera frame) and their pixel indices.
+    pub fn residual_points(&self) -> (&[glam::Vec4], &[u32]) {
+        (&self.rest, &self.rest_pixel)
+    }
+}
+
+/// Store the milliseconds since `t` in `slot`; return now.
+fn lap(slot: &mut f64, t: std::time::Instant) -> std::time::Instant {
+    let now = std::time::Instant::now();
+    *slot = (now - t).as_secs_f64() * 1e3;
+    now
 }

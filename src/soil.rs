@@ -208,14 +208,62 @@ pub fn refine(
 
 /// RANSAC on the CPU backend over the valid points of a cloud.
 pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
-    let pts = valid_points(points);
+    ransac_with(cfg, points, &mut RansacWork::default())
+}
+
+/// The buffers of [`ransac_with`], reused frame after frame (allocation-free
+/// once they have held the largest cloud).
+#[derive(Default)]
+pub struct RansacWork {
+    pts: Vec<Vec4>,
+    hyps: Vec<Hypothesis>,
+    scored: cpu::ransac_score::ScoredPoints,
+    counts: Vec<u32>,
+    parts: Vec<crate::layout::Moments>,
+}
+
+impl RansacWork {
+    /// Buffers for clouds of up to `points` points.
+    pub fn with_capacity(cfg: &RansacConfig, points: usize) -> Self {
+        let m = if cfg.sample_points == 0 {
+            points
+        } else {
+            (cfg.sample_points as usize).min(points)
+        };
+        let mut w = RansacWork {
+            pts: Vec::with_capacity(points),
+            hyps: Vec::with_capacity(cfg.hypotheses as usize),
+            counts: Vec::with_capacity(cfg.hypotheses as usize),
+            parts: Vec::with_capacity(points / cpu::plane_fit::CHUNK + 1),
+            ..Default::default()
+        };
+        for v in [&mut w.scored.xs, &mut w.scored.ys, &mut w.scored.zs] {
+            v.reserve(m);
+        }
+        w
+    }
+}
+
+/// [`ransac_cpu`] with reusable buffers.
+pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> PlaneFit {
+    w.pts.clear();
+    let valid = PlaneFilterParams {
+        mode: 0,
+        n_points: points.len() as u32,
+        ..Default::default()
+    };
+    w.pts
+        .extend(points.iter().filter(|p| cpu::plane_filter::keep(&valid, **p)));
+    let pts = &w.pts;
     let params = ransac_params(cfg, pts.len());
     if pts.len() < 3 || cfg.hypotheses == 0 {
         return PlaneFit::default();
     }
-    let mut hyps = vec![Hypothesis::default(); cfg.hypotheses as usize];
-    cpu::ransac_hypotheses::ransac_hypotheses(&params, &pts, &mut hyps);
-    let Some((best, count)) = cpu::ransac_score::score_and_select(&params, &pts, &hyps) else {
+    w.hyps.clear();
+    w.hyps.resize(cfg.hypotheses as usize, Hypothesis::default());
+    cpu::ransac_hypotheses::ransac_hypotheses(&params, pts, &mut w.hyps);
+    w.scored.gather_into(&params, pts);
+    let Some((best, count)) = cpu::ransac_score::score_and_select_with(&mut w.scored, &mut w.counts, &w.hyps) else {
         return PlaneFit::default();
     };
     if !has_consensus(cfg, count, params.scored_points()) {
@@ -225,8 +273,9 @@ pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
             ..Default::default()
         };
     }
-    let refined = refine(cfg, hyps[best as usize], |h| {
-        Ok(cpu::plane_fit::inlier_moments(h, &pts))
+    let parts = &mut w.parts;
+    let refined = refine(cfg, w.hyps[best as usize], |h| {
+        Ok(cpu::plane_fit::inlier_moments_with(h, pts, parts))
     });
     let (plane, inliers) = match refined {
         Ok(Some((p, n))) => (Some(p), n),

@@ -92,7 +92,7 @@ impl SpearModelConfig {
 }
 
 /// One modelled spear, in the depth camera's frame (metres).
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
 pub struct SpearObservation {
     /// Where the model's axis meets the soil plane.
     pub base: [f64; 3],
@@ -102,9 +102,14 @@ pub struct SpearObservation {
     /// Height of the top above the soil plane.
     pub z_height: f64,
     /// Band widths across the view direction, bottom to top.
-    pub widths: Vec<f64>,
+    pub widths: Widths,
     pub n_points: usize,
     pub cluster_id: usize,
+}
+
+/// Height of `p` above `plane` in f64 (the reference's test of "above the soil").
+pub fn height_above(plane: &[f64; 4], p: Vec4) -> f64 {
+    height(plane, v3(p))
 }
 
 fn height(plane: &[f64; 4], p: DVec3) -> f64 {
@@ -115,50 +120,120 @@ fn v3(p: Vec4) -> DVec3 {
     DVec3::new(p.x as f64, p.y as f64, p.z as f64)
 }
 
-/// Band of each point of `idx`: 0..bands, or `None` for a flat cluster.
-fn bands_of(plane: &[f64; 4], points: &[Vec4], idx: &[u32], bands: usize) -> Option<(Vec<usize>, f64, f64)> {
-    let h: Vec<f64> = idx.iter().map(|&i| height(plane, v3(points[i as usize]))).collect();
-    let (lo, hi) = h
-        .iter()
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
-    if !(hi > lo) || bands == 0 {
-        return None;
+/// Bands a model can have (the GPU kernel's limit as well).
+pub const MAX_BANDS: usize = crate::cpu::spear_model::MAX_BANDS;
+
+/// Band widths of one model, bottom to top (non-empty bands only), stored
+/// inline so a model is built without allocating.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Widths {
+    n: usize,
+    w: [f64; MAX_BANDS],
+}
+
+impl Widths {
+    fn push(&mut self, v: f64) {
+        if self.n < MAX_BANDS {
+            self.w[self.n] = v;
+            self.n += 1;
+        }
     }
-    let step = (hi - lo) / bands as f64;
-    Some((
-        h.iter().map(|&x| (((x - lo) / step) as usize).min(bands - 1)).collect(),
-        lo,
-        hi,
-    ))
+}
+
+impl std::ops::Deref for Widths {
+    type Target = [f64];
+    fn deref(&self) -> &[f64] {
+        &self.w[..self.n]
+    }
+}
+
+impl Serialize for Widths {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        use serde::ser::SerializeSeq;
+        let mut q = s.serialize_seq(Some(self.n))?;
+        for v in self.iter() {
+            q.serialize_element(v)?;
+        }
+        q.end()
+    }
+}
+
+/// Reusable buffers of [`cp_filter_with`] and [`spear_model_with`]: after the
+/// largest cluster has been seen once, neither allocates.
+#[derive(Default)]
+pub struct SpearScratch {
+    band: Vec<u8>,
+}
+
+impl SpearScratch {
+    /// Room for clusters of up to `points` points without reallocating.
+    pub fn with_capacity(points: usize) -> Self {
+        SpearScratch {
+            band: Vec::with_capacity(points),
+        }
+    }
+
+    /// Band of each point of `idx` into `self.band`: 0..bands, with the
+    /// cluster's lowest and highest heights, or `None` for a flat cluster.
+    fn bands_of(&mut self, plane: &[f64; 4], points: &[Vec4], idx: &[u32], bands: usize) -> Option<(f64, f64)> {
+        let (lo, hi) = idx.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &i| {
+            let x = height(plane, v3(points[i as usize]));
+            (a.min(x), b.max(x))
+        });
+        self.band.clear();
+        if !(hi > lo) || bands == 0 {
+            return None;
+        }
+        let step = (hi - lo) / bands as f64;
+        self.band.extend(
+            idx.iter()
+                .map(|&i| (((height(plane, v3(points[i as usize])) - lo) / step) as usize).min(bands - 1) as u8),
+        );
+        Some((lo, hi))
+    }
 }
 
 /// The CP filter: the indices of `cluster` that are not flying pixels.
 pub fn cp_filter(cfg: &CpFilterConfig, plane: [f64; 4], points: &[Vec4], cluster: &[u32]) -> Vec<u32> {
-    let Some((band, _, _)) = bands_of(&plane, points, cluster, cfg.bands) else {
-        return cluster.to_vec();
-    };
+    let mut kept = Vec::new();
+    cp_filter_with(cfg, plane, points, cluster, &mut SpearScratch::default(), &mut kept);
+    kept
+}
+
+/// [`cp_filter`] into `kept` (cleared first), with reusable scratch.
+pub fn cp_filter_with(
+    cfg: &CpFilterConfig,
+    plane: [f64; 4],
+    points: &[Vec4],
+    cluster: &[u32],
+    scratch: &mut SpearScratch,
+    kept: &mut Vec<u32>,
+) {
+    kept.clear();
+    let bands = cfg.bands.min(256);
+    if scratch.bands_of(&plane, points, cluster, bands).is_none() {
+        kept.extend_from_slice(cluster);
+        return;
+    }
     let n = DVec3::new(plane[0], plane[1], plane[2]);
     // Pilot point per band: the smallest camera z.
-    let mut pilot: Vec<Option<DVec3>> = vec![None; cfg.bands];
+    let mut pilot = [None::<DVec3>; 256];
     for (k, &i) in cluster.iter().enumerate() {
         let p = v3(points[i as usize]);
-        let slot = &mut pilot[band[k]];
+        let slot = &mut pilot[scratch.band[k] as usize];
         if slot.is_none_or(|q| p.z < q.z) {
             *slot = Some(p);
         }
     }
     let t = cfg.threshold as f64;
-    cluster
-        .iter()
-        .enumerate()
-        .filter(|(k, &i)| {
-            let Some(pp) = pilot[band[*k]] else { return true };
-            let d = v3(points[i as usize]) - pp;
-            // Eq. 3.35 in the band plane: remove the component along the soil normal.
-            (d - n * d.dot(n)).length() <= t
-        })
-        .map(|(_, &i)| i)
-        .collect()
+    kept.extend(cluster.iter().enumerate().filter_map(|(k, &i)| {
+        let Some(pp) = pilot[scratch.band[k] as usize] else {
+            return Some(i);
+        };
+        let d = v3(points[i as usize]) - pp;
+        // Eq. 3.35 in the band plane: remove the component along the soil normal.
+        ((d - n * d.dot(n)).length() <= t).then_some(i)
+    }));
 }
 
 /// The spear model of one cluster (section 3.6.1), `None` for a fragment
@@ -170,21 +245,34 @@ pub fn spear_model(
     cluster: &[u32],
     cluster_id: usize,
 ) -> Option<SpearObservation> {
-    let bands = cfg.planes.saturating_sub(1).max(1);
-    let (band, lo, hi) = bands_of(&plane, points, cluster, bands)?;
+    spear_model_with(cfg, plane, points, cluster, cluster_id, &mut SpearScratch::default())
+}
+
+/// [`spear_model`] with reusable scratch (allocation-free).
+pub fn spear_model_with(
+    cfg: &SpearModelConfig,
+    plane: [f64; 4],
+    points: &[Vec4],
+    cluster: &[u32],
+    cluster_id: usize,
+    scratch: &mut SpearScratch,
+) -> Option<SpearObservation> {
+    let bands = cfg.planes.saturating_sub(1).clamp(1, MAX_BANDS);
+    let (lo, hi) = scratch.bands_of(&plane, points, cluster, bands)?;
     if lo > cfg.max_base_height as f64 {
         return None;
     }
     let n = DVec3::new(plane[0], plane[1], plane[2]);
-    let mut sums = vec![(DVec3::ZERO, 0usize); bands];
+    let mut sums = [(DVec3::ZERO, 0usize); MAX_BANDS];
     for (k, &i) in cluster.iter().enumerate() {
-        let s = &mut sums[band[k]];
+        let s = &mut sums[scratch.band[k] as usize];
         s.0 += v3(points[i as usize]);
         s.1 += 1;
     }
-    let mut q = Vec::new();
-    let mut widths = Vec::new();
-    for (b, &(sum, count)) in sums.iter().enumerate() {
+    let mut q = [DVec3::ZERO; MAX_BANDS];
+    let mut nq = 0;
+    let mut widths = Widths::default();
+    for (b, &(sum, count)) in sums[..bands].iter().enumerate() {
         if count == 0 {
             continue;
         }
@@ -199,7 +287,7 @@ pub fn spear_model(
         let across = n.cross(view).normalize();
         let (mut a0, mut a1) = (f64::INFINITY, f64::NEG_INFINITY);
         for (k, &i) in cluster.iter().enumerate() {
-            if band[k] == b {
+            if scratch.band[k] as usize == b {
                 let s = v3(points[i as usize]).dot(across);
                 a0 = a0.min(s);
                 a1 = a1.max(s);
@@ -207,25 +295,25 @@ pub fn spear_model(
         }
         let w = a1 - a0;
         widths.push(w);
-        q.push(if cfg.surface_correction {
+        q[nq] = if cfg.surface_correction {
             c + view * (std::f64::consts::FRAC_PI_4 * w / 2.0)
         } else {
             c
-        });
+        };
+        nq += 1;
     }
+    let q = &q[..nq];
     let q0 = *q.first()?;
     // The thesis extends the line q1 → q0 to the soil; `base_fit_bands` > 2
     // fits that line by least squares through the lowest centroids instead.
     let k = cfg.base_fit_bands.clamp(2, q.len().max(2)).min(q.len());
     let base = if k >= 2 {
         let lows = &q[..k];
-        let hs: Vec<f64> = lows.iter().map(|&c| height(&plane, c)).collect();
-        let (hm, cm) = (
-            hs.iter().sum::<f64>() / k as f64,
-            lows.iter().copied().sum::<DVec3>() / k as f64,
-        );
+        let hm = lows.iter().map(|&c| height(&plane, c)).sum::<f64>() / k as f64;
+        let cm = lows.iter().copied().sum::<DVec3>() / k as f64;
         let (mut num, mut den) = (DVec3::ZERO, 0.0);
-        for (c, h) in lows.iter().zip(&hs) {
+        for c in lows {
+            let h = height(&plane, *c);
             num += (*c - cm) * (h - hm);
             den += (h - hm) * (h - hm);
         }
@@ -383,7 +471,7 @@ pub fn observe(
     };
     let (rest, _) = crate::soil::remove_plane_cpu(plane, cfg.soil.band_below, cfg.soil.band_above, &masked.points);
     // Points below the soil band are not spears.
-    let rest: Vec<Vec4> = rest.into_iter().filter(|p| height(&plane, v3(*p)) > 0.0).collect();
+    let rest: Vec<Vec4> = rest.into_iter().filter(|p| height_above(&plane, *p) > 0.0).collect();
     let clusters = crate::cluster::extract(backend, &cfg.cluster, &rest)?;
     let mut out = Vec::new();
     for (id, c) in clusters.iter().enumerate() {

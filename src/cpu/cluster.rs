@@ -121,71 +121,209 @@ fn union(parent: &[AtomicU32], a: u32, b: u32) {
 
 /// Component label of every point: the smallest index in its cluster.
 /// `origin` is the voxel grid's origin (the cloud's minimum corner).
-///
-/// Points are sorted by voxel, each voxel's points stored together; every
-/// voxel is paired once with itself and its 13 "forward" neighbours (the
-/// other 13 see it from their side), and each pair of points closer than κr
-/// is united. The kernel walks all 27 neighbours per point instead; the
-/// labels are the same (the smallest index of each connected component).
 pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Vec<u32> {
-    let n = points.len();
-    let inv = 1.0 / tolerance;
-    let r2 = tolerance * tolerance;
-    let keys: Vec<[i32; 3]> = points.par_iter().map(|p| voxel(*p, origin, inv)).collect();
-    let mut order: Vec<u32> = (0..n as u32).collect();
-    order.par_sort_unstable_by_key(|&i| keys[i as usize]);
-    // Voxels: (key, start, end) into `order`.
-    let mut voxels: Vec<([i32; 3], usize, usize)> = Vec::new();
-    for (k, &i) in order.iter().enumerate() {
-        let key = keys[i as usize];
-        match voxels.last_mut() {
-            Some(v) if v.0 == key => v.2 = k + 1,
-            _ => voxels.push((key, k, k + 1)),
+    let mut work = VoxelWork::default();
+    work.run(points, tolerance, origin);
+    work.labels
+}
+
+/// Voxel neighbours paired from one side: every voxel is paired once with
+/// itself and with these 13 (the other 13 of its 26 see it from their side).
+const FORWARD: [[i32; 3]; 13] = [
+    [1, 0, 0],
+    [-1, 1, 0],
+    [0, 1, 0],
+    [1, 1, 0],
+    [-1, -1, 1],
+    [0, -1, 1],
+    [1, -1, 1],
+    [-1, 0, 1],
+    [0, 0, 1],
+    [1, 0, 1],
+    [-1, 1, 1],
+    [0, 1, 1],
+    [1, 1, 1],
+];
+
+const EMPTY: u32 = u32::MAX;
+
+/// The buffers of [`cluster_voxel`], reused frame after frame: once they have
+/// held the largest cloud, a run allocates nothing.
+///
+/// Points are bucketed by voxel through an open-addressing hash table
+/// (voxels numbered in order of first appearance), counting-sorted so each
+/// voxel's points lie together (ascending index), then every voxel is paired
+/// with itself and its 13 forward neighbours in parallel and each pair of
+/// points closer than κr is united (lock-free union-find, roots at the
+/// smallest index). The kernel walks all 27 neighbours per point instead;
+/// the labels are the same: the smallest index of each connected component.
+#[derive(Default)]
+pub struct VoxelWork {
+    /// Hash slots: a voxel number or EMPTY.
+    table: Vec<u32>,
+    /// Per voxel: key, then first point (into `order`), count.
+    keys: Vec<[i32; 3]>,
+    start: Vec<u32>,
+    count: Vec<u32>,
+    /// Voxel of each point.
+    voxel_of: Vec<u32>,
+    /// Points in voxel order, and their coordinates.
+    order: Vec<u32>,
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
+    parent: Vec<AtomicU32>,
+    /// The result of the last run: the component label of every point.
+    pub labels: Vec<u32>,
+}
+
+#[inline]
+fn slot_of(k: [i32; 3], mask: usize) -> usize {
+    let h = (k[0] as u32 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (k[1] as u32 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (k[2] as u32 as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+    ((h ^ (h >> 29)) as usize) & mask
+}
+
+impl VoxelWork {
+    /// Buffers for clouds of up to `points` points.
+    pub fn with_capacity(points: usize) -> Self {
+        let mut w = VoxelWork::default();
+        w.reserve(points);
+        w
+    }
+
+    fn reserve(&mut self, n: usize) {
+        let slots = (2 * n).next_power_of_two().max(16);
+        if self.table.len() < slots {
+            self.table.resize(slots, EMPTY);
+        }
+        for v in [
+            &mut self.start,
+            &mut self.count,
+            &mut self.voxel_of,
+            &mut self.order,
+            &mut self.labels,
+        ] {
+            v.reserve(n.saturating_sub(v.len()));
+        }
+        for v in [&mut self.xs, &mut self.ys, &mut self.zs] {
+            v.reserve(n.saturating_sub(v.len()));
+        }
+        self.keys.reserve(n.saturating_sub(self.keys.len()));
+        if self.parent.len() < n {
+            let k = self.parent.len();
+            self.parent.extend((k..n).map(|_| AtomicU32::new(0)));
         }
     }
-    let index: HashMap<[i32; 3], usize> = voxels.iter().enumerate().map(|(v, x)| (x.0, v)).collect();
-    let (xs, ys, zs): (Vec<f32>, Vec<f32>, Vec<f32>) = {
-        let p = |f: fn(&Vec4) -> f32| order.iter().map(|&i| f(&points[i as usize])).collect::<Vec<f32>>();
-        (p(|v| v.x), p(|v| v.y), p(|v| v.z))
-    };
-    const FORWARD: [[i32; 3]; 13] = [
-        [1, 0, 0],
-        [-1, 1, 0],
-        [0, 1, 0],
-        [1, 1, 0],
-        [-1, -1, 1],
-        [0, -1, 1],
-        [1, -1, 1],
-        [-1, 0, 1],
-        [0, 0, 1],
-        [1, 0, 1],
-        [-1, 1, 1],
-        [0, 1, 1],
-        [1, 1, 1],
-    ];
-    let parent: Vec<AtomicU32> = (0..n as u32).map(AtomicU32::new).collect();
-    voxels.par_iter().for_each(|&(key, s0, e0)| {
-        let pair = |s1: usize, e1: usize, same: bool| {
-            for a in s0..e0 {
-                let (ax, ay, az) = (xs[a], ys[a], zs[a]);
-                let from = if same { a + 1 } else { s1 };
-                for b in from..e1 {
-                    let (dx, dy, dz) = (ax - xs[b], ay - ys[b], az - zs[b]);
-                    if dx * dx + dy * dy + dz * dz < r2 {
-                        union(&parent, order[a], order[b]);
+
+    fn find_voxel(&self, k: [i32; 3], mask: usize) -> Option<u32> {
+        let mut s = slot_of(k, mask);
+        loop {
+            let v = self.table[s];
+            if v == EMPTY {
+                return None;
+            }
+            if self.keys[v as usize] == k {
+                return Some(v);
+            }
+            s = (s + 1) & mask;
+        }
+    }
+
+    /// Label the components of `points` into `self.labels`.
+    pub fn run(&mut self, points: &[Vec4], tolerance: f32, origin: [f32; 3]) {
+        let n = points.len();
+        self.reserve(n);
+        let inv = 1.0 / tolerance;
+        let r2 = tolerance * tolerance;
+        let slots = (2 * n).next_power_of_two().max(16);
+        let mask = slots - 1;
+        self.table[..slots].fill(EMPTY);
+        self.keys.clear();
+        self.count.clear();
+        self.voxel_of.clear();
+        // Bucket: number the voxels in order of first appearance.
+        for p in points {
+            let k = voxel(*p, origin, inv);
+            let mut s = slot_of(k, mask);
+            let v = loop {
+                let v = self.table[s];
+                if v == EMPTY {
+                    let v = self.keys.len() as u32;
+                    self.table[s] = v;
+                    self.keys.push(k);
+                    self.count.push(0);
+                    break v;
+                }
+                if self.keys[v as usize] == k {
+                    break v;
+                }
+                s = (s + 1) & mask;
+            };
+            self.count[v as usize] += 1;
+            self.voxel_of.push(v);
+        }
+        // Counting sort by voxel (stable: ascending index inside a voxel).
+        self.start.clear();
+        let mut acc = 0u32;
+        for &c in &self.count {
+            self.start.push(acc);
+            acc += c;
+        }
+        self.order.clear();
+        self.order.resize(n, 0);
+        for (i, &v) in self.voxel_of.iter().enumerate() {
+            let s = &mut self.start[v as usize];
+            self.order[*s as usize] = i as u32;
+            *s += 1;
+        }
+        // `start` now holds each voxel's end; turn it back into its start.
+        for (s, &c) in self.start.iter_mut().zip(&self.count) {
+            *s -= c;
+        }
+        self.xs.clear();
+        self.ys.clear();
+        self.zs.clear();
+        for &i in &self.order {
+            let p = points[i as usize];
+            self.xs.push(p.x);
+            self.ys.push(p.y);
+            self.zs.push(p.z);
+        }
+        for (i, a) in self.parent[..n].iter_mut().enumerate() {
+            *a.get_mut() = i as u32;
+        }
+        let this = &*self;
+        let parent = &this.parent[..n];
+        (0..this.keys.len()).into_par_iter().with_min_len(64).for_each(|v| {
+            let key = this.keys[v];
+            let (s0, e0) = (this.start[v] as usize, (this.start[v] + this.count[v]) as usize);
+            let pair = |s1: usize, e1: usize, same: bool| {
+                for a in s0..e0 {
+                    let (ax, ay, az) = (this.xs[a], this.ys[a], this.zs[a]);
+                    let from = if same { a + 1 } else { s1 };
+                    for b in from..e1 {
+                        let (dx, dy, dz) = (ax - this.xs[b], ay - this.ys[b], az - this.zs[b]);
+                        if dx * dx + dy * dy + dz * dz < r2 {
+                            union(parent, this.order[a], this.order[b]);
+                        }
                     }
                 }
+            };
+            pair(s0, e0, true);
+            for o in FORWARD {
+                if let Some(u) = this.find_voxel([key[0] + o[0], key[1] + o[1], key[2] + o[2]], mask) {
+                    let s1 = this.start[u as usize] as usize;
+                    pair(s1, s1 + this.count[u as usize] as usize, false);
+                }
             }
-        };
-        pair(s0, e0, true);
-        for o in FORWARD {
-            if let Some(&v) = index.get(&[key[0] + o[0], key[1] + o[1], key[2] + o[2]]) {
-                let (_, s1, e1) = voxels[v];
-                pair(s1, e1, false);
-            }
-        }
-    });
-    (0..n as u32).map(|i| find(&parent, i)).collect()
+        });
+        let mut labels = std::mem::take(&mut self.labels);
+        labels.clear();
+        labels.extend((0..n as u32).map(|i| find(&self.parent[..n], i)));
+        self.labels = labels;
+    }
 }
 
 /// Clusters from labels, filtered by size, largest first.

@@ -60,11 +60,17 @@ pub fn mask_warp(
         .enumerate()
         .for_each(|(i, o)| {
             let (p, q) = (points[i], rgb_of[i]);
-            let keep = p.w != 0.0
-                && boxes.iter().any(|r| {
-                    r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m
-                });
+            let keep = p.w != 0.0 && inside(boxes, q, m);
             *o = if keep { p } else { Vec4::ZERO };
         });
     Ok(())
+}
+
+/// Is RGB pixel `q` inside one of `boxes` grown by `m` (degenerate boxes
+/// contain nothing)? The shader's test.
+#[inline]
+pub fn inside(boxes: &[Vec4], q: Vec2, m: f32) -> bool {
+    boxes
+        .iter()
+        .any(|r| r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m)
 }

@@ -200,9 +200,13 @@ pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments
 /// The CPU backend's reduction: the kernel's f32 partials (branch-free, per
 /// 256 points) summed in f64 — the same arithmetic as the GPU path.
 pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
-    let mut parts = Vec::new();
-    plane_fit(plane, points, &mut parts);
-    MomentSums::from_partials(&parts, plane.p0)
+    inlier_moments_with(plane, points, &mut Vec::new())
+}
+
+/// [`inlier_moments`] with a reusable partials buffer.
+pub fn inlier_moments_with(plane: &Hypothesis, points: &[Vec4], parts: &mut Vec<Moments>) -> MomentSums {
+    plane_fit(plane, points, parts);
+    MomentSums::from_partials(parts, plane.p0)
 }
 
 /// Least-squares plane of a set of points (MHM's group members).

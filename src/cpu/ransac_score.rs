@@ -59,6 +59,7 @@ pub fn ransac_score(
 }
 
 /// The scored points, gathered structure-of-arrays.
+#[derive(Default)]
 pub struct ScoredPoints {
     pub xs: Vec<f32>,
     pub ys: Vec<f32>,
@@ -67,28 +68,42 @@ pub struct ScoredPoints {
 
 impl ScoredPoints {
     pub fn gather(params: &RansacParams, points: &[Vec4]) -> Self {
+        let mut sp = ScoredPoints::default();
+        sp.gather_into(params, points);
+        sp
+    }
+
+    /// [`ScoredPoints::gather`] into these buffers.
+    pub fn gather_into(&mut self, params: &RansacParams, points: &[Vec4]) {
         let m = params.scored_points() as usize;
-        let (mut xs, mut ys, mut zs) = (Vec::with_capacity(m), Vec::with_capacity(m), Vec::with_capacity(m));
+        self.xs.clear();
+        self.ys.clear();
+        self.zs.clear();
         for j in 0..m as u32 {
             let p = points[sample_index(params, j) as usize];
-            xs.push(p.x);
-            ys.push(p.y);
-            zs.push(p.z);
+            self.xs.push(p.x);
+            self.ys.push(p.y);
+            self.zs.push(p.z);
         }
-        ScoredPoints { xs, ys, zs }
     }
 
     /// Inliers of `h` (the count of [`test`], in a loop the compiler vectorises).
     pub fn count(&self, h: &Hypothesis) -> u32 {
-        let (nx, ny, nz) = (h.n[0], h.n[1], h.n[2]);
-        let (px, py, pz) = (h.p0[0], h.p0[1], h.p0[2]);
-        let t = h.t2nn;
-        let mut c = 0u32;
-        for ((&x, &y), &z) in self.xs.iter().zip(&self.ys).zip(&self.zs) {
-            let e = nx * (x - px) + ny * (y - py) + nz * (z - pz);
-            c += (e * e <= t) as u32;
+        self.count_range(h, 0, self.xs.len())
+    }
+
+    /// Inliers of `h` among scored points `from..to`: the same f32
+    /// operations in the same order on every path, 8 lanes wide where the
+    /// CPU has AVX2 (the results are identical; Rust never fuses a
+    /// multiply and an add).
+    pub fn count_range(&self, h: &Hypothesis, from: usize, to: usize) -> u32 {
+        let (xs, ys, zs) = (&self.xs[from..to], &self.ys[from..to], &self.zs[from..to]);
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, checked just above.
+            return unsafe { count_avx2(h, xs, ys, zs) };
         }
-        c
+        count_lanes(h, xs, ys, zs)
     }
 
     /// MSAC cost of `h` (the sum of [`test`]'s costs).
@@ -101,30 +116,87 @@ impl ScoredPoints {
     }
 }
 
+/// Points scored between two checks of the bound.
+const BLOCK: usize = 1024;
+
+#[inline(always)]
+fn count_lanes(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
+    let (nx, ny, nz) = (h.n[0], h.n[1], h.n[2]);
+    let (px, py, pz) = (h.p0[0], h.p0[1], h.p0[2]);
+    let t = h.t2nn;
+    let mut c = 0u32;
+    for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
+        let e = nx * (x - px) + ny * (y - py) + nz * (z - pz);
+        c += (e * e <= t) as u32;
+    }
+    c
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn count_avx2(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
+    count_lanes(h, xs, ys, zs)
+}
+
 /// The CPU backend's selection: inlier counts of every hypothesis (vectorised),
 /// MSAC costs only where the best count is tied — the same winner as
 /// [`ransac_score`] + [`select`], computed faster. Returns (winner, its count).
 pub fn score_and_select(params: &RansacParams, points: &[Vec4], hypotheses: &[Hypothesis]) -> Option<(u32, u32)> {
-    let sp = ScoredPoints::gather(params, points);
-    let counts: Vec<u32> = hypotheses
-        .par_iter()
-        .map(|h| if h.valid == 0 { 0 } else { sp.count(h) })
-        .collect();
+    let mut sp = ScoredPoints::gather(params, points);
+    score_and_select_with(&mut sp, &mut Vec::new(), hypotheses)
+}
+
+/// [`score_and_select`] on points already gathered into `sp`, with a reusable
+/// counts buffer (allocation-free once it has held `hypotheses.len()`).
+pub fn score_and_select_with(
+    sp: &mut ScoredPoints,
+    counts: &mut Vec<u32>,
+    hypotheses: &[Hypothesis],
+) -> Option<(u32, u32)> {
+    let sp = &*sp;
+    // Branch and bound: a hypothesis is dropped as soon as its inliers so
+    // far plus the points still to score fall short of the best complete
+    // count, since it can then neither win nor tie. The winner, its count and
+    // every tie are the same as scoring all in full (the dropped counts are
+    // partial, and below the top).
+    let best = std::sync::atomic::AtomicU32::new(0);
+    counts.clear();
+    counts.par_extend(hypotheses.par_iter().map(|h| {
+        if h.valid == 0 {
+            return 0;
+        }
+        let m = sp.xs.len();
+        let mut c = 0u32;
+        let mut done = 0usize;
+        while done < m {
+            let end = (done + BLOCK).min(m);
+            c += sp.count_range(h, done, end);
+            done = end;
+            if ((c as usize + (m - done)) as u32) < best.load(std::sync::atomic::Ordering::Relaxed) {
+                return c;
+            }
+        }
+        best.fetch_max(c, std::sync::atomic::Ordering::Relaxed);
+        c
+    }));
     let top = hypotheses
         .iter()
-        .zip(&counts)
+        .zip(counts.iter())
         .filter(|(h, _)| h.valid != 0)
         .map(|(_, &c)| c)
         .max()?;
-    let tied: Vec<u32> = (0..hypotheses.len() as u32)
-        .filter(|&h| hypotheses[h as usize].valid != 0 && counts[h as usize] == top)
-        .collect();
-    let best = if tied.len() == 1 {
-        tied[0]
+    let tied = |h: &u32| hypotheses[*h as usize].valid != 0 && counts[*h as usize] == top;
+    let n = hypotheses.len() as u32;
+    let first = (0..n).find(tied)?;
+    let best = if (first + 1..n).any(|h| tied(&h)) {
+        (0..n)
+            .into_par_iter()
+            .filter(tied)
+            .map(|h| (sp.cost(&hypotheses[h as usize]), h))
+            .min()?
+            .1
     } else {
-        let costs: Vec<u32> = tied.par_iter().map(|&h| sp.cost(&hypotheses[h as usize])).collect();
-        let k = (0..tied.len()).min_by_key(|&k| (costs[k], tied[k]))?;
-        tied[k]
+        first
     };
     Some((best, top))
 }

@@ -1,0 +1,91 @@
+//! The CPU frame pipeline (`pipeline::FramePipeline`, allocation-free) gives
+//! exactly what the stage-by-stage reference (`spear::observe` after the
+//! mask) gives: the same plane, the same spears bit for bit, on simulated
+//! field frames with range noise and flying pixels, for each kind of mask.
+
+use std::collections::HashSet;
+
+use asparagus_vision::engine::truth_label_mask;
+use asparagus_vision::frame::OrganisedCloud;
+use asparagus_vision::pipeline::{Backend, BoxMask, CloudStage, FramePipeline};
+use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
+use asparagus_vision::spear::{observe, SpearPipelineConfig};
+
+fn reference(
+    cfg: &SpearPipelineConfig,
+    cloud: &OrganisedCloud,
+    mask: &BoxMask,
+) -> (Option<[f64; 4]>, Vec<asparagus_vision::spear::SpearObservation>) {
+    let mut masked = cloud.clone();
+    match mask {
+        BoxMask::None => {}
+        BoxMask::Labels { labels, spears } => truth_label_mask(labels, spears, &mut masked),
+        BoxMask::Boxes { boxes, rgb_of, margin } => {
+            let params = asparagus_vision::layout::MaskWarpParams {
+                n_pixels: cloud.points.len() as u32,
+                n_boxes: boxes.len() as u32,
+                margin: *margin,
+                _pad: 0,
+            };
+            asparagus_vision::cpu::mask_warp::mask_warp(&params, rgb_of, boxes, &cloud.points, &mut masked.points)
+                .unwrap();
+        }
+    }
+    observe(cfg, &Backend::Cpu, cloud, &masked).unwrap()
+}
+
+#[test]
+fn frame_pipeline_equals_the_stage_by_stage_reference() {
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, 12).unwrap();
+    let calib = sim::kinect_v2();
+    let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
+    let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
+    let spears: HashSet<u16> = simu
+        .scene
+        .objects
+        .iter()
+        .filter(|o| o.class == sim::scene::ObjectClass::Spear)
+        .map(|o| o.label)
+        .collect();
+    for no_cp_filter in [false, true] {
+        let cfg = SpearPipelineConfig {
+            no_cp_filter,
+            ..Default::default()
+        };
+        let mut pipe = FramePipeline::new(&calib, &Default::default(), cfg.clone()).unwrap();
+        let mut stage = CloudStage::new(&Backend::Cpu, &calib, &Default::default()).unwrap();
+        let (mut total, mut frames_with_spears) = (0, 0);
+        for k in 0..12 {
+            let frame = simu.frame(k * 7);
+            let cloud = stage.run(&frame.depth).unwrap();
+            let boxes = asparagus_vision::engine::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
+            let masks = [
+                BoxMask::None,
+                BoxMask::Labels {
+                    labels: &frame.depth_labels,
+                    spears: &spears,
+                },
+                BoxMask::Boxes {
+                    boxes: &boxes,
+                    rgb_of: &rgb_of,
+                    margin: 4.0,
+                },
+            ];
+            for (m, mask) in masks.iter().enumerate() {
+                let want = reference(&cfg, &cloud, mask);
+                let got = pipe.run(&frame.depth, mask).unwrap();
+                assert_eq!(got.plane, want.0, "frame {k} mask {m}: plane");
+                assert_eq!(got.spears, want.1, "frame {k} mask {m}: spears");
+                if m == 2 {
+                    total += got.spears.len();
+                    frames_with_spears += !got.spears.is_empty() as usize;
+                }
+            }
+        }
+        // The comparison means something: spears were found through the box mask.
+        assert!(
+            total >= 12 && frames_with_spears >= 8,
+            "{total} spears in {frames_with_spears} frames"
+        );
+    }
+}
