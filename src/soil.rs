@@ -220,6 +220,10 @@ pub struct RansacWork {
     scored: cpu::ransac_score::ScoredPoints,
     counts: Vec<u32>,
     parts: Vec<crate::layout::Moments>,
+    /// The valid points' coordinates as columns (the refinement's input).
+    xs: Vec<f32>,
+    ys: Vec<f32>,
+    zs: Vec<f32>,
 }
 
 impl RansacWork {
@@ -240,6 +244,9 @@ impl RansacWork {
         for v in [&mut w.scored.xs, &mut w.scored.ys, &mut w.scored.zs] {
             v.reserve(m);
         }
+        for v in [&mut w.xs, &mut w.ys, &mut w.zs] {
+            v.reserve(points);
+        }
         w
     }
 }
@@ -252,8 +259,17 @@ pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> P
         n_points: points.len() as u32,
         ..Default::default()
     };
-    w.pts
-        .extend(points.iter().filter(|p| cpu::plane_filter::keep(&valid, **p)));
+    for v in [&mut w.xs, &mut w.ys, &mut w.zs] {
+        v.clear();
+    }
+    for p in points {
+        if cpu::plane_filter::keep(&valid, *p) {
+            w.pts.push(*p);
+            w.xs.push(p.x);
+            w.ys.push(p.y);
+            w.zs.push(p.z);
+        }
+    }
     let pts = &w.pts;
     let params = ransac_params(cfg, pts.len());
     if pts.len() < 3 || cfg.hypotheses == 0 {
@@ -273,9 +289,9 @@ pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> P
             ..Default::default()
         };
     }
-    let parts = &mut w.parts;
+    let (parts, xs, ys, zs) = (&mut w.parts, &w.xs, &w.ys, &w.zs);
     let refined = refine(cfg, w.hyps[best as usize], |h| {
-        Ok(cpu::plane_fit::inlier_moments_with(h, pts, parts))
+        Ok(cpu::plane_fit::inlier_moments_columns(h, xs, ys, zs, parts))
     });
     let (plane, inliers) = match refined {
         Ok(Some((p, n))) => (Some(p), n),

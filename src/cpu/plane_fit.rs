@@ -209,6 +209,105 @@ pub fn inlier_moments_with(plane: &Hypothesis, points: &[Vec4], parts: &mut Vec<
     MomentSums::from_partials(parts, plane.p0)
 }
 
+/// [`inlier_moments`] of points given as coordinate columns (all valid): the
+/// CPU backend's refinement. The same per-256-point f32 partials, each
+/// summed in 8 interleaved lanes (so the loop vectorises, 8 wide on AVX2)
+/// instead of in point order: a different f32 rounding, well inside the
+/// tolerance the twins are held to.
+pub fn inlier_moments_columns(
+    plane: &Hypothesis,
+    xs: &[f32],
+    ys: &[f32],
+    zs: &[f32],
+    parts: &mut Vec<Moments>,
+) -> MomentSums {
+    parts.clear();
+    parts.par_extend(
+        xs.par_chunks(CHUNK)
+            .zip(ys.par_chunks(CHUNK))
+            .zip(zs.par_chunks(CHUNK))
+            .with_min_len(16)
+            .map(|((x, y), z)| {
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU has AVX2, checked just above.
+                    return unsafe { chunk_moments_avx2(plane, x, y, z) };
+                }
+                chunk_moments(plane, x, y, z)
+            }),
+    );
+    MomentSums::from_partials(parts, plane.p0)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chunk_moments_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Moments {
+    chunk_moments(plane, xs, ys, zs)
+}
+
+#[inline(always)]
+fn chunk_moments(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Moments {
+    const L: usize = 8;
+    let (nx, ny, nz) = (plane.n[0], plane.n[1], plane.n[2]);
+    let (px, py, pz) = (plane.p0[0], plane.p0[1], plane.p0[2]);
+    let t = plane.t2nn;
+    let mut a = [[0f32; L]; 10];
+    let n = xs.len().min(ys.len()).min(zs.len());
+    let full = n / L * L;
+    for ((x, y), z) in xs[..full]
+        .chunks_exact(L)
+        .zip(ys[..full].chunks_exact(L))
+        .zip(zs[..full].chunks_exact(L))
+    {
+        for l in 0..L {
+            let (dx, dy, dz) = (x[l] - px, y[l] - py, z[l] - pz);
+            let e = nx * dx + ny * dy + nz * dz;
+            let w = (e * e <= t) as u32 as f32;
+            let (dx, dy, dz) = (dx * w, dy * w, dz * w);
+            a[0][l] += w;
+            a[1][l] += dx;
+            a[2][l] += dy;
+            a[3][l] += dz;
+            a[4][l] += dx * dx;
+            a[5][l] += dx * dy;
+            a[6][l] += dx * dz;
+            a[7][l] += dy * dy;
+            a[8][l] += dy * dz;
+            a[9][l] += dz * dz;
+        }
+    }
+    for (l, k) in (full..n).enumerate() {
+        let (dx, dy, dz) = (xs[k] - px, ys[k] - py, zs[k] - pz);
+        let e = nx * dx + ny * dy + nz * dz;
+        let w = (e * e <= t) as u32 as f32;
+        let (dx, dy, dz) = (dx * w, dy * w, dz * w);
+        a[0][l] += w;
+        a[1][l] += dx;
+        a[2][l] += dy;
+        a[3][l] += dz;
+        a[4][l] += dx * dx;
+        a[5][l] += dx * dy;
+        a[6][l] += dx * dz;
+        a[7][l] += dy * dy;
+        a[8][l] += dy * dz;
+        a[9][l] += dz * dz;
+    }
+    let s = a.map(|v| ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7])));
+    Moments {
+        count: s[0] as u32,
+        sx: s[1],
+        sy: s[2],
+        sz: s[3],
+        sxx: s[4],
+        sxy: s[5],
+        sxz: s[6],
+        syy: s[7],
+        syz: s[8],
+        szz: s[9],
+        ..Default::default()
+    }
+}
+
 /// Least-squares plane of a set of points (MHM's group members).
 pub fn fit_points(points: impl Iterator<Item = Vec4>, origin: [f32; 3]) -> MomentSums {
     let o = origin.map(|v| v as f64);
