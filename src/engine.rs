@@ -1,5 +1,6 @@
-//! The engine end to end, per frame (cloud, plane and clusters on the chosen
-//! backend; CP filter and models on the CPU): odometry from the wheel encoder →
+//! The engine end to end, per frame (on the CPU backend the allocation-free
+//! [`crate::pipeline::FramePipeline`]; on the GPU backend cloud, mask, plane
+//! and clusters as kernels, CP filter and models on the CPU): odometry from the wheel encoder →
 //! depth frame → cloud → box mask → soil plane → clusters → CP filter →
 //! spear models ([`crate::spear::observe`]) → world base points into the
 //! asparagus register → the arm coordinator, ticked between frames.
@@ -75,6 +76,8 @@ pub struct Engine<M: MotionController> {
     pub robot_x: f64,
     t_arm: f64,
     mask_kernel: Option<crate::gpu::mask_warp::MaskWarp>,
+    /// The CPU backend's whole frame (allocation-free); `None` on the GPU backend.
+    frame_pipe: Option<Box<crate::pipeline::FramePipeline>>,
     pub stats: EngineStats,
 }
 
@@ -93,6 +96,14 @@ impl<M: MotionController> Engine<M> {
     ) -> Result<Self> {
         cfg.arm.rails.validate()?;
         let stage = CloudStage::new(&backend, &calib, &Default::default())?;
+        let frame_pipe = match backend {
+            Backend::Cpu => Some(Box::new(crate::pipeline::FramePipeline::new(
+                &calib,
+                &Default::default(),
+                cfg.pipeline.clone(),
+            )?)),
+            Backend::Gpu(_) => None,
+        };
         Ok(Engine {
             register: Register::new(cfg.register.clone()),
             arm: Arm::new(cfg.arm.clone()),
@@ -109,6 +120,7 @@ impl<M: MotionController> Engine<M> {
             speed: 0.0,
             t_arm: f64::NEG_INFINITY,
             mask_kernel: None,
+            frame_pipe,
             stats: EngineStats::default(),
         })
     }
@@ -170,6 +182,18 @@ impl<M: MotionController> Engine<M> {
     }
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
+        let cam = self.camera(robot_x);
+        if let Some(pipe) = self.frame_pipe.as_mut() {
+            let out = pipe.run(depth, &mask)?;
+            for m in &out.spears {
+                self.stats.detections += 1;
+                let b = cam.to_world(DVec3::from_array(m.base));
+                if let crate::track::register::Detection::Primary(_) = self.register.detect(b.to_array(), m.length) {
+                    self.stats.primaries += 1;
+                }
+            }
+            return Ok(());
+        }
         let cloud = self.stage.run(depth)?;
         let masked = match &mask {
             BoxMask::Boxes { boxes, rgb_of, margin } => {
@@ -209,7 +233,6 @@ impl<M: MotionController> Engine<M> {
             _ => apply_mask(&cloud, &mask),
         };
         let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
-        let cam = self.camera(robot_x);
         for m in models {
             let b = cam.to_world(DVec3::from_array(m.base));
             self.stats.detections += 1;
