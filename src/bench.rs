@@ -353,6 +353,14 @@ pub fn bench_soil_on(
                 PlaneMethod::Mhm
             };
             match backend {
+                Backend::Cpu if m == PlaneMethod::Ransac => {
+                    // As the frame pipeline runs it: buffers reused frame after frame.
+                    let mut w = soil::RansacWork::with_capacity(&cfg.ransac, cloud.points.len());
+                    time_ms(2, iters, || {
+                        std::hint::black_box(soil::ransac_with(&cfg.ransac, &cloud.points, &mut w));
+                        Ok(())
+                    })?
+                }
                 Backend::Cpu => time_ms(2, iters, || soil::fit_plane(backend, m, &cfg, cloud).map(|_| ()))?,
                 Backend::Gpu(ctx) => {
                     let k = crate::gpu::soil::SoilKernels::new(ctx)?;
@@ -425,7 +433,10 @@ pub fn bench_cluster_on(
     };
     let rest = crate::cluster::outside_plane(&cloud.points, plane, 0.01);
     let cfg = crate::cluster::ClusterConfig::default();
-    let (ms_median, ms_min) = time_ms(1, iters, || crate::cluster::extract(backend, &cfg, &rest).map(|_| ()))?;
+    let mut work = crate::cpu::cluster::VoxelWork::with_capacity(rest.len());
+    let (ms_median, ms_min) = time_ms(1, iters, || {
+        crate::cluster::extract_with(backend, &cfg, &rest, &mut work).map(|_| ())
+    })?;
     Ok(BenchRow::new(
         "cluster",
         backend.name(),

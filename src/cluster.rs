@@ -32,6 +32,17 @@ impl Default for ClusterConfig {
 
 /// Clusters (sorted point indices, largest first) of `points` on `backend`.
 pub fn extract(backend: &Backend, cfg: &ClusterConfig, points: &[Vec4]) -> Result<Vec<Vec<u32>>> {
+    extract_with(backend, cfg, points, &mut cpu::cluster::VoxelWork::default())
+}
+
+/// [`extract`] with the CPU backend's buffers reused (as the frame pipeline
+/// runs it); the cluster lists are new.
+pub fn extract_with(
+    backend: &Backend,
+    cfg: &ClusterConfig,
+    points: &[Vec4],
+    work: &mut cpu::cluster::VoxelWork,
+) -> Result<Vec<Vec<u32>>> {
     if !(cfg.tolerance > 0.0 && cfg.tolerance.is_finite()) {
         return Err(crate::Error::Config(format!(
             "cluster tolerance {} must be positive",
@@ -39,11 +50,20 @@ pub fn extract(backend: &Backend, cfg: &ClusterConfig, points: &[Vec4]) -> Resul
         )));
     }
     let origin = cpu::cluster::min_corner(points);
-    let labels = match backend {
-        Backend::Cpu => cpu::cluster::cluster_voxel(points, cfg.tolerance, origin),
-        Backend::Gpu(ctx) => crate::gpu::cluster::Cluster::new(ctx)?.labels(ctx, points, cfg.tolerance, origin)?,
-    };
-    Ok(cpu::cluster::clusters_from_labels(&labels, cfg.min_size, cfg.max_size))
+    match backend {
+        Backend::Cpu => {
+            work.run(points, cfg.tolerance, origin);
+            Ok(cpu::cluster::clusters_from_labels(
+                &work.labels,
+                cfg.min_size,
+                cfg.max_size,
+            ))
+        }
+        Backend::Gpu(ctx) => {
+            let labels = crate::gpu::cluster::Cluster::new(ctx)?.labels(ctx, points, cfg.tolerance, origin)?;
+            Ok(cpu::cluster::clusters_from_labels(&labels, cfg.min_size, cfg.max_size))
+        }
+    }
 }
 
 /// The points farther than `threshold` from the plane a x + b y + c z + d = 0
