@@ -154,22 +154,7 @@ pub fn pipeline_frames(
         }
         return Ok((calib, frames, None, "3 OpenNI frames (real), no mask".into()));
     }
-    let k = crate::sim::kinect_v2();
-    let calib = if (width, height) == (k.width, k.height) {
-        k
-    } else {
-        let (sx, sy) = (width as f64 / k.width as f64, height as f64 / k.height as f64);
-        CameraCalibration {
-            name: format!("Kinect v2 scaled to {width}x{height}"),
-            width,
-            height,
-            fx: k.fx * sx,
-            fy: k.fy * sy,
-            cx: (k.cx + 0.5) * sx - 0.5,
-            cy: (k.cy + 0.5) * sy - 0.5,
-            ..k
-        }
-    };
+    let calib = scaled_kinect(width, height);
     let sim = crate::sim::Simulator::with_cameras(
         crate::sim::Profile::parse("field-nz")?,
         crate::sim::TofConfig::default(),
@@ -277,6 +262,25 @@ pub fn bench_sim(iters: usize) -> Result<BenchRow> {
     ))
 }
 
+/// A Kinect v2 with its image scaled to `width x height` (the Kinect itself at 512x424).
+pub fn scaled_kinect(width: u32, height: u32) -> CameraCalibration {
+    let k = crate::sim::kinect_v2();
+    if (width, height) == (k.width, k.height) {
+        return k;
+    }
+    let (sx, sy) = (width as f64 / k.width as f64, height as f64 / k.height as f64);
+    CameraCalibration {
+        name: format!("Kinect v2 scaled to {width}x{height}"),
+        width,
+        height,
+        fx: k.fx * sx,
+        fy: k.fy * sy,
+        cx: (k.cx + 0.5) * sx - 0.5,
+        cy: (k.cy + 0.5) * sy - 0.5,
+        ..k
+    }
+}
+
 /// The cloud a plane benchmark runs on: 512x424 is a simulated `field-nz`
 /// frame (Kinect v2), 640x480 the vendored OpenNI frame (real data), any
 /// other size the same `field-nz` scene through a Kinect v2 scaled to it.
@@ -302,18 +306,7 @@ pub fn bench_cloud(width: u32, height: u32) -> Result<crate::frame::OrganisedClo
         }
         _ => {
             // The field-nz scene through a Kinect v2 scaled to the size.
-            let k = crate::sim::kinect_v2();
-            let (sx, sy) = (width as f64 / k.width as f64, height as f64 / k.height as f64);
-            let calib = CameraCalibration {
-                name: format!("Kinect v2 scaled to {width}x{height}"),
-                width,
-                height,
-                fx: k.fx * sx,
-                fy: k.fy * sy,
-                cx: (k.cx + 0.5) * sx - 0.5,
-                cy: (k.cy + 0.5) * sy - 0.5,
-                ..k
-            };
+            let calib = scaled_kinect(width, height);
             let sim = crate::sim::Simulator::with_cameras(
                 crate::sim::Profile::parse("field-nz")?,
                 crate::sim::TofConfig::default(),

@@ -1157,13 +1157,7 @@ fn run_engine(
         tilt_deg: p.tilt_deg,
         start_x: p.start_x,
     };
-    let spears: std::collections::HashSet<u16> = sim
-        .scene
-        .objects
-        .iter()
-        .filter(|o| o.class == sim::scene::ObjectClass::Spear)
-        .map(|o| o.label)
-        .collect();
+    let spears = sim.spear_labels();
     let modulus = 1u32 << 24;
     let backend_name = match &backend {
         Backend::Cpu => "cpu".to_string(),

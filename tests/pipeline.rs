@@ -40,13 +40,7 @@ fn frame_pipeline_equals_the_stage_by_stage_reference() {
     let calib = sim::kinect_v2();
     let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
     let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
-    let spears: HashSet<u16> = simu
-        .scene
-        .objects
-        .iter()
-        .filter(|o| o.class == sim::scene::ObjectClass::Spear)
-        .map(|o| o.label)
-        .collect();
+    let spears: HashSet<u16> = simu.spear_labels();
     for no_cp_filter in [false, true] {
         let cfg = SpearPipelineConfig {
             no_cp_filter,

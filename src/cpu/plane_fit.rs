@@ -253,16 +253,12 @@ fn chunk_moments(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Mome
     let t = plane.t2nn;
     let mut a = [[0f32; L]; 10];
     let n = xs.len().min(ys.len()).min(zs.len());
-    let full = n / L * L;
-    for ((x, y), z) in xs[..full]
-        .chunks_exact(L)
-        .zip(ys[..full].chunks_exact(L))
-        .zip(zs[..full].chunks_exact(L))
-    {
+    // Eight points a step, one per lane; lanes at or past `live` add nothing.
+    let mut step = |x: &[f32], y: &[f32], z: &[f32], live: usize| {
         for l in 0..L {
             let (dx, dy, dz) = (x[l] - px, y[l] - py, z[l] - pz);
             let e = nx * dx + ny * dy + nz * dz;
-            let w = (e * e <= t) as u32 as f32;
+            let w = ((e * e <= t) & (l < live)) as u32 as f32;
             let (dx, dy, dz) = (dx * w, dy * w, dz * w);
             a[0][l] += w;
             a[1][l] += dx;
@@ -275,22 +271,22 @@ fn chunk_moments(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Mome
             a[8][l] += dy * dz;
             a[9][l] += dz * dz;
         }
+    };
+    let full = n / L * L;
+    for ((x, y), z) in xs[..full]
+        .chunks_exact(L)
+        .zip(ys[..full].chunks_exact(L))
+        .zip(zs[..full].chunks_exact(L))
+    {
+        step(x, y, z, L);
     }
-    for (l, k) in (full..n).enumerate() {
-        let (dx, dy, dz) = (xs[k] - px, ys[k] - py, zs[k] - pz);
-        let e = nx * dx + ny * dy + nz * dz;
-        let w = (e * e <= t) as u32 as f32;
-        let (dx, dy, dz) = (dx * w, dy * w, dz * w);
-        a[0][l] += w;
-        a[1][l] += dx;
-        a[2][l] += dy;
-        a[3][l] += dz;
-        a[4][l] += dx * dx;
-        a[5][l] += dx * dy;
-        a[6][l] += dx * dz;
-        a[7][l] += dy * dy;
-        a[8][l] += dy * dz;
-        a[9][l] += dz * dz;
+    if full < n {
+        let pad = |v: &[f32]| {
+            let mut o = [px; L];
+            o[..n - full].copy_from_slice(&v[full..n]);
+            o
+        };
+        step(&pad(xs), &pad(ys), &pad(zs), n - full);
     }
     let s = a.map(|v| ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7])));
     Moments {

@@ -84,6 +84,16 @@ pub struct Simulator {
 }
 
 impl Simulator {
+    /// The labels of the scene's spears (the truth mask's classes).
+    pub fn spear_labels(&self) -> std::collections::HashSet<u16> {
+        self.scene
+            .objects
+            .iter()
+            .filter(|o| o.class == scene::ObjectClass::Spear)
+            .map(|o| o.label)
+            .collect()
+    }
+
     /// Build the scene for `frames` frames of `profile`.
     pub fn new(profile: Profile, tof: TofConfig, seed: u64, frames: usize) -> Result<Self> {
         Self::with_cameras(profile, tof, seed, frames, kinect_v2(), rgb_camera())
