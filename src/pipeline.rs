@@ -280,6 +280,7 @@ impl FramePipeline {
         let t = std::time::Instant::now();
         self.out.spears.clear();
         (self.out.residual, self.out.clusters) = (0, 0);
+        self.out.ms = StageTimes::default();
         // Section 3.2: depth image → organised cloud (camera frame, metres).
         self.cloud.run_in_place(depth)?;
         let t1 = lap(&mut self.out.ms.cloud, t);

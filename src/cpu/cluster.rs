@@ -313,7 +313,14 @@ impl VoxelWork {
             };
             pair(s0, e0, true);
             for o in FORWARD {
-                if let Some(u) = this.find_voxel([key[0] + o[0], key[1] + o[1], key[2] + o[2]], mask) {
+                if let Some(u) = this.find_voxel(
+                    [
+                        key[0].wrapping_add(o[0]),
+                        key[1].wrapping_add(o[1]),
+                        key[2].wrapping_add(o[2]),
+                    ],
+                    mask,
+                ) {
                     let s1 = this.start[u as usize] as usize;
                     pair(s1, s1 + this.count[u as usize] as usize, false);
                 }
