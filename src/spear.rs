@@ -1,6 +1,8 @@
 //! Spear stages on the CPU: the band-wise closest-point (CP) filter (thesis
 //! section 3.5.3, eq. 3.35) and spear models from clusters (section 3.6.1).
-//! Their GPU kernels are not written yet (see the README).
+//! These are the f64 references; the GPU kernels over all clusters at once
+//! are `shaders/cp_filter.wgsl` and `shaders/spear_model.wgsl` (f32 twins in
+//! `src/cpu/`), not yet chained into the engine (see the README).
 //!
 //! Both cut a cluster into bands by planes parallel to the soil plane,
 //! evenly spaced along its normal between the cluster's lowest and highest
