@@ -200,13 +200,9 @@ pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments
 /// The CPU backend's reduction: the kernel's f32 partials (branch-free, per
 /// 256 points) summed in f64 — the same arithmetic as the GPU path.
 pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
-    inlier_moments_with(plane, points, &mut Vec::new())
-}
-
-/// [`inlier_moments`] with a reusable partials buffer.
-pub fn inlier_moments_with(plane: &Hypothesis, points: &[Vec4], parts: &mut Vec<Moments>) -> MomentSums {
-    plane_fit(plane, points, parts);
-    MomentSums::from_partials(parts, plane.p0)
+    let mut parts = Vec::new();
+    plane_fit(plane, points, &mut parts);
+    MomentSums::from_partials(&parts, plane.p0)
 }
 
 /// [`inlier_moments`] of points given as coordinate columns (all valid): the
@@ -245,48 +241,52 @@ fn chunk_moments_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) ->
     chunk_moments(plane, xs, ys, zs)
 }
 
+/// Eight points, one per lane, into the lane sums `a`, each weighted by
+/// `live` (1, or 0 for padding) times its inlier test.
+#[inline(always)]
+fn lanes(a: &mut [[f32; 8]; 10], plane: &Hypothesis, x: &[f32], y: &[f32], z: &[f32], live: &[f32; 8]) {
+    let (nx, ny, nz) = (plane.n[0], plane.n[1], plane.n[2]);
+    let (px, py, pz) = (plane.p0[0], plane.p0[1], plane.p0[2]);
+    let (x, y, z) = (&x[..8], &y[..8], &z[..8]);
+    for l in 0..8 {
+        let (dx, dy, dz) = (x[l] - px, y[l] - py, z[l] - pz);
+        let e = nx * dx + ny * dy + nz * dz;
+        let w = (e * e <= plane.t2nn) as u32 as f32 * live[l];
+        let (dx, dy, dz) = (dx * w, dy * w, dz * w);
+        a[0][l] += w;
+        a[1][l] += dx;
+        a[2][l] += dy;
+        a[3][l] += dz;
+        a[4][l] += dx * dx;
+        a[5][l] += dx * dy;
+        a[6][l] += dx * dz;
+        a[7][l] += dy * dy;
+        a[8][l] += dy * dz;
+        a[9][l] += dz * dz;
+    }
+}
+
 #[inline(always)]
 fn chunk_moments(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Moments {
     const L: usize = 8;
-    let (nx, ny, nz) = (plane.n[0], plane.n[1], plane.n[2]);
-    let (px, py, pz) = (plane.p0[0], plane.p0[1], plane.p0[2]);
-    let t = plane.t2nn;
     let mut a = [[0f32; L]; 10];
     let n = xs.len().min(ys.len()).min(zs.len());
-    // Eight points a step, one per lane; lanes at or past `live` add nothing.
-    let mut step = |x: &[f32], y: &[f32], z: &[f32], live: usize| {
-        for l in 0..L {
-            let (dx, dy, dz) = (x[l] - px, y[l] - py, z[l] - pz);
-            let e = nx * dx + ny * dy + nz * dz;
-            let w = ((e * e <= t) & (l < live)) as u32 as f32;
-            let (dx, dy, dz) = (dx * w, dy * w, dz * w);
-            a[0][l] += w;
-            a[1][l] += dx;
-            a[2][l] += dy;
-            a[3][l] += dz;
-            a[4][l] += dx * dx;
-            a[5][l] += dx * dy;
-            a[6][l] += dx * dz;
-            a[7][l] += dy * dy;
-            a[8][l] += dy * dz;
-            a[9][l] += dz * dz;
-        }
-    };
     let full = n / L * L;
+    let all = [1f32; L];
     for ((x, y), z) in xs[..full]
         .chunks_exact(L)
         .zip(ys[..full].chunks_exact(L))
         .zip(zs[..full].chunks_exact(L))
     {
-        step(x, y, z, L);
+        lanes(&mut a, plane, x, y, z, &all);
     }
     if full < n {
-        let pad = |v: &[f32]| {
-            let mut o = [px; L];
-            o[..n - full].copy_from_slice(&v[full..n]);
-            o
-        };
-        step(&pad(xs), &pad(ys), &pad(zs), n - full);
+        // The remainder, padded; its dead lanes weigh 0.
+        let (mut x, mut y, mut z, mut live) = ([0f32; L], [0f32; L], [0f32; L], [0f32; L]);
+        for (l, k) in (full..n).enumerate() {
+            (x[l], y[l], z[l], live[l]) = (xs[k], ys[k], zs[k], 1.0);
+        }
+        lanes(&mut a, plane, &x, &y, &z, &live);
     }
     let s = a.map(|v| ((v[0] + v[4]) + (v[2] + v[6])) + ((v[1] + v[5]) + (v[3] + v[7])));
     Moments {
