@@ -234,7 +234,6 @@ pub struct FramePipeline {
     /// Per pixel: 1 when the point survives the residual pass.
     flags: Vec<u8>,
     rest: Vec<glam::Vec4>,
-    rest_pixel: Vec<u32>,
     voxels: cpu::cluster::VoxelWork,
     size: Vec<u32>,
     slot: Vec<u32>,
@@ -257,7 +256,6 @@ impl FramePipeline {
             ransac: RansacWork::with_capacity(&cfg.soil.ransac, n),
             flags: vec![0; n],
             rest: Vec::with_capacity(n),
-            rest_pixel: Vec::with_capacity(n),
             voxels: cpu::cluster::VoxelWork::with_capacity(n),
             size: Vec::with_capacity(n),
             slot: Vec::with_capacity(n),
@@ -377,13 +375,13 @@ impl FramePipeline {
             }
         });
         self.rest.clear();
-        self.rest_pixel.clear();
-        for (i, &f) in self.flags[..n].iter().enumerate() {
-            if f != 0 {
-                self.rest.push(points[i]);
-                self.rest_pixel.push(i as u32);
-            }
-        }
+        self.rest.extend(
+            points
+                .iter()
+                .zip(&self.flags[..n])
+                .filter(|(_, &f)| f != 0)
+                .map(|(p, _)| *p),
+        );
         self.out.residual = self.rest.len();
         Ok(())
     }
@@ -457,11 +455,6 @@ impl FramePipeline {
                 self.out.spears.push(m);
             }
         }
-    }
-
-    /// The residual points of the last frame (camera frame) and their pixel indices.
-    pub fn residual_points(&self) -> (&[glam::Vec4], &[u32]) {
-        (&self.rest, &self.rest_pixel)
     }
 }
 
