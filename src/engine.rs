@@ -20,7 +20,7 @@ use crate::frame::{DepthFrame, OrganisedCloud};
 use crate::io::galil::MotionController;
 use crate::io::qsb::Odometer;
 use crate::pipeline::{Backend, CloudStage};
-use crate::sim::render::{mount_rotation, PosedCamera};
+use crate::sim::render::mount_rotation;
 use crate::spear::{observe, SpearPipelineConfig};
 use crate::track::arm::{Arm, ArmConfig};
 use crate::track::register::{Entry, Register, RegisterConfig};
@@ -61,7 +61,6 @@ pub struct EngineStats {
 pub struct Engine<M: MotionController> {
     pub cfg: EngineConfig,
     mount: Mount,
-    calib: CameraCalibration,
     backend: Backend,
     stage: CloudStage,
     pub register: Register,
@@ -110,7 +109,6 @@ impl<M: MotionController> Engine<M> {
             cfg,
             robot_x: mount.start_x,
             mount,
-            calib,
             backend,
             stage,
             archive: Vec::new(),
@@ -125,12 +123,12 @@ impl<M: MotionController> Engine<M> {
         })
     }
 
-    fn camera(&self, robot_x: f64) -> PosedCamera {
-        PosedCamera::new(
-            self.calib.clone(),
-            mount_rotation(self.mount.tilt_deg),
-            DVec3::new(robot_x, 0.0, self.mount.height),
-        )
+    /// The depth camera's pose in the World frame with the robot at `robot_x`
+    /// (the mount's rotation, then the camera's position): camera → World.
+    fn camera_to_world(&self, robot_x: f64) -> impl Fn(DVec3) -> DVec3 {
+        let r = mount_rotation(self.mount.tilt_deg);
+        let t = DVec3::new(robot_x, 0.0, self.mount.height);
+        move |p| r * p + t
     }
 
     /// Tick the arm up to time `t`, dead-reckoning the robot from the last
@@ -182,12 +180,12 @@ impl<M: MotionController> Engine<M> {
     }
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
-        let cam = self.camera(robot_x);
+        let to_world = self.camera_to_world(robot_x);
         if let Some(pipe) = self.frame_pipe.as_mut() {
             let out = pipe.run(depth, &mask)?;
             for m in &out.spears {
                 self.stats.detections += 1;
-                let b = cam.to_world(DVec3::from_array(m.base));
+                let b = to_world(DVec3::from_array(m.base));
                 if let crate::track::register::Detection::Primary(_) = self.register.detect(b.to_array(), m.length) {
                     self.stats.primaries += 1;
                 }
@@ -234,7 +232,7 @@ impl<M: MotionController> Engine<M> {
         };
         let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
         for m in models {
-            let b = cam.to_world(DVec3::from_array(m.base));
+            let b = to_world(DVec3::from_array(m.base));
             self.stats.detections += 1;
             if let crate::track::register::Detection::Primary(_) = self.register.detect(b.to_array(), m.length) {
                 self.stats.primaries += 1;
