@@ -125,7 +125,7 @@ pub fn bench_depth_to_points(backend: &Backend, width: u32, height: u32, iters: 
 }
 
 /// Frames for the whole-pipeline bench: `(camera, depth frames, boxes per
-/// frame and the depth → RGB table, what they are)`. 640x480 is the three
+/// frame and the depth → RGB table)`. 640x480 is the three
 /// vendored OpenNI frames (real data, no RGB boxes: every pixel may hold a
 /// spear); any other size is `field-nz` (range noise and flying pixels on)
 /// through a Kinect v2 scaled to it, masked by the `thesis` simulated
@@ -139,7 +139,6 @@ pub fn pipeline_frames(
     CameraCalibration,
     Vec<DepthFrame>,
     Option<(Vec<Vec<glam::Vec4>>, Vec<glam::Vec2>)>,
-    String,
 )> {
     if (width, height) == (640, 480) {
         let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
@@ -152,7 +151,7 @@ pub fn pipeline_frames(
                 &calib,
             )?);
         }
-        return Ok((calib, frames, None, "3 OpenNI frames (real), no mask".into()));
+        return Ok((calib, frames, None));
     }
     let calib = scaled_kinect(width, height);
     let sim = crate::sim::Simulator::with_cameras(
@@ -171,30 +170,19 @@ pub fn pipeline_frames(
         boxes.push(crate::engine::detector_boxes(&mut det, &f, 1, 0.94)?);
         frames.push(f.depth);
     }
-    Ok((
-        calib,
-        frames,
-        Some((boxes, rgb_of)),
-        format!("{n} field-nz frames, thesis detector boxes"),
-    ))
+    Ok((calib, frames, Some((boxes, rgb_of))))
 }
 
 /// Time the CPU backend's whole frame ([`crate::pipeline::FramePipeline`]:
 /// depth → cloud → plane → band, below-soil and mask removal → clusters →
 /// CP filter → models; the detector's boxes are made beforehand) with the
-/// default configuration, cycling through [`pipeline_frames`]. Rows:
+/// engine's configuration (`Config::spear_pipeline().for_field()`), cycling
+/// through [`pipeline_frames`]. Rows:
 /// `pipeline` (the whole frame) and `pipeline/STAGE` (each stage's median).
 pub fn bench_pipeline(cfg: &crate::config::Config, width: u32, height: u32, iters: usize) -> Result<Vec<BenchRow>> {
     use crate::pipeline::{BoxMask, FramePipeline};
-    let (calib, frames, boxes, _what) = pipeline_frames(width, height, 8)?;
-    let spc = crate::spear::SpearPipelineConfig {
-        soil: cfg.soil.clone(),
-        cluster: cfg.cluster.clone(),
-        cp_filter: cfg.cp_filter.clone(),
-        model: cfg.model.clone(),
-        no_cp_filter: false,
-    };
-    let mut pipe = FramePipeline::new(&calib, &cfg.cloud, spc)?;
+    let (calib, frames, boxes) = pipeline_frames(width, height, 8)?;
+    let mut pipe = FramePipeline::new(&calib, &cfg.cloud, cfg.spear_pipeline().for_field())?;
     let mut k = 0;
     let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
     let whole = time_ms(frames.len(), iters, || {

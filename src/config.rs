@@ -24,6 +24,18 @@ pub struct Config {
 }
 
 impl Config {
+    /// The per-frame geometry's sections, as the engine, the evals and the
+    /// bench take them (CP filter on).
+    pub fn spear_pipeline(&self) -> crate::spear::SpearPipelineConfig {
+        crate::spear::SpearPipelineConfig {
+            soil: self.soil.clone(),
+            cluster: self.cluster.clone(),
+            cp_filter: self.cp_filter.clone(),
+            model: self.model.clone(),
+            no_cp_filter: false,
+        }
+    }
+
     /// Read a TOML configuration file; absent fields take their defaults.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;

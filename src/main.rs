@@ -775,15 +775,10 @@ fn main() -> anyhow::Result<()> {
                     json,
                 },
         } => {
-            let mut pcfg = asparagus_vision::spear::SpearPipelineConfig {
-                soil: cfg.soil.clone(),
-                cluster: cfg.cluster.clone(),
-                cp_filter: cfg.cp_filter.clone(),
-                model: cfg.model.clone(),
+            let pcfg = asparagus_vision::spear::SpearPipelineConfig {
                 no_cp_filter,
+                ..cfg.spear_pipeline().for_field()
             };
-            // Far spears show few points; the thesis' 100 is for near clouds.
-            pcfg.cluster.min_size = pcfg.cluster.min_size.min(15);
             let r = asparagus_vision::eval::spears::run(
                 &pcfg,
                 &TofConfig::parse(&tof)?,
@@ -1114,17 +1109,11 @@ fn main() -> anyhow::Result<()> {
 }
 
 fn engine_config(cfg: &Config) -> asparagus_vision::engine::EngineConfig {
-    let mut e = asparagus_vision::engine::EngineConfig {
+    asparagus_vision::engine::EngineConfig {
         arm_rate_hz: 100.0,
+        pipeline: cfg.spear_pipeline().for_field(),
         ..Default::default()
-    };
-    e.pipeline.soil = cfg.soil.clone();
-    e.pipeline.cluster = cfg.cluster.clone();
-    e.pipeline.cp_filter = cfg.cp_filter.clone();
-    e.pipeline.model = cfg.model.clone();
-    // Far spears show few points; the thesis' 100 is for near clouds.
-    e.pipeline.cluster.min_size = e.pipeline.cluster.min_size.min(15);
-    e
+    }
 }
 
 /// `run`: the engine on a simulated source, in real time against a Galil

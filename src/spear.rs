@@ -454,6 +454,15 @@ pub struct SpearPipelineConfig {
     pub no_cp_filter: bool,
 }
 
+impl SpearPipelineConfig {
+    /// For field frames: far spears show few points (30-60 at 2-3 m), so
+    /// clusters of 15 points are kept; the thesis' 100 is for near clouds.
+    pub fn for_field(mut self) -> Self {
+        self.cluster.min_size = self.cluster.min_size.min(15);
+        self
+    }
+}
+
 /// One frame's spears (camera frame) and the soil plane: the plane is fitted
 /// on `cloud`, the spears are modelled from `masked` (the cloud after the
 /// detector's box mask; pass `cloud` again when there is none).

@@ -45,9 +45,11 @@ fn frame_pipeline_allocates_nothing_per_frame() {
         .use_current_thread()
         .build_global()
         .unwrap();
-    let (calib, frames, boxes, _) = asparagus_vision::bench::pipeline_frames(512, 424, 8).unwrap();
+    let (calib, frames, boxes) = asparagus_vision::bench::pipeline_frames(512, 424, 8).unwrap();
     let (boxes, rgb_of) = boxes.unwrap();
-    let mut pipe = FramePipeline::new(&calib, &Default::default(), Default::default()).unwrap();
+    // The engine's configuration (`run`, `eval harvest`).
+    let cfg = asparagus_vision::config::Config::default().spear_pipeline().for_field();
+    let mut pipe = FramePipeline::new(&calib, &Default::default(), cfg).unwrap();
     let mut spears = 0;
     let run = |pipe: &mut FramePipeline, i: usize| {
         let mask = BoxMask::Boxes {
