@@ -279,7 +279,7 @@ pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> P
     w.hyps.resize(cfg.hypotheses as usize, Hypothesis::default());
     cpu::ransac_hypotheses::ransac_hypotheses(&params, pts, &mut w.hyps);
     w.scored.gather_into(&params, pts);
-    let Some((best, count)) = cpu::ransac_score::score_and_select_with(&mut w.scored, &mut w.counts, &w.hyps) else {
+    let Some((best, count)) = cpu::ransac_score::score_and_select_with(&w.scored, &mut w.counts, &w.hyps) else {
         return PlaneFit::default();
     };
     if !has_consensus(cfg, count, params.scored_points()) {

@@ -142,18 +142,16 @@ fn count_avx2(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
 /// MSAC costs only where the best count is tied — the same winner as
 /// [`ransac_score`] + [`select`], computed faster. Returns (winner, its count).
 pub fn score_and_select(params: &RansacParams, points: &[Vec4], hypotheses: &[Hypothesis]) -> Option<(u32, u32)> {
-    let mut sp = ScoredPoints::gather(params, points);
-    score_and_select_with(&mut sp, &mut Vec::new(), hypotheses)
+    score_and_select_with(&ScoredPoints::gather(params, points), &mut Vec::new(), hypotheses)
 }
 
 /// [`score_and_select`] on points already gathered into `sp`, with a reusable
 /// counts buffer (allocation-free once it has held `hypotheses.len()`).
 pub fn score_and_select_with(
-    sp: &mut ScoredPoints,
+    sp: &ScoredPoints,
     counts: &mut Vec<u32>,
     hypotheses: &[Hypothesis],
 ) -> Option<(u32, u32)> {
-    let sp = &*sp;
     // Branch and bound: a hypothesis is dropped as soon as its inliers so
     // far plus the points still to score fall short of the best complete
     // count, since it can then neither win nor tie. The winner, its count and
@@ -220,4 +218,51 @@ pub fn select(hypotheses: &[Hypothesis], counts: &[u32], costs: &[u32]) -> Optio
         }
     }
     best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::uniform;
+
+    /// Branch and bound picks what full scoring picks: the same winner and
+    /// count as `ransac_score` + `select`, on planes with outliers (large
+    /// and small clouds, the small ones full of tied counts) and on pure noise.
+    #[test]
+    fn bounded_selection_equals_full_scoring() {
+        let mut cases = 0;
+        for seed in 0..24u64 {
+            let n = [12usize, 40, 300, 5000][seed as usize % 4];
+            let outliers = [0.0, 0.3, 0.7, 1.0][(seed / 4) as usize % 4];
+            let pts: Vec<Vec4> = (0..n as u64)
+                .map(|i| {
+                    let (x, y) = (
+                        uniform(seed, 3 * i) as f32 * 2.0 - 1.0,
+                        uniform(seed, 3 * i + 1) as f32 * 2.0,
+                    );
+                    let z = if uniform(seed, 3 * i + 2) < outliers {
+                        uniform(seed ^ 77, i) as f32 * 3.0
+                    } else {
+                        1.0 + 0.2 * x + 0.005 * (uniform(seed ^ 99, i) as f32 - 0.5)
+                    };
+                    Vec4::new(x, y, z, 1.0)
+                })
+                .collect();
+            let cfg = crate::soil::RansacConfig {
+                hypotheses: 200,
+                sample_points: if n > 1000 { 2048 } else { 0 },
+                seed: seed as u32,
+                ..Default::default()
+            };
+            let params = crate::soil::ransac_params(&cfg, n);
+            let mut hyps = vec![Hypothesis::default(); cfg.hypotheses as usize];
+            crate::cpu::ransac_hypotheses::ransac_hypotheses(&params, &pts, &mut hyps);
+            let (mut counts, mut costs) = (vec![0; hyps.len()], vec![0; hyps.len()]);
+            ransac_score(&params, &pts, &hyps, &mut counts, &mut costs);
+            let full = select(&hyps, &counts, &costs).map(|b| (b, counts[b as usize]));
+            assert_eq!(score_and_select(&params, &pts, &hyps), full, "seed {seed}, {n} points");
+            cases += full.is_some() as usize;
+        }
+        assert!(cases >= 20, "only {cases} cases had a winner");
+    }
 }
