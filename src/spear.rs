@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CpFilterConfig {
-    /// Bands per cluster (default 10).
+    /// Bands per cluster (default 10; at most 256, more are taken as 256).
     pub bands: usize,
     /// Points farther than this from their band's pilot point, measured in the
     /// band plane (eq. 3.35), are flying pixels, metres (default 0.02).
@@ -43,7 +43,8 @@ impl Default for CpFilterConfig {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SpearModelConfig {
-    /// n_m: bisecting planes per cluster, giving n_m − 1 bands (default 8).
+    /// n_m: bisecting planes per cluster, giving n_m − 1 bands (default 8;
+    /// at most 16 bands, the GPU kernel's limit too).
     pub planes: usize,
     /// Clusters whose lowest point is higher than this above the soil are
     /// fragments and are rejected (the thesis' SE2 remedy, line ~8460), metres (default 0.05).
