@@ -83,3 +83,36 @@ fn frame_pipeline_equals_the_stage_by_stage_reference() {
         );
     }
 }
+
+#[test]
+fn bad_frames_are_errors_and_the_next_frame_still_runs() {
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, 2).unwrap();
+    let calib = sim::kinect_v2();
+    let mut pipe = FramePipeline::new(&calib, &Default::default(), Default::default()).unwrap();
+    let frame = simu.frame(0);
+    // A frame of another size.
+    let small = asparagus_vision::frame::DepthFrame::new(4, 4, vec![1000; 16]).unwrap();
+    let e = pipe.run(&small, &BoxMask::None).unwrap_err().to_string();
+    assert!(e.contains("4x4") && e.contains("512x424"), "{e}");
+    // A depth → RGB table shorter than the frame.
+    let short = vec![glam::Vec2::ZERO; 10];
+    let e = pipe
+        .run(
+            &frame.depth,
+            &BoxMask::Boxes {
+                boxes: &[],
+                rgb_of: &short,
+                margin: 4.0,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("mask table has 10 pixels"), "{e}");
+    // A frame with no returns at all: no plane, no spears, no error.
+    let empty = asparagus_vision::frame::DepthFrame::new(512, 424, vec![0; 512 * 424]).unwrap();
+    let out = pipe.run(&empty, &BoxMask::None).unwrap();
+    assert!(out.plane.is_none() && out.spears.is_empty());
+    // The pipeline is unharmed.
+    let out = pipe.run(&frame.depth, &BoxMask::None).unwrap();
+    assert!(out.plane.is_some(), "{out:?}");
+}
