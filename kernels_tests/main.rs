@@ -7,6 +7,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod cluster;
+mod cluster_select;
 mod common;
 mod cp_filter;
 mod depth_to_points;
@@ -16,7 +17,9 @@ mod mhm_group;
 mod mhm_normals;
 mod plane_filter;
 mod plane_fit;
+mod plane_solve;
 mod ransac_hypotheses;
 mod ransac_score;
+mod residual;
 mod shaders;
 mod spear_model;

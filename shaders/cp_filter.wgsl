@@ -1,6 +1,6 @@
 //! cp_filter: the band-wise closest-point filter (thesis section 3.5.3,
 //! eq. 3.35) over every cluster at once, by segmented reductions keyed by
-//! (cluster, band). Entry points, in order:
+//! (cluster, band). Entry points, in order (`reset` first when buffers are reused):
 //!   extent — per cluster, the lowest and highest height above the soil plane
 //!   pilot  — per (cluster, band), the smallest camera z (the pilot point's depth)
 //!   choose — per (cluster, band), the lowest index with that z (the pilot point)
@@ -70,6 +70,19 @@ fn band_of(i: u32) -> u32 {
     let step = (hi - lo) / f32(params.n_bands);
     let b = min(u32((height(points[i]) - lo) / step), params.n_bands - 1u);
     return c * params.n_bands + b;
+}
+
+/// Before `extent_pass` when the buffers are reused: extent minima to the
+/// largest code, maxima to 0, pilots to none (the host's initial values).
+@compute @workgroup_size(WG_SIZE)
+fn reset(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i < 2u * params.n_clusters {
+        atomicStore(&extent[i], select(0u, 0xffffffffu, i % 2u == 0u));
+    }
+    if i < 2u * params.n_clusters * params.n_bands {
+        atomicStore(&pilots[i], 0xffffffffu);
+    }
 }
 
 @compute @workgroup_size(WG_SIZE)

@@ -38,6 +38,11 @@ struct SpearOut {
     z_height: f32,
     n_points: u32,
     valid: u32,
+    /// Non-empty bands (the entries of `widths` that hold a width).
+    n_widths: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
     widths: array<vec4<f32>, 4>,
 }
 
@@ -175,6 +180,10 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     }
     var out: SpearOut;
     out.valid = 0u;
+    out.n_widths = 0u;
+    out._pad0 = 0u;
+    out._pad1 = 0u;
+    out._pad2 = 0u;
     out.n_points = u32(total);
     out.length = 0.0;
     out.z_height = 0.0;
@@ -246,5 +255,6 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     out.length = len;
     out.z_height = ext.y;
     out.valid = 1u;
+    out.n_widths = m;
     spears[c] = out;
 }

@@ -380,7 +380,7 @@ pub fn bench_soil_on(
                     time_ms(2, iters, || {
                         let mut enc = ctx.device.create_command_encoder(&Default::default());
                         k.dispatch(&mut enc, &b)?;
-                        ctx.queue.submit([enc.finish()]);
+                        ctx.submit(enc.finish());
                         ctx.wait()
                     })?
                 }
@@ -506,7 +506,7 @@ pub fn bench_kernel_on(
             let run = |f: &dyn Fn(&mut wgpu::CommandEncoder) -> Result<()>| -> Result<()> {
                 let mut enc = ctx.device.create_command_encoder(&Default::default());
                 f(&mut enc)?;
-                ctx.queue.submit([enc.finish()]);
+                ctx.submit(enc.finish());
                 ctx.wait()
             };
             match stage {

@@ -139,6 +139,8 @@ pub struct GpuConfig {
     /// Pick the adapter whose name contains this substring (case-insensitive);
     /// the `ASPARAGUS_ADAPTER` environment variable overrides it.
     pub adapter: Option<String>,
+    /// Clusters one GPU frame keeps: the size of its one readback (0 = 256).
+    pub max_clusters: u32,
 }
 
 #[cfg(test)]

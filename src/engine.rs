@@ -34,6 +34,9 @@ pub struct EngineConfig {
     pub arm: ArmConfig,
     /// Arm ticks per second between frames (default 100).
     pub arm_rate_hz: f64,
+    /// Clusters one GPU frame keeps (the readback's size; a frame with more
+    /// is dropped with an error saying so); 0 = 256.
+    pub gpu_max_clusters: u32,
 }
 
 /// Where the depth camera sits on the robot (the AHR-1 mount).
@@ -77,6 +80,9 @@ pub struct Engine<M: MotionController> {
     mask_kernel: Option<crate::gpu::mask_warp::MaskWarp>,
     /// The CPU backend's whole frame (allocation-free); `None` on the GPU backend.
     frame_pipe: Option<Box<crate::pipeline::FramePipeline>>,
+    /// The GPU backend's whole frame, one submission (RANSAC); `None` on the
+    /// CPU backend and with MHM (which runs stage by stage).
+    gpu_pipe: Option<Box<crate::gpu::frame::GpuFramePipeline>>,
     pub stats: EngineStats,
 }
 
@@ -103,6 +109,18 @@ impl<M: MotionController> Engine<M> {
             )?)),
             Backend::Gpu(_) => None,
         };
+        let gpu_pipe = match &backend {
+            Backend::Gpu(ctx) if cfg.pipeline.soil.method == crate::soil::PlaneMethod::Ransac => {
+                Some(Box::new(crate::gpu::frame::GpuFramePipeline::new(
+                    ctx.clone(),
+                    &calib,
+                    &Default::default(),
+                    cfg.pipeline.clone(),
+                    cfg.gpu_max_clusters,
+                )?))
+            }
+            _ => None,
+        };
         Ok(Engine {
             register: Register::new(cfg.register.clone()),
             arm: Arm::new(cfg.arm.clone()),
@@ -119,6 +137,7 @@ impl<M: MotionController> Engine<M> {
             t_arm: f64::NEG_INFINITY,
             mask_kernel: None,
             frame_pipe,
+            gpu_pipe,
             stats: EngineStats::default(),
         })
     }
@@ -181,8 +200,12 @@ impl<M: MotionController> Engine<M> {
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
         let to_world = self.camera_to_world(robot_x);
-        if let Some(pipe) = self.frame_pipe.as_mut() {
-            let out = pipe.run(depth, &mask)?;
+        let out = match (self.frame_pipe.as_mut(), self.gpu_pipe.as_mut()) {
+            (Some(pipe), _) => Some(pipe.run(depth, &mask)?),
+            (None, Some(pipe)) => Some(pipe.run(depth, &mask)?),
+            (None, None) => None,
+        };
+        if let Some(out) = out {
             for m in &out.spears {
                 self.stats.detections += 1;
                 let b = to_world(DVec3::from_array(m.base));
@@ -260,7 +283,17 @@ fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
 /// the pixels labelled with one of `spears` (flying pixels included): the
 /// simulator's truth standing in for a detector.
 pub fn truth_label_mask(labels: &[u16], spears: &HashSet<u16>, cloud: &mut OrganisedCloud) {
-    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    let keep = truth_label_keep(labels, spears, cloud.width as usize, cloud.height as usize);
+    for (p, k) in cloud.points.iter_mut().zip(keep) {
+        if !k {
+            *p = glam::Vec4::ZERO;
+        }
+    }
+}
+
+/// Per pixel of a `w x h` image: inside the box (grown by 4 px) of a pixel
+/// labelled with one of `spears` ([`truth_label_mask`]'s test).
+pub fn truth_label_keep(labels: &[u16], spears: &HashSet<u16>, w: usize, h: usize) -> Vec<bool> {
     let mut boxes: std::collections::HashMap<u16, [usize; 4]> = Default::default();
     for (i, &l) in labels.iter().enumerate().take(w * h) {
         let l = l & !crate::sim::tof::FLYING_BIT;
@@ -276,11 +309,7 @@ pub fn truth_label_mask(labels: &[u16], spears: &HashSet<u16>, cloud: &mut Organ
             keep[v * w + b[0].saturating_sub(4)..v * w + (b[2] + 5).min(w)].fill(true);
         }
     }
-    for (p, k) in cloud.points.iter_mut().zip(keep) {
-        if !k {
-            *p = glam::Vec4::ZERO;
-        }
-    }
+    keep
 }
 
 /// A detector's boxes on a simulated frame, above C_t `confidence`, as the

@@ -155,10 +155,89 @@ pub struct SpearOut {
     pub n_points: u32,
     /// 1 for a model, 0 for a rejected fragment or an empty cluster.
     pub valid: u32,
+    /// Non-empty bands: the first `n_widths` entries of `widths` hold widths.
+    pub n_widths: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
     /// Band widths, bottom to top (non-empty bands only).
     pub widths: [f32; 16],
 }
-shader_struct!(SpearOut in "spear_model" { base, top, length, z_height, n_points, valid, widths });
+shader_struct!(SpearOut in "spear_model" { base, top, length, z_height, n_points, valid, n_widths, _pad0, _pad1, _pad2, widths });
+
+/// Uniform of `plane_solve` (keep in sync with `shaders/plane_solve.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct PlaneSolveParams {
+    /// Valid points (patched on the GPU from the compaction's count).
+    pub n_points: u32,
+    /// As [`RansacParams::n_samples`].
+    pub n_samples: u32,
+    pub n_hypotheses: u32,
+    /// Inlier distance ψ5, metres.
+    pub threshold: f32,
+    /// ψ6.
+    pub min_inlier_fraction: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+shader_struct!(PlaneSolveParams in "plane_solve" {
+    n_points, n_samples, n_hypotheses, threshold, min_inlier_fraction, _pad0, _pad1, _pad2
+});
+
+/// The soil plane as `plane_solve` leaves it on the GPU (keep in sync with its shader).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct PlaneState {
+    /// Unit normal towards the camera and d ≥ 0; (0, 0, 0, −1) when there is no plane.
+    pub plane: [f32; 4],
+    pub has_plane: u32,
+    /// 1 while refinement rounds continue.
+    pub running: u32,
+    /// Inliers of the final plane.
+    pub inliers: u32,
+    /// Inliers of RANSAC's winning hypothesis.
+    pub hypothesis_inliers: u32,
+}
+shader_struct!(PlaneState in "plane_solve" { plane, has_plane, running, inliers, hypothesis_inliers });
+
+/// The plane `plane_solve` writes when a frame has none: every point lies below it.
+pub const NO_PLANE: [f32; 4] = [0.0, 0.0, 0.0, -1.0];
+
+/// Uniform of `residual` (keep in sync with `shaders/residual.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ResidualParams {
+    /// The soil plane (patched on the GPU from `plane_solve`).
+    pub plane: [f32; 4],
+    /// The soil band below and above the plane, metres.
+    pub below: f32,
+    pub above: f32,
+    /// Pixels of the organised cloud.
+    pub n_points: u32,
+    /// 0 none, 1 boxes through `rgb_of`, 2 per-pixel bits.
+    pub mask: u32,
+    pub n_boxes: u32,
+    /// Boxes grow by this many RGB pixels on every side.
+    pub margin: f32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+}
+shader_struct!(ResidualParams in "residual" { plane, below, above, n_points, mask, n_boxes, margin, _pad0, _pad1 });
+
+/// Uniform of `cluster_select` (keep in sync with `shaders/cluster_select.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ClusterSelectParams {
+    /// Residual points (patched on the GPU).
+    pub n_points: u32,
+    pub min_size: u32,
+    pub max_size: u32,
+    /// Clusters kept for the CP filter and the models.
+    pub max_clusters: u32,
+}
+shader_struct!(ClusterSelectParams in "cluster_select" { n_points, min_size, max_size, max_clusters });
 
 /// Every shared struct, for the layout test.
 pub fn all() -> Vec<StructLayout> {
@@ -175,6 +254,10 @@ pub fn all() -> Vec<StructLayout> {
         MaskWarpParams::layout(),
         SpearModelParams::layout(),
         SpearOut::layout(),
+        PlaneSolveParams::layout(),
+        PlaneState::layout(),
+        ResidualParams::layout(),
+        ClusterSelectParams::layout(),
     ]
 }
 

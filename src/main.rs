@@ -1112,6 +1112,7 @@ fn engine_config(cfg: &Config) -> asparagus_vision::engine::EngineConfig {
     asparagus_vision::engine::EngineConfig {
         arm_rate_hz: 100.0,
         pipeline: cfg.spear_pipeline().for_field(),
+        gpu_max_clusters: cfg.gpu.max_clusters,
         ..Default::default()
     }
 }

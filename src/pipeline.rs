@@ -175,7 +175,7 @@ impl CloudStage {
                 bufs.write_depth(ctx, &frame.data)?;
                 let mut enc = ctx.device.create_command_encoder(&Default::default());
                 kernel.dispatch(&mut enc, bufs)?;
-                ctx.queue.submit([enc.finish()]);
+                ctx.submit(enc.finish());
                 ctx.wait()
             }
         }

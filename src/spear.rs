@@ -135,6 +135,15 @@ pub struct Widths {
 }
 
 impl Widths {
+    /// The first [`MAX_BANDS`] of `w`.
+    pub fn from_slice(w: &[f64]) -> Self {
+        let mut out = Widths::default();
+        for &v in w {
+            out.push(v);
+        }
+        out
+    }
+
     fn push(&mut self, v: f64) {
         if self.n < MAX_BANDS {
             self.w[self.n] = v;

@@ -2,6 +2,7 @@
 //! adapter exists. One module per kernel, named as its shader.
 
 pub mod cluster;
+pub mod cluster_select;
 pub mod cp_filter;
 pub mod depth_to_points;
 pub mod mask_warp;
@@ -9,6 +10,8 @@ pub mod mhm_group;
 pub mod mhm_normals;
 pub mod plane_filter;
 pub mod plane_fit;
+pub mod plane_solve;
 pub mod ransac_hypotheses;
 pub mod ransac_score;
+pub mod residual;
 pub mod spear_model;

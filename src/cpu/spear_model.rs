@@ -179,6 +179,7 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
     out.length = len;
     out.z_height = hi;
     out.valid = 1;
+    out.n_widths = pts.len() as u32;
     out
 }
 

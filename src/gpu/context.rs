@@ -7,6 +7,7 @@
 //! taken only when `allow_software` is set. Nothing here panics: a missing
 //! adapter, a failed device request or a validation error is an [`Error::Gpu`].
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 
 use wgpu::util::DeviceExt;
@@ -42,6 +43,11 @@ pub struct GpuContext {
     /// True when `Features::SUBGROUP` was offered and enabled.
     pub subgroups: bool,
     uncaptured: Arc<Mutex<Vec<String>>>,
+    /// Queue submissions and mapped readbacks so far (every submission of
+    /// this crate goes through [`GpuContext::submit`], every readback
+    /// through [`GpuContext::read_mapped`]; `tests/gpu_frame.rs` counts them).
+    submissions: AtomicU64,
+    readbacks: AtomicU64,
 }
 
 impl std::fmt::Debug for GpuContext {
@@ -165,6 +171,8 @@ impl GpuContext {
             info,
             subgroups,
             uncaptured,
+            submissions: AtomicU64::new(0),
+            readbacks: AtomicU64::new(0),
         })
     }
 
@@ -227,6 +235,22 @@ impl GpuContext {
         })
     }
 
+    /// Submit one command buffer (counted).
+    pub fn submit(&self, commands: wgpu::CommandBuffer) -> wgpu::SubmissionIndex {
+        self.submissions.fetch_add(1, Ordering::Relaxed);
+        self.queue.submit([commands])
+    }
+
+    /// Queue submissions made through [`GpuContext::submit`] so far.
+    pub fn submissions(&self) -> u64 {
+        self.submissions.load(Ordering::Relaxed)
+    }
+
+    /// Buffers mapped and read back through [`GpuContext::read_mapped`] so far.
+    pub fn readbacks(&self) -> u64 {
+        self.readbacks.load(Ordering::Relaxed)
+    }
+
     /// Block until all submitted work is done.
     pub fn wait(&self) -> Result<()> {
         self.device
@@ -242,6 +266,7 @@ impl GpuContext {
         if bytes == 0 {
             return Ok(Vec::new());
         }
+        self.readbacks.fetch_add(1, Ordering::Relaxed);
         let slice = staging.slice(..bytes);
         let (tx, rx) = std::sync::mpsc::channel();
         slice.map_async(wgpu::MapMode::Read, move |r| {

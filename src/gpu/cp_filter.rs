@@ -20,7 +20,7 @@ impl CpFilter {
                 ctx,
                 "cp_filter",
                 &[Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite],
-                &["extent_pass", "pilot", "choose", "keep_pass"],
+                &["reset", "extent_pass", "pilot", "choose", "keep_pass"],
             )?,
         })
     }

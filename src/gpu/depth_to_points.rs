@@ -99,7 +99,7 @@ impl DepthToPoints {
             let mut enc = ctx.device.create_command_encoder(&Default::default());
             self.dispatch(&mut enc, bufs)?;
             enc.copy_buffer_to_buffer(&bufs.points, 0, &bufs.staging, 0, (n * 16) as u64);
-            ctx.queue.submit([enc.finish()]);
+            ctx.submit(enc.finish());
             Ok(())
         })??;
         ctx.read_mapped::<Vec4>(&bufs.staging, n)

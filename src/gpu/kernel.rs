@@ -119,6 +119,47 @@ impl Kernel {
     }
 }
 
+impl Kernel {
+    /// Record entry point `entry` with its grid read from `args` at `offset`
+    /// (three u32 workgroup counts written by an earlier kernel).
+    pub fn dispatch_indirect(
+        &self,
+        enc: &mut wgpu::CommandEncoder,
+        entry: &str,
+        bg: &wgpu::BindGroup,
+        args: &wgpu::Buffer,
+        offset: u64,
+    ) -> Result<()> {
+        let p = self
+            .pipelines
+            .iter()
+            .find(|(e, _)| *e == entry)
+            .map(|(_, p)| p)
+            .ok_or_else(|| Error::Gpu(format!("{}: no entry point {entry:?}", self.name)))?;
+        let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
+            label: Some(entry),
+            timestamp_writes: None,
+        });
+        pass.set_pipeline(p);
+        pass.set_bind_group(0, bg, &[]);
+        pass.dispatch_workgroups_indirect(args, offset);
+        Ok(())
+    }
+}
+
+/// A storage buffer that can also hold indirect-dispatch arguments.
+pub fn storage_indirect(ctx: &GpuContext, label: &str, bytes: u64) -> wgpu::Buffer {
+    ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: bytes.max(16).next_multiple_of(4),
+        usage: wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::INDIRECT
+            | wgpu::BufferUsages::COPY_DST
+            | wgpu::BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
 /// A storage buffer of `bytes` (at least 16), copyable both ways.
 pub fn storage(ctx: &GpuContext, label: &str, bytes: u64) -> wgpu::Buffer {
     ctx.device.create_buffer(&wgpu::BufferDescriptor {
@@ -165,7 +206,7 @@ pub fn submit_and_read<T: bytemuck::Pod>(
     if bytes > 0 {
         enc.copy_buffer_to_buffer(src, 0, &staging, 0, bytes.next_multiple_of(4).min(src.size()));
     }
-    ctx.queue.submit([enc.finish()]);
+    ctx.submit(enc.finish());
     ctx.read_mapped(&staging, len)
 }
 

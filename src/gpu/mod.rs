@@ -2,17 +2,21 @@
 //! of the same name lives in `shaders/`, its CPU twin in `src/cpu/`).
 
 pub mod cluster;
+pub mod cluster_select;
 pub mod context;
 pub mod cp_filter;
 pub mod depth_to_points;
+pub mod frame;
 pub mod kernel;
 pub mod mask_warp;
 pub mod mhm_group;
 pub mod mhm_normals;
 pub mod plane_filter;
 pub mod plane_fit;
+pub mod plane_solve;
 pub mod ransac_hypotheses;
 pub mod ransac_score;
+pub mod residual;
 pub mod shaders;
 pub mod soil;
 pub mod spear_model;

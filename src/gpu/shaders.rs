@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 /// this list against the `shaders/` folder and validates each with naga.
 pub const SOURCES: &[(&str, &str)] = &[
     ("cluster", include_str!("../../shaders/cluster.wgsl")),
+    ("cluster_select", include_str!("../../shaders/cluster_select.wgsl")),
     ("common", include_str!("../../shaders/common.wgsl")),
     ("cp_filter", include_str!("../../shaders/cp_filter.wgsl")),
     ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
@@ -19,12 +20,14 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("mhm_normals", include_str!("../../shaders/mhm_normals.wgsl")),
     ("plane_filter", include_str!("../../shaders/plane_filter.wgsl")),
     ("plane_fit", include_str!("../../shaders/plane_fit.wgsl")),
+    ("plane_solve", include_str!("../../shaders/plane_solve.wgsl")),
     ("ransac_common", include_str!("../../shaders/ransac_common.wgsl")),
     (
         "ransac_hypotheses",
         include_str!("../../shaders/ransac_hypotheses.wgsl"),
     ),
     ("ransac_score", include_str!("../../shaders/ransac_score.wgsl")),
+    ("residual", include_str!("../../shaders/residual.wgsl")),
     ("spear_model", include_str!("../../shaders/spear_model.wgsl")),
 ];
 

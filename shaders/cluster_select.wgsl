@@ -1,0 +1,226 @@
+//! cluster_select: what the host used to do between the cluster kernel and
+//! the spear kernels, kept on the GPU so a frame is one submission (thesis
+//! section 3.6: clusters outside [min, max] points are dropped, PCL's
+//! EuclideanClusterExtraction semantics). Entry points, in frame order:
+//!   reset     — one invocation: clears `info` (bounds to +inf)
+//!   bounds    — the residual points' lowest corner (order-preserving u32
+//!               atomics), the voxel grid's origin for `cluster`
+//!   origin    — one invocation: decodes it (info[12..16] as f32)
+//!   link_args — one invocation: cluster's `link` grid as indirect-dispatch
+//!               arguments, from the largest voxel (cluster's stats, copied
+//!               into info[16..18] by the host's recorded copy)
+//!   count, scan, assign — dense cluster ids for the roots whose cluster
+//!               size is within [min, max], in root-index order (a
+//!               deterministic compaction like plane_filter's); `clusters`
+//!               gets (root, size) of each; ids at or past `max_clusters`
+//!               are not kept (info[0] still counts them)
+//!   relabel   — labels[i] = the dense id of i's cluster, or 0xffffffff
+//!   drop_flying — after cp_filter: labels of flying pixels (keep = 0) → none
+//! CPU twin: src/cpu/cluster_select.rs.
+//!
+//! Bindings (= host bind-group order = CPU argument order):
+//!   @binding(0) params: uniform ClusterSelectParams (n_points patched on the GPU)
+//!   @binding(1) points: array<vec4<f32>> (the residual points)
+//!   @binding(2) uf: array<u32> (cluster's parent | size: after `compress`,
+//!               uf[i] is i's root and uf[n + r] root r's cluster size)
+//!   @binding(3) group_counts: array<u32> (scratch, one per workgroup)
+//!   @binding(4) clusters: array<u32> (written: root, size per kept cluster)
+//!   @binding(5) labels: array<u32> (written: dense cluster id per point)
+//!   @binding(6) keep: array<u32> (cp_filter's flags; drop_flying only)
+//!   @binding(7) info: array<atomic<u32>> (the frame's cluster counters, below)
+//! info: 0 clusters within the size limits, 1 kept (≤ max_clusters),
+//!   2..5 link grid, 5..8 spear_model grid, 8..11 encoded lowest corner,
+//!   12..15 origin (f32 bits), 16..18 cluster stats (largest voxel, keys out of range).
+#import common
+
+// Keep in sync with src/layout.rs::ClusterSelectParams.
+struct ClusterSelectParams {
+    n_points: u32,
+    min_size: u32,
+    max_size: u32,
+    max_clusters: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: ClusterSelectParams;
+@group(0) @binding(1) var<storage, read> points: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> uf: array<u32>;
+@group(0) @binding(3) var<storage, read_write> group_counts: array<u32>;
+@group(0) @binding(4) var<storage, read_write> clusters: array<u32>;
+@group(0) @binding(5) var<storage, read_write> labels: array<u32>;
+@group(0) @binding(6) var<storage, read> keep: array<u32>;
+@group(0) @binding(7) var<storage, read_write> info: array<atomic<u32>>;
+
+/// Members each `link` invocation of `cluster` scans (src/gpu/cluster.rs::CHUNK).
+const CHUNK: u32 = 2048u;
+
+/// Order-preserving u32 of an f32 (as cp_filter's).
+fn encode(x: f32) -> u32 {
+    let b = bitcast<u32>(x);
+    if (b & 0x80000000u) != 0u {
+        return ~b;
+    }
+    return b | 0x80000000u;
+}
+
+fn decode(u: u32) -> f32 {
+    if (u & 0x80000000u) != 0u {
+        return bitcast<f32>(u & 0x7fffffffu);
+    }
+    return bitcast<f32>(~u);
+}
+
+@compute @workgroup_size(1)
+fn reset() {
+    for (var k = 0u; k < 20u; k = k + 1u) {
+        atomicStore(&info[k], 0u);
+    }
+    atomicStore(&info[8], 0xffffffffu);
+    atomicStore(&info[9], 0xffffffffu);
+    atomicStore(&info[10], 0xffffffffu);
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn bounds(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i >= params.n_points {
+        return;
+    }
+    let p = points[i];
+    atomicMin(&info[8], encode(p.x));
+    atomicMin(&info[9], encode(p.y));
+    atomicMin(&info[10], encode(p.z));
+}
+
+@compute @workgroup_size(1)
+fn origin() {
+    for (var k = 0u; k < 3u; k = k + 1u) {
+        var o = 0.0;
+        if params.n_points > 0u {
+            o = decode(atomicLoad(&info[8u + k]));
+        }
+        atomicStore(&info[12u + k], bitcast<u32>(o));
+    }
+    atomicStore(&info[15], 0u);
+}
+
+@compute @workgroup_size(1)
+fn link_args() {
+    atomicStore(&info[2], (params.n_points + WG_SIZE - 1u) / WG_SIZE);
+    atomicStore(&info[3], 27u);
+    atomicStore(&info[4], max((atomicLoad(&info[16]) + CHUNK - 1u) / CHUNK, 1u));
+}
+
+fn is_root(i: u32) -> bool {
+    if i >= params.n_points || uf[i] != i {
+        return false;
+    }
+    let s = uf[params.n_points + i];
+    return s >= params.min_size && s <= params.max_size;
+}
+
+var<workgroup> wg_flags: array<u32, 256>;
+
+fn group_id(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return wid.x + wid.y * nwg.x;
+}
+
+/// Inclusive scan of wg_flags across the workgroup (Hillis-Steele).
+fn scan_flags(l: u32) {
+    for (var off = 1u; off < WG_SIZE; off = off * 2u) {
+        workgroupBarrier();
+        var v = wg_flags[l];
+        if l >= off {
+            v = v + wg_flags[l - off];
+        }
+        workgroupBarrier();
+        wg_flags[l] = v;
+    }
+    workgroupBarrier();
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+         @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    wg_flags[lid.x] = select(0u, 1u, is_root(i));
+    scan_flags(lid.x);
+    if lid.x == WG_SIZE - 1u {
+        group_counts[group_id(wid, nwg)] = wg_flags[lid.x];
+    }
+}
+
+/// One workgroup: group_counts becomes exclusive offsets; info[0] the sum.
+@compute @workgroup_size(WG_SIZE)
+fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let n_groups = (params.n_points + WG_SIZE - 1u) / WG_SIZE;
+    let per = (n_groups + WG_SIZE - 1u) / WG_SIZE;
+    let start = min(lid.x * per, n_groups);
+    let end = min(start + per, n_groups);
+    var s = 0u;
+    for (var g = start; g < end; g = g + 1u) {
+        s = s + group_counts[g];
+    }
+    wg_flags[lid.x] = s;
+    scan_flags(lid.x);
+    var run = wg_flags[lid.x] - s;
+    for (var g = start; g < end; g = g + 1u) {
+        let c = group_counts[g];
+        group_counts[g] = run;
+        run = run + c;
+    }
+    if lid.x == WG_SIZE - 1u {
+        let total = wg_flags[lid.x];
+        let kept = min(total, params.max_clusters);
+        atomicStore(&info[0], total);
+        atomicStore(&info[1], kept);
+        atomicStore(&info[5], kept);
+        atomicStore(&info[6], 1u);
+        atomicStore(&info[7], 1u);
+    }
+}
+
+/// Roots get their dense id (or none); `relabel` then labels their members.
+@compute @workgroup_size(WG_SIZE)
+fn assign(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+          @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    let r = is_root(i);
+    wg_flags[lid.x] = select(0u, 1u, r);
+    scan_flags(lid.x);
+    if i >= params.n_points || uf[i] != i {
+        return;
+    }
+    var id = 0xffffffffu;
+    if r {
+        let k = group_counts[group_id(wid, nwg)] + wg_flags[lid.x] - 1u;
+        if k < params.max_clusters {
+            id = k;
+            clusters[2u * k] = i;
+            clusters[2u * k + 1u] = uf[params.n_points + i];
+        }
+    }
+    labels[i] = id;
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn relabel(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i >= params.n_points {
+        return;
+    }
+    let r = uf[i];
+    if r != i {
+        labels[i] = labels[r];
+    }
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn drop_flying(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i >= params.n_points {
+        return;
+    }
+    if keep[i] == 0u {
+        labels[i] = 0xffffffffu;
+    }
+}

@@ -1,0 +1,156 @@
+//! residual: the thesis' early removal of points in one pass (sections 3.3
+//! and 3.4, Figure 3.14): a point is kept when it is valid, outside the soil
+//! band −below ≤ a x + b y + c z + d ≤ above, above the soil (a x + b y +
+//! c z + d > 0), and inside the mask: a CNN box warped into depth space
+//! through the homography (`mask` 1, mask_warp's test on the per-pixel table
+//! `rgb_of`, eq. 4.7), a per-pixel bit (`mask` 2: the simulator's truth), or
+//! everywhere (`mask` 0). The kept points are compacted in pixel order with
+//! plane_filter's deterministic three-pass scan, so GPU and CPU lists are
+//! the same list. The plane comes from plane_solve on the GPU (copied into
+//! the uniform inside the frame's submission).
+//! CPU twin: src/cpu/residual.rs. Entry points, in order: count, scan, scatter.
+//!
+//! Bindings (= host bind-group order = CPU argument order):
+//!   @binding(0) params: uniform ResidualParams
+//!   @binding(1) points: array<vec4<f32>> (the organised cloud)
+//!   @binding(2) rgb_of: array<vec2<f32>> (RGB pixel of each depth pixel; mask 1)
+//!   @binding(3) boxes: array<vec4<f32>> (x0, y0, x1, y1 in RGB pixels; mask 1)
+//!   @binding(4) bits: array<u32> (bit i % 32 of word i / 32: pixel i kept; mask 2)
+//!   @binding(5) out_points: array<vec4<f32>> (written)
+//!   @binding(6) group_counts: array<u32> (scratch, one per workgroup)
+//!   @binding(7) total: array<u32> (total[0] = kept points; total[1..4] = indirect
+//!               dispatch arguments of a 1-D kernel over them)
+#import common
+
+// Keep in sync with src/layout.rs::ResidualParams.
+struct ResidualParams {
+    plane: vec4<f32>,
+    below: f32,
+    above: f32,
+    n_points: u32,
+    mask: u32,
+    n_boxes: u32,
+    margin: f32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+@group(0) @binding(0) var<uniform> params: ResidualParams;
+@group(0) @binding(1) var<storage, read> points: array<vec4<f32>>;
+@group(0) @binding(2) var<storage, read> rgb_of: array<vec2<f32>>;
+@group(0) @binding(3) var<storage, read> boxes: array<vec4<f32>>;
+@group(0) @binding(4) var<storage, read> bits: array<u32>;
+@group(0) @binding(5) var<storage, read_write> out_points: array<vec4<f32>>;
+@group(0) @binding(6) var<storage, read_write> group_counts: array<u32>;
+@group(0) @binding(7) var<storage, read_write> total: array<u32>;
+
+fn inside(i: u32) -> bool {
+    if params.mask == 0u {
+        return true;
+    }
+    if params.mask == 2u {
+        return (bits[i / 32u] & (1u << (i % 32u))) != 0u;
+    }
+    let q = rgb_of[i];
+    let m = params.margin;
+    for (var b = 0u; b < params.n_boxes; b = b + 1u) {
+        let r = boxes[b];
+        if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
+            return true;
+        }
+    }
+    return false;
+}
+
+fn keep(i: u32) -> bool {
+    if i >= params.n_points {
+        return false;
+    }
+    let p = points[i];
+    if p.w <= 0.0 {
+        return false;
+    }
+    let q = params.plane;
+    let s = q.x * p.x + q.y * p.y + q.z * p.z + q.w;
+    if (s >= -params.below && s <= params.above) || !(s > 0.0) {
+        return false;
+    }
+    return inside(i);
+}
+
+var<workgroup> wg_flags: array<u32, 256>;
+
+fn group_id(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return wid.x + wid.y * nwg.x;
+}
+
+/// Inclusive scan of wg_flags across the workgroup (Hillis-Steele).
+fn scan_flags(l: u32) {
+    for (var off = 1u; off < WG_SIZE; off = off * 2u) {
+        workgroupBarrier();
+        var v = wg_flags[l];
+        if l >= off {
+            v = v + wg_flags[l - off];
+        }
+        workgroupBarrier();
+        wg_flags[l] = v;
+    }
+    workgroupBarrier();
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+         @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    wg_flags[lid.x] = select(0u, 1u, keep(i));
+    scan_flags(lid.x);
+    if lid.x == WG_SIZE - 1u {
+        group_counts[group_id(wid, nwg)] = wg_flags[lid.x];
+    }
+}
+
+var<workgroup> wg_sums: array<u32, 256>;
+
+/// One workgroup: group_counts becomes exclusive offsets; total[0] the sum.
+/// `params.n_points` fixes the number of groups.
+@compute @workgroup_size(WG_SIZE)
+fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
+    let n_groups = (params.n_points + WG_SIZE - 1u) / WG_SIZE;
+    let per = (n_groups + WG_SIZE - 1u) / WG_SIZE;
+    let start = min(lid.x * per, n_groups);
+    let end = min(start + per, n_groups);
+    var s = 0u;
+    for (var g = start; g < end; g = g + 1u) {
+        s = s + group_counts[g];
+    }
+    wg_flags[lid.x] = s;
+    scan_flags(lid.x);
+    var run = wg_flags[lid.x] - s; // exclusive prefix of this thread's chunk
+    for (var g = start; g < end; g = g + 1u) {
+        let c = group_counts[g];
+        group_counts[g] = run;
+        run = run + c;
+    }
+    if lid.x == WG_SIZE - 1u {
+        let kept = wg_flags[lid.x];
+        total[0] = kept;
+        // Indirect-dispatch arguments for a 1-D kernel over the kept points.
+        let groups = (kept + WG_SIZE - 1u) / WG_SIZE;
+        total[1] = max(groups, 1u);
+        total[2] = 1u;
+        total[3] = 1u;
+    }
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
+           @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    let k = keep(i);
+    wg_flags[lid.x] = select(0u, 1u, k);
+    scan_flags(lid.x);
+    if k {
+        let dst = group_counts[group_id(wid, nwg)] + wg_flags[lid.x] - 1u;
+        out_points[dst] = points[i];
+    }
+}

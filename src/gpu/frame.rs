@@ -1,0 +1,624 @@
+//! The GPU backend's whole frame (thesis Figure 3.14) as one command encoder,
+//! one queue submission and one readback.
+//!
+//! Stages, as recorded: depth_to_points → plane_filter (valid points,
+//! compacted) → ransac_hypotheses → ransac_score → plane_solve (consensus,
+//! then `refine_rounds` × [plane_fit → solve], then the final count) →
+//! residual (soil band, below the soil and outside the mask removed,
+//! compacted) → cluster (voxel hash, union-find) with its grid origin and
+//! link grid from cluster_select → cluster_select (size limits, dense ids) →
+//! cp_filter → spear_model. Counts known only on the GPU (valid points,
+//! residual points, clusters, the largest voxel) reach later kernels two
+//! ways: copied into their uniforms by `copy_buffer_to_buffer` inside the
+//! same encoder, and as indirect-dispatch arguments. Every buffer is made
+//! once, for the camera's frame size, in [`GpuFramePipeline::new`]; a frame
+//! writes the depth image (and the mask's boxes or bits) with
+//! `Queue::write_buffer`, submits once, and maps one staging buffer holding
+//! the counters, the plane and the spear models (`tests/gpu_frame.rs`
+//! counts submissions and readbacks).
+//!
+//! Against the CPU backend ([`crate::pipeline::FramePipeline`], f64 where
+//! the GPU is f32): the plane agrees to f32 rounding, and the clusters and
+//! spears follow from it (`tests/gpu_frame.rs` says how closely). RANSAC
+//! only: MHM's l_max choice still runs on the host (`gpu::soil`), so an MHM
+//! configuration is refused here.
+
+use std::sync::Arc;
+
+use glam::Vec2;
+
+use crate::calib::CameraCalibration;
+use crate::config::CloudConfig;
+use crate::error::{Error, Result};
+use crate::frame::DepthFrame;
+use crate::gpu::context::GpuContext;
+use crate::gpu::kernel::{groups_1d, storage, storage_indirect, uniform};
+use crate::gpu::{cluster, cluster_select, cp_filter, depth_to_points, plane_solve, residual, soil, spear_model};
+use crate::layout::{
+    ClusterParams, ClusterSelectParams, CpFilterParams, DepthToPointsParams, Hypothesis, Moments, PlaneFilterParams,
+    PlaneFitParams, PlaneSolveParams, PlaneState, ResidualParams, SpearOut,
+};
+use crate::pipeline::{BoxMask, FrameOutput};
+use crate::soil::PlaneMethod;
+use crate::spear::{SpearObservation, SpearPipelineConfig, Widths};
+
+/// Clusters a frame may keep by default (the readback holds this many models).
+pub const DEFAULT_MAX_CLUSTERS: u32 = 256;
+/// Detector boxes a frame may carry.
+pub const MAX_BOXES: u32 = 1024;
+
+const OFF_VALID: u64 = 0;
+const OFF_STATE: u64 = 16;
+const OFF_REST: u64 = 48;
+const OFF_INFO: u64 = 64;
+const OFF_CLUSTERS: u64 = OFF_INFO + cluster_select::INFO_WORDS * 4;
+
+struct Kernels {
+    cloud: depth_to_points::DepthToPoints,
+    soil: soil::SoilKernels,
+    solve: plane_solve::PlaneSolve,
+    residual: residual::Residual,
+    cluster: cluster::Cluster,
+    select: cluster_select::ClusterSelect,
+    cp: cp_filter::CpFilter,
+    model: spear_model::SpearModel,
+}
+
+struct Buffers {
+    cloud: depth_to_points::DepthToPointsBuffers,
+    valid: crate::gpu::plane_filter::PlaneFilterBuffers,
+    ransac_params: wgpu::Buffer,
+    fit_params: wgpu::Buffer,
+    solve_params: wgpu::Buffer,
+    counts: wgpu::Buffer,
+    costs: wgpu::Buffer,
+    state: wgpu::Buffer,
+    score_args: wgpu::Buffer,
+    residual_params: wgpu::Buffer,
+    rgb_of: wgpu::Buffer,
+    boxes: wgpu::Buffer,
+    bits: wgpu::Buffer,
+    rest_total: wgpu::Buffer,
+    cluster_params: wgpu::Buffer,
+    keys: wgpu::Buffer,
+    slots: wgpu::Buffer,
+    stats: wgpu::Buffer,
+    select_params: wgpu::Buffer,
+    clusters: wgpu::Buffer,
+    info: wgpu::Buffer,
+    cp_params: wgpu::Buffer,
+    model_params: wgpu::Buffer,
+    spears: wgpu::Buffer,
+    staging: wgpu::Buffer,
+    bg_hyp: wgpu::BindGroup,
+    bg_score: wgpu::BindGroup,
+    bg_fit: wgpu::BindGroup,
+    bg_solve: wgpu::BindGroup,
+    bg_residual: wgpu::BindGroup,
+    bg_cluster: wgpu::BindGroup,
+    bg_select: wgpu::BindGroup,
+    bg_cp: wgpu::BindGroup,
+    bg_model: wgpu::BindGroup,
+}
+
+/// The GPU frame pipeline for one camera.
+pub struct GpuFramePipeline {
+    pub cfg: SpearPipelineConfig,
+    ctx: Arc<GpuContext>,
+    width: u32,
+    height: u32,
+    max_clusters: u32,
+    k: Kernels,
+    b: Buffers,
+    residual: ResidualParams,
+    rgb_table: Vec<Vec2>,
+    bits: Vec<u32>,
+    out: FrameOutput,
+}
+
+/// Copy `len` bytes of `src` at `from` into `dst` at `to` (inside the encoder).
+fn patch(enc: &mut wgpu::CommandEncoder, src: &wgpu::Buffer, from: u64, dst: &wgpu::Buffer, to: u64, len: u64) {
+    enc.copy_buffer_to_buffer(src, from, dst, to, len);
+}
+
+impl GpuFramePipeline {
+    /// Compile every kernel and allocate every buffer for `calib`'s frames;
+    /// `max_clusters` bounds the clusters a frame keeps (0: the default,
+    /// [`DEFAULT_MAX_CLUSTERS`]; a frame with more is an error naming both numbers).
+    pub fn new(
+        ctx: Arc<GpuContext>,
+        calib: &CameraCalibration,
+        cloud_cfg: &CloudConfig,
+        cfg: SpearPipelineConfig,
+        max_clusters: u32,
+    ) -> Result<Self> {
+        if cfg.soil.method != PlaneMethod::Ransac {
+            return Err(Error::Config(
+                "the one-submission GPU frame fits the soil plane by RANSAC; MHM runs stage by stage \
+                 (`soil.method = \"ransac\"`, or the CPU backend)"
+                    .into(),
+            ));
+        }
+        calib.validate().map_err(Error::Config)?;
+        cloud_cfg.validate().map_err(Error::Config)?;
+        if !(cfg.cluster.tolerance > 0.0) {
+            return Err(Error::Config(format!(
+                "cluster tolerance {} must be positive",
+                cfg.cluster.tolerance
+            )));
+        }
+        let max_clusters = match max_clusters {
+            0 => DEFAULT_MAX_CLUSTERS,
+            m => m.min(crate::gpu::context::MAX_GROUPS_PER_DIM),
+        };
+        let (w, h) = (calib.width, calib.height);
+        let n = w * h;
+        let ctx2 = ctx.clone();
+        let c = &*ctx2;
+        let k = Kernels {
+            cloud: depth_to_points::DepthToPoints::new(c)?,
+            soil: soil::SoilKernels::new(c)?,
+            solve: plane_solve::PlaneSolve::new(c)?,
+            residual: residual::Residual::new(c)?,
+            cluster: cluster::Cluster::new(c)?,
+            select: cluster_select::ClusterSelect::new(c)?,
+            cp: cp_filter::CpFilter::new(c)?,
+            model: spear_model::SpearModel::new(c)?,
+        };
+        let rays = calib.ray_table();
+        let cloud = k.cloud.buffers(c, w, h)?;
+        cloud.write_rays(c, &rays)?;
+        cloud.write_params(c, &DepthToPointsParams::new(&rays, cloud_cfg))?;
+        let rc = &cfg.soil.ransac;
+        let hyps = rc.hypotheses.max(1);
+        let cp_bands = cfg.cp_filter.bands.clamp(1, 256) as u32;
+        let residual_p = ResidualParams {
+            below: cfg.soil.band_below,
+            above: cfg.soil.band_above,
+            n_points: n,
+            ..Default::default()
+        };
+        let b = c.scoped("allocating the GPU frame pipeline", || -> Result<Buffers> {
+            let valid = k.soil.filter.buffers(
+                c,
+                &PlaneFilterParams {
+                    mode: 0,
+                    n_points: n,
+                    ..Default::default()
+                },
+                &cloud.points,
+            );
+            let ransac_params = uniform(c, "frame ransac params", &crate::soil::ransac_params(rc, 0));
+            let fit_params = uniform(c, "frame plane_fit params", &PlaneFitParams::default());
+            let solve_params = uniform(
+                c,
+                "frame plane_solve params",
+                &PlaneSolveParams {
+                    n_samples: rc.sample_points,
+                    n_hypotheses: hyps,
+                    threshold: rc.threshold,
+                    min_inlier_fraction: rc.min_inlier_fraction,
+                    ..Default::default()
+                },
+            );
+            let hyp = storage(c, "frame hypotheses", hyps as u64 * 48);
+            let counts = storage(c, "frame counts", hyps as u64 * 4);
+            let costs = storage(c, "frame costs", hyps as u64 * 4);
+            let best = storage(c, "frame best", 16);
+            let plane = storage(c, "frame plane", std::mem::size_of::<Hypothesis>() as u64);
+            let partials = storage(
+                c,
+                "frame partials",
+                n.div_ceil(crate::gpu::context::WG_SIZE) as u64 * std::mem::size_of::<Moments>() as u64,
+            );
+            let state = storage(c, "frame plane state", std::mem::size_of::<PlaneState>() as u64);
+            let score_args = storage_indirect(c, "frame score args", 16);
+            let residual_params = uniform(c, "frame residual params", &residual_p);
+            let rgb_of = storage(c, "frame rgb_of", n as u64 * 8);
+            let boxes = storage(c, "frame boxes", MAX_BOXES as u64 * 16);
+            let bits = storage(c, "frame bits", n.div_ceil(32) as u64 * 4);
+            let rest = storage(c, "frame residual points", n as u64 * 16);
+            let rest_groups = storage(c, "frame residual groups", n.div_ceil(256) as u64 * 4);
+            let rest_total = storage_indirect(c, "frame residual total", 16);
+            let table = (2 * n).max(1024).next_power_of_two();
+            let cluster_params = uniform(
+                c,
+                "frame cluster params",
+                &ClusterParams {
+                    table_size: table,
+                    r2: cfg.cluster.tolerance * cfg.cluster.tolerance,
+                    inv_tol: 1.0 / cfg.cluster.tolerance,
+                    ..Default::default()
+                },
+            );
+            let keys = storage(c, "frame cluster keys", table as u64 * 4);
+            let slots = storage(c, "frame cluster slots", 3 * table as u64 * 4);
+            let aux = storage(c, "frame cluster aux", 2 * n as u64 * 4);
+            let uf = storage(c, "frame cluster uf", 2 * n as u64 * 4);
+            let stats = storage(c, "frame cluster stats", 16);
+            let select_params = uniform(
+                c,
+                "frame select params",
+                &ClusterSelectParams {
+                    n_points: 0,
+                    min_size: cfg.cluster.min_size.min(u32::MAX as usize) as u32,
+                    max_size: cfg.cluster.max_size.min(u32::MAX as usize) as u32,
+                    max_clusters,
+                },
+            );
+            let select_groups = storage(c, "frame select groups", n.div_ceil(256) as u64 * 4);
+            let clusters = storage(c, "frame clusters", max_clusters as u64 * 8);
+            let labels = storage(c, "frame labels", n as u64 * 4);
+            let keep = storage(c, "frame keep", n as u64 * 4);
+            let info = storage_indirect(c, "frame cluster info", cluster_select::INFO_WORDS * 4);
+            let cp_params = uniform(
+                c,
+                "frame cp params",
+                &CpFilterParams {
+                    n_bands: cp_bands,
+                    threshold: cfg.cp_filter.threshold,
+                    ..Default::default()
+                },
+            );
+            let extent = storage(c, "frame cp extent", 2 * max_clusters as u64 * 4);
+            let pilots = storage(c, "frame cp pilots", 2 * max_clusters as u64 * cp_bands as u64 * 4);
+            let model_params = uniform(c, "frame model params", &cfg.model.params([0.0; 4], 0, 0));
+            let spear_bytes = max_clusters as u64 * std::mem::size_of::<SpearOut>() as u64;
+            let spears = storage(c, "frame spears", spear_bytes);
+            let staging = c.device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("frame readback"),
+                size: OFF_CLUSTERS + max_clusters as u64 * 8 + spear_bytes,
+                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                mapped_at_creation: false,
+            });
+            let pts = &valid.out_points;
+            let bg_hyp = k.soil.hypotheses.kernel.bind_group(c, &[&ransac_params, pts, &hyp]);
+            let bg_score = k
+                .soil
+                .score
+                .kernel
+                .bind_group(c, &[&ransac_params, pts, &hyp, &counts, &costs, &best, &plane]);
+            let bg_fit = k.soil.fit.kernel.bind_group(c, &[&fit_params, &plane, pts, &partials]);
+            let bg_solve = k
+                .solve
+                .kernel
+                .bind_group(c, &[&solve_params, &best, &partials, &plane, &state, &score_args]);
+            let bg_residual = k.residual.kernel.bind_group(
+                c,
+                &[
+                    &residual_params,
+                    &cloud.points,
+                    &rgb_of,
+                    &boxes,
+                    &bits,
+                    &rest,
+                    &rest_groups,
+                    &rest_total,
+                ],
+            );
+            let bg_cluster = k
+                .cluster
+                .kernel
+                .bind_group(c, &[&cluster_params, &rest, &keys, &slots, &aux, &uf, &stats]);
+            let bg_select = k.select.kernel.bind_group(
+                c,
+                &[
+                    &select_params,
+                    &rest,
+                    &uf,
+                    &select_groups,
+                    &clusters,
+                    &labels,
+                    &keep,
+                    &info,
+                ],
+            );
+            let bg_cp =
+                k.cp.kernel
+                    .bind_group(c, &[&cp_params, &rest, &labels, &extent, &pilots, &keep]);
+            let bg_model = k.model.kernel.bind_group(c, &[&model_params, &rest, &labels, &spears]);
+            Ok(Buffers {
+                cloud,
+                valid,
+                ransac_params,
+                fit_params,
+                solve_params,
+                counts,
+                costs,
+                state,
+                score_args,
+                residual_params,
+                rgb_of,
+                boxes,
+                bits,
+                rest_total,
+                cluster_params,
+                keys,
+                slots,
+                stats,
+                select_params,
+                clusters,
+                info,
+                cp_params,
+                model_params,
+                spears,
+                staging,
+                bg_hyp,
+                bg_score,
+                bg_fit,
+                bg_solve,
+                bg_residual,
+                bg_cluster,
+                bg_select,
+                bg_cp,
+                bg_model,
+            })
+        })??;
+        Ok(GpuFramePipeline {
+            cfg,
+            ctx,
+            width: w,
+            height: h,
+            max_clusters,
+            k,
+            b,
+            residual: residual_p,
+            rgb_table: Vec::new(),
+            bits: Vec::with_capacity(n.div_ceil(32) as usize),
+            out: FrameOutput {
+                spears: Vec::with_capacity(max_clusters as usize),
+                ..Default::default()
+            },
+        })
+    }
+
+    /// The adapter this pipeline runs on.
+    pub fn context(&self) -> &GpuContext {
+        &self.ctx
+    }
+
+    /// Upload the frame's mask and set the residual uniform's mask fields.
+    fn write_mask(&mut self, mask: &BoxMask) -> Result<()> {
+        let n = (self.width * self.height) as usize;
+        let ctx = &*self.ctx;
+        let (mode, n_boxes, margin) = match mask {
+            BoxMask::None => (0, 0, 0.0),
+            BoxMask::Labels { labels, spears } => {
+                if labels.len() < n {
+                    return Err(Error::Frame(format!(
+                        "label image has {} pixels, the frame {n}",
+                        labels.len()
+                    )));
+                }
+                let keep = crate::engine::truth_label_keep(labels, spears, self.width as usize, self.height as usize);
+                crate::cpu::residual::pack_bits(keep, &mut self.bits);
+                ctx.queue
+                    .write_buffer(&self.b.bits, 0, bytemuck::cast_slice(&self.bits));
+                (2, 0, 0.0)
+            }
+            BoxMask::Boxes { boxes, rgb_of, margin } => {
+                if rgb_of.len() < n {
+                    return Err(Error::Frame(format!(
+                        "mask table has {} pixels, the frame {n}",
+                        rgb_of.len()
+                    )));
+                }
+                if boxes.len() > MAX_BOXES as usize {
+                    return Err(Error::Frame(format!(
+                        "{} detector boxes; the GPU frame takes at most {MAX_BOXES}",
+                        boxes.len()
+                    )));
+                }
+                // The table changes with the homography only: upload it when it differs.
+                if self.rgb_table.as_slice() != &rgb_of[..n] {
+                    self.rgb_table.clear();
+                    self.rgb_table.extend_from_slice(&rgb_of[..n]);
+                    ctx.queue
+                        .write_buffer(&self.b.rgb_of, 0, bytemuck::cast_slice(&self.rgb_table));
+                }
+                if !boxes.is_empty() {
+                    ctx.queue.write_buffer(&self.b.boxes, 0, bytemuck::cast_slice(boxes));
+                }
+                (1, boxes.len() as u32, *margin)
+            }
+        };
+        self.residual.mask = mode;
+        self.residual.n_boxes = n_boxes;
+        self.residual.margin = margin;
+        ctx.queue
+            .write_buffer(&self.b.residual_params, 0, bytemuck::bytes_of(&self.residual));
+        Ok(())
+    }
+
+    /// Record the whole frame into one encoder.
+    fn record(&self) -> Result<wgpu::CommandEncoder> {
+        let (k, b) = (&self.k, &self.b);
+        let ctx = &*self.ctx;
+        let n = self.width * self.height;
+        let rc = &self.cfg.soil.ransac;
+        let mut enc = ctx
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
+        let e = &mut enc;
+        // Section 3.2: depth → organised cloud.
+        k.cloud.dispatch(e, &b.cloud)?;
+        // Section 3.3.5: RANSAC on the valid points, refined, all on the GPU.
+        k.soil.filter.dispatch(e, &b.valid)?;
+        for dst in [&b.ransac_params, &b.fit_params, &b.solve_params] {
+            patch(e, &b.valid.total, 0, dst, 0, 4);
+        }
+        k.solve.kernel.dispatch(e, "args_main", &b.bg_solve, (1, 1, 1))?;
+        k.soil.hypotheses.dispatch(e, &b.bg_hyp, rc.hypotheses.max(1))?;
+        e.clear_buffer(&b.counts, 0, None);
+        e.clear_buffer(&b.costs, 0, None);
+        k.soil
+            .score
+            .kernel
+            .dispatch_indirect(e, "score", &b.bg_score, &b.score_args, 0)?;
+        k.soil.score.kernel.dispatch(e, "select_best", &b.bg_score, (1, 1, 1))?;
+        k.solve.kernel.dispatch(e, "start", &b.bg_solve, (1, 1, 1))?;
+        for _ in 0..rc.refine_rounds.max(1) {
+            k.soil
+                .fit
+                .kernel
+                .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, 4)?;
+            k.solve.kernel.dispatch(e, "solve", &b.bg_solve, (1, 1, 1))?;
+        }
+        k.soil
+            .fit
+            .kernel
+            .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, 4)?;
+        k.solve.kernel.dispatch(e, "finish", &b.bg_solve, (1, 1, 1))?;
+        for dst in [&b.residual_params, &b.cp_params, &b.model_params] {
+            patch(e, &b.state, 0, dst, 0, 16);
+        }
+        // Sections 3.3-3.4: soil band, below the soil and outside the boxes, in one pass.
+        k.residual.dispatch(e, &b.bg_residual, n)?;
+        for (dst, at) in [
+            (&b.cluster_params, 0),
+            (&b.select_params, 0),
+            (&b.cp_params, 16),
+            (&b.model_params, 16),
+        ] {
+            patch(e, &b.rest_total, 0, dst, at, 4);
+        }
+        // Section 3.6: Euclidean clusters.
+        let sel = &k.select.kernel;
+        let rest_grid = (&b.rest_total, 4u64);
+        sel.dispatch(e, "reset", &b.bg_select, (1, 1, 1))?;
+        sel.dispatch_indirect(e, "bounds", &b.bg_select, rest_grid.0, rest_grid.1)?;
+        sel.dispatch(e, "origin", &b.bg_select, (1, 1, 1))?;
+        patch(e, &b.info, 48, &b.cluster_params, 16, 16);
+        e.clear_buffer(&b.keys, 0, None);
+        e.clear_buffer(&b.slots, 0, None);
+        e.clear_buffer(&b.stats, 0, None);
+        let cl = &k.cluster.kernel;
+        cl.dispatch_indirect(e, "init", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
+        cl.dispatch_indirect(e, "insert", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
+        cl.dispatch(e, "scan", &b.bg_cluster, (1, 1, 1))?;
+        cl.dispatch_indirect(e, "scatter", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
+        patch(e, &b.stats, 0, &b.info, 64, 8);
+        sel.dispatch(e, "link_args", &b.bg_select, (1, 1, 1))?;
+        cl.dispatch_indirect(e, "link", &b.bg_cluster, &b.info, 8)?;
+        cl.dispatch_indirect(e, "compress", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
+        sel.dispatch_indirect(e, "count", &b.bg_select, rest_grid.0, rest_grid.1)?;
+        sel.dispatch(e, "scan", &b.bg_select, (1, 1, 1))?;
+        sel.dispatch_indirect(e, "assign", &b.bg_select, rest_grid.0, rest_grid.1)?;
+        sel.dispatch_indirect(e, "relabel", &b.bg_select, rest_grid.0, rest_grid.1)?;
+        patch(e, &b.info, 4, &b.cp_params, 20, 4);
+        patch(e, &b.info, 4, &b.model_params, 20, 4);
+        // Section 3.5.3: the CP filter.
+        if !self.cfg.no_cp_filter {
+            let cp = &k.cp.kernel;
+            let bands = self.cfg.cp_filter.bands.clamp(1, 256) as u32;
+            cp.dispatch(e, "reset", &b.bg_cp, groups_1d(2 * self.max_clusters * bands))?;
+            for entry in ["extent_pass", "pilot", "choose", "keep_pass"] {
+                cp.dispatch_indirect(e, entry, &b.bg_cp, rest_grid.0, rest_grid.1)?;
+            }
+            sel.dispatch_indirect(e, "drop_flying", &b.bg_select, rest_grid.0, rest_grid.1)?;
+        }
+        // Section 3.6.1: a spear model per cluster.
+        k.model.kernel.dispatch_indirect(e, "main", &b.bg_model, &b.info, 20)?;
+        // The frame's one readback.
+        patch(e, &b.valid.total, 0, &b.staging, OFF_VALID, 16);
+        patch(
+            e,
+            &b.state,
+            0,
+            &b.staging,
+            OFF_STATE,
+            std::mem::size_of::<PlaneState>() as u64,
+        );
+        patch(e, &b.rest_total, 0, &b.staging, OFF_REST, 16);
+        patch(e, &b.info, 0, &b.staging, OFF_INFO, cluster_select::INFO_WORDS * 4);
+        let cb = self.max_clusters as u64 * 8;
+        patch(e, &b.clusters, 0, &b.staging, OFF_CLUSTERS, cb);
+        patch(
+            e,
+            &b.spears,
+            0,
+            &b.staging,
+            OFF_CLUSTERS + cb,
+            self.max_clusters as u64 * std::mem::size_of::<SpearOut>() as u64,
+        );
+        Ok(enc)
+    }
+
+    /// One frame: upload, one submission, one readback.
+    pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
+        let t = std::time::Instant::now();
+        if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.b.cloud.len() {
+            return Err(Error::Frame(format!(
+                "depth frame is {}x{} ({} samples) but the calibration is for {}x{}",
+                depth.width,
+                depth.height,
+                depth.data.len(),
+                self.width,
+                self.height
+            )));
+        }
+        self.write_mask(mask)?;
+        self.b.cloud.write_depth(&self.ctx, &depth.data)?;
+        let ctx = self.ctx.clone();
+        let enc = ctx.scoped("recording the frame", || self.record())??;
+        ctx.scoped("submitting the frame", || ctx.submit(enc.finish()))?;
+        let words: Vec<u32> = ctx.read_mapped(&self.b.staging, (self.b.staging.size() / 4) as usize)?;
+        self.decode(&words)?;
+        self.out.ms = Default::default();
+        self.out.ms.cloud = t.elapsed().as_secs_f64() * 1e3;
+        Ok(&self.out)
+    }
+
+    fn decode(&mut self, words: &[u32]) -> Result<()> {
+        let at = |off: u64| (off / 4) as usize;
+        let state: PlaneState = bytemuck::pod_read_unaligned(bytemuck::cast_slice(
+            &words[at(OFF_STATE)..at(OFF_STATE) + std::mem::size_of::<PlaneState>() / 4],
+        ));
+        let info = &words[at(OFF_INFO)..at(OFF_INFO) + cluster_select::INFO_WORDS as usize];
+        self.out.spears.clear();
+        self.out.plane = (state.has_plane != 0).then(|| state.plane.map(|v| v as f64));
+        self.out.residual = words[at(OFF_REST)] as usize;
+        self.out.clusters = info[0] as usize;
+        if info[17] > 0 {
+            return Err(Error::Frame(format!(
+                "{} residual points lie outside the GPU voxel grid ({} voxels of {} m a side)",
+                info[17],
+                cluster::MAX_CELL,
+                self.cfg.cluster.tolerance
+            )));
+        }
+        if info[0] > self.max_clusters {
+            return Err(Error::Frame(format!(
+                "{} clusters in one frame; the GPU frame keeps at most {} (raise max_clusters)",
+                info[0], self.max_clusters
+            )));
+        }
+        let kept = info[1] as usize;
+        let table = &words[at(OFF_CLUSTERS)..at(OFF_CLUSTERS) + 2 * kept];
+        let spear_words = std::mem::size_of::<SpearOut>() / 4;
+        let s0 = at(OFF_CLUSTERS) + 2 * self.max_clusters as usize;
+        // The CPU backend's order: largest cluster first, ties by smallest root.
+        let mut order: Vec<usize> = (0..kept).collect();
+        order.sort_unstable_by_key(|&i| (std::cmp::Reverse(table[2 * i + 1]), table[2 * i]));
+        for (rank, &i) in order.iter().enumerate() {
+            let s: SpearOut = bytemuck::pod_read_unaligned(bytemuck::cast_slice(
+                &words[s0 + i * spear_words..s0 + (i + 1) * spear_words],
+            ));
+            if s.valid == 0 {
+                continue;
+            }
+            let nw = (s.n_widths as usize).min(16);
+            let widths: [f64; 16] = s.widths.map(|v| v as f64);
+            self.out.spears.push(SpearObservation {
+                base: [s.base[0] as f64, s.base[1] as f64, s.base[2] as f64],
+                top: [s.top[0] as f64, s.top[1] as f64, s.top[2] as f64],
+                length: s.length as f64,
+                z_height: s.z_height as f64,
+                widths: Widths::from_slice(&widths[..nw]),
+                n_points: s.n_points as usize,
+                cluster_id: rank,
+            });
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,223 @@
+//! The GPU frame pipeline (`gpu::frame::GpuFramePipeline`: one submission,
+//! one readback) against the CPU backend's (`pipeline::FramePipeline`) on
+//! simulated field frames with range noise and flying pixels, for each kind
+//! of mask, CP filter on and off; and the count of submissions and readbacks
+//! per frame. Runs on whatever adapter wgpu finds (lavapipe in CI); a
+//! missing adapter fails with the install hint.
+
+use std::collections::HashSet;
+use std::sync::Arc;
+
+use asparagus_vision::gpu::context::LAVAPIPE_HINT;
+use asparagus_vision::gpu::frame::{GpuFramePipeline, DEFAULT_MAX_CLUSTERS};
+use asparagus_vision::gpu::{GpuContext, GpuOptions};
+use asparagus_vision::pipeline::{BoxMask, FramePipeline};
+use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
+use asparagus_vision::spear::{SpearObservation, SpearPipelineConfig};
+
+fn gpu() -> Arc<GpuContext> {
+    match GpuContext::new(&GpuOptions {
+        adapter: None,
+        allow_software: true,
+    }) {
+        Ok(c) => Arc::new(c),
+        Err(e) => panic!("the GPU frame tests need a Vulkan adapter: {e}\nTo run them on the CPU, {LAVAPIPE_HINT}."),
+    }
+}
+
+/// Angle between two planes' normals (radians) and the difference of their d.
+fn plane_gap(a: [f64; 4], b: [f64; 4]) -> (f64, f64) {
+    let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+    (dot.clamp(-1.0, 1.0).acos(), (a[3] - b[3]).abs())
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn gap(g: &SpearObservation, c: &SpearObservation) -> f64 {
+    dist(g.base, c.base)
+        .max(dist(g.top, c.top))
+        .max((g.length - c.length).abs())
+}
+
+/// GPU spears without a CPU spear within `tol_m` (base, top and length), and
+/// CPU spears without a GPU one.
+fn unmatched(gpu: &[SpearObservation], cpu: &[SpearObservation], tol_m: f64) -> usize {
+    let lonely = |a: &[SpearObservation], b: &[SpearObservation]| {
+        a.iter().filter(|x| !b.iter().any(|y| gap(x, y) <= tol_m)).count()
+    };
+    lonely(gpu, cpu) + lonely(cpu, gpu)
+}
+
+#[test]
+fn gpu_frame_agrees_with_the_cpu_frame() {
+    let ctx = gpu();
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, 12).unwrap();
+    let calib = sim::kinect_v2();
+    let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
+    let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
+    let spears: HashSet<u16> = simu.spear_labels();
+    let (mut compared, mut exact, mut matched, mut total) = (0, 0, 0, 0);
+    for no_cp_filter in [false, true] {
+        let cfg = SpearPipelineConfig {
+            no_cp_filter,
+            ..Default::default()
+        }
+        .for_field();
+        let mut cpu = FramePipeline::new(&calib, &Default::default(), cfg.clone()).unwrap();
+        let mut gpu =
+            GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
+        for k in 0..6 {
+            let frame = simu.frame(k * 11);
+            let boxes = asparagus_vision::engine::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
+            let masks = [
+                BoxMask::None,
+                BoxMask::Labels {
+                    labels: &frame.depth_labels,
+                    spears: &spears,
+                },
+                BoxMask::Boxes {
+                    boxes: &boxes,
+                    rgb_of: &rgb_of,
+                    margin: 4.0,
+                },
+            ];
+            for (m, mask) in masks.iter().enumerate() {
+                let want = cpu.run(&frame.depth, mask).unwrap().clone();
+                let got = gpu.run(&frame.depth, mask).unwrap();
+                let what = format!("cp filter {}, frame {k}, mask {m}", !no_cp_filter);
+                let (Some(gp), Some(cp)) = (got.plane, want.plane) else {
+                    panic!("{what}: plane gpu {:?} cpu {:?}", got.plane, want.plane);
+                };
+                let (angle, dd) = plane_gap(gp, cp);
+                // f32 against f64 solves of the same inliers.
+                assert!(angle < 2e-5 && dd < 2e-5, "{what}: planes {gp:?} / {cp:?}");
+                // The residual and the clusters follow from the plane: a point
+                // within f32 rounding of the band's edge may fall either way,
+                // and may change a cluster's size (its rank) or bridge two.
+                let dres = got.residual.abs_diff(want.residual);
+                assert!(
+                    dres * 1000 <= want.residual.max(1),
+                    "{what}: residual {} / {}",
+                    got.residual,
+                    want.residual
+                );
+                assert!(
+                    got.clusters.abs_diff(want.clusters) <= dres,
+                    "{what}: clusters {} / {}",
+                    got.clusters,
+                    want.clusters
+                );
+                let lost = unmatched(&got.spears, &want.spears, 1e-3);
+                assert!(
+                    lost <= 2 * dres,
+                    "{what}: {lost} spears unmatched, residual differs by {dres}"
+                );
+                if dres == 0 {
+                    // The same points: the same clusters in the same order, the
+                    // same spears to f32 rounding.
+                    assert_eq!(got.clusters, want.clusters, "{what}");
+                    assert_eq!(got.spears.len(), want.spears.len(), "{what}");
+                    for (g, c) in got.spears.iter().zip(&want.spears) {
+                        assert!(gap(g, c) <= 1e-4, "{what}: {g:?} / {c:?}");
+                        assert_eq!(g.cluster_id, c.cluster_id, "{what}");
+                        assert!(g.n_points.abs_diff(c.n_points) <= 1, "{what}: {g:?} / {c:?}");
+                        assert_eq!(g.widths.len(), c.widths.len(), "{what}: {g:?} / {c:?}");
+                    }
+                    exact += 1;
+                }
+                matched += got.spears.len() + want.spears.len() - lost;
+                total += got.spears.len() + want.spears.len();
+                compared += 1;
+            }
+        }
+    }
+    eprintln!("{compared} frames compared, {exact} with the same residual; {matched} of {total} spears matched");
+    assert_eq!(compared, 36);
+    // Most frames see the very same residual points, and nearly every spear
+    // has its twin.
+    assert!(
+        exact * 3 >= compared * 2,
+        "only {exact} of {compared} frames with the same residual"
+    );
+    assert!(
+        total >= 60 && matched * 100 >= total * 97,
+        "{matched} of {total} spears matched"
+    );
+}
+
+#[test]
+fn one_submission_and_one_readback_per_frame() {
+    let ctx = gpu();
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 5, 4).unwrap();
+    let calib = sim::kinect_v2();
+    let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
+    let mut det = asparagus_vision::detect::sim::SimDetector::new("thesis").unwrap();
+    let cfg = SpearPipelineConfig::default().for_field();
+    let mut pipe = GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
+    let frames: Vec<_> = (0..4).map(|k| simu.frame(k * 5)).collect();
+    let boxes: Vec<_> = frames
+        .iter()
+        .map(|f| asparagus_vision::engine::detector_boxes(&mut det, f, 5, 0.94).unwrap())
+        .collect();
+    let mask = |i: usize| BoxMask::Boxes {
+        boxes: &boxes[i],
+        rgb_of: &rgb_of,
+        margin: 4.0,
+    };
+    pipe.run(&frames[0].depth, &mask(0)).unwrap(); // the first frame uploads the table
+    let (s0, r0) = (ctx.submissions(), ctx.readbacks());
+    let mut spears = 0;
+    for f in 0..12 {
+        spears += pipe.run(&frames[f % 4].depth, &mask(f % 4)).unwrap().spears.len();
+    }
+    assert_eq!(ctx.submissions() - s0, 12, "queue submissions over 12 frames");
+    assert_eq!(ctx.readbacks() - r0, 12, "readbacks over 12 frames");
+    assert!(spears > 0, "the frames found spears");
+}
+
+#[test]
+fn bad_frames_are_errors_and_the_next_frame_still_runs() {
+    let ctx = gpu();
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, 2).unwrap();
+    let calib = sim::kinect_v2();
+    let mut pipe = GpuFramePipeline::new(ctx, &calib, &Default::default(), Default::default(), 64).unwrap();
+    let small = asparagus_vision::frame::DepthFrame::new(4, 4, vec![1000; 16]).unwrap();
+    let e = pipe.run(&small, &BoxMask::None).unwrap_err().to_string();
+    assert!(e.contains("4x4") && e.contains("512x424"), "{e}");
+    let short = vec![glam::Vec2::ZERO; 10];
+    let frame = simu.frame(0);
+    let e = pipe
+        .run(
+            &frame.depth,
+            &BoxMask::Boxes {
+                boxes: &[],
+                rgb_of: &short,
+                margin: 4.0,
+            },
+        )
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("mask table has 10 pixels"), "{e}");
+    let empty = asparagus_vision::frame::DepthFrame::new(512, 424, vec![0; 512 * 424]).unwrap();
+    let out = pipe.run(&empty, &BoxMask::None).unwrap();
+    assert!(
+        out.plane.is_none() && out.spears.is_empty() && out.residual == 0,
+        "{out:?}"
+    );
+    let out = pipe.run(&frame.depth, &BoxMask::None).unwrap();
+    assert!(out.plane.is_some(), "{out:?}");
+    // More clusters than the readback holds: an error naming both numbers.
+    let mut tiny = GpuFramePipeline::new(gpu(), &calib, &Default::default(), Default::default(), 2).unwrap();
+    let e = tiny.run(&frame.depth, &BoxMask::None).unwrap_err().to_string();
+    assert!(e.contains("clusters in one frame") && e.contains("at most 2"), "{e}");
+    // MHM is refused with the reason.
+    let mut mhm = SpearPipelineConfig::default();
+    mhm.soil.method = asparagus_vision::soil::PlaneMethod::Mhm;
+    let e = GpuFramePipeline::new(gpu(), &calib, &Default::default(), mhm, 8)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(e.contains("RANSAC"), "{e}");
+}
