@@ -41,6 +41,8 @@ fn gpu_selection_matches_cpu() {
             min_size: 10,
             max_size: 300,
             max_clusters: [4096, 7][case % 2],
+            table_capacity: [1 << 20, 4096][case % 2],
+            ..Default::default()
         };
         let (mut table, mut labels) = (Vec::new(), Vec::new());
         let sel = cpu::cluster_select::select(&params, &roots, &sizes, &mut table, &mut labels);
@@ -95,6 +97,11 @@ fn gpu_selection_matches_cpu() {
             f32::from_bits(info[14]),
         ];
         assert_eq!(go, o, "case {case}: origin");
+        assert_eq!(
+            info[15],
+            cpu::cluster_select::table_size(n as u32, params.table_capacity),
+            "case {case}: hash-table slots"
+        );
         let gt = read(&bufs[4], 2 * sel.kept as usize);
         let want_t: Vec<u32> = table.iter().flatten().copied().collect();
         assert_eq!(gt, want_t, "case {case}: (root, size) table");

@@ -5,7 +5,8 @@
 //!   reset     — one invocation: clears `info` (bounds to +inf)
 //!   bounds    — the residual points' lowest corner (order-preserving u32
 //!               atomics), the voxel grid's origin for `cluster`
-//!   origin    — one invocation: decodes it (info[12..16] as f32)
+//!   origin    — one invocation: decodes it (info[12..15] as f32) and sizes
+//!               cluster's hash table for this frame's points (info[15])
 //!   link_args — one invocation: cluster's `link` grid as indirect-dispatch
 //!               arguments, from the largest voxel (cluster's stats, copied
 //!               into info[16..18] by the host's recorded copy)
@@ -30,7 +31,7 @@
 //!   @binding(7) info: array<atomic<u32>> (the frame's cluster counters, below)
 //! info: 0 clusters within the size limits, 1 kept (≤ max_clusters),
 //!   2..5 link grid, 5..8 spear_model grid, 8..11 encoded lowest corner,
-//!   12..15 origin (f32 bits), 16..18 cluster stats (largest voxel, keys out of range).
+//!   12..15 origin (f32 bits), 15 hash-table slots, 16..18 cluster stats (largest voxel, keys out of range).
 #import common
 
 // Keep in sync with src/layout.rs::ClusterSelectParams.
@@ -39,6 +40,11 @@ struct ClusterSelectParams {
     min_size: u32,
     max_size: u32,
     max_clusters: u32,
+    /// Slots of cluster's hash table as allocated (a power of two).
+    table_capacity: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: ClusterSelectParams;
@@ -100,7 +106,13 @@ fn origin() {
         }
         atomicStore(&info[12u + k], bitcast<u32>(o));
     }
-    atomicStore(&info[15], 0u);
+    // The hash table this frame uses: twice the points, a power of two, at
+    // least 1024 and at most the allocation (cluster's scan walks all of it).
+    var t = 1024u;
+    for (var k = 0u; k < 32u && t < 2u * params.n_points && t < params.table_capacity; k = k + 1u) {
+        t = t * 2u;
+    }
+    atomicStore(&info[15], min(t, params.table_capacity));
 }
 
 @compute @workgroup_size(1)

@@ -179,9 +179,49 @@ pub fn pipeline_frames(
 /// engine's configuration (`Config::spear_pipeline().for_field()`), cycling
 /// through [`pipeline_frames`]. Rows:
 /// `pipeline` (the whole frame) and `pipeline/STAGE` (each stage's median).
-pub fn bench_pipeline(cfg: &crate::config::Config, width: u32, height: u32, iters: usize) -> Result<Vec<BenchRow>> {
+/// On the GPU backend the frame is [`crate::gpu::frame::GpuFramePipeline`]
+/// (upload, one submission, one readback of the spear models): one
+/// `pipeline` row, no per-stage rows (no timestamp queries yet).
+pub fn bench_pipeline(
+    cfg: &crate::config::Config,
+    backend: &Backend,
+    width: u32,
+    height: u32,
+    iters: usize,
+) -> Result<Vec<BenchRow>> {
     use crate::pipeline::{BoxMask, FramePipeline};
     let (calib, frames, boxes) = pipeline_frames(width, height, 8)?;
+    if let Backend::Gpu(ctx) = backend {
+        let mut pipe = crate::gpu::frame::GpuFramePipeline::new(
+            ctx.clone(),
+            &calib,
+            &cfg.cloud,
+            cfg.spear_pipeline().for_field(),
+            cfg.gpu.max_clusters,
+        )?;
+        let mut k = 0;
+        let whole = time_ms(frames.len(), iters, || {
+            let i = k % frames.len();
+            k += 1;
+            let mask = match &boxes {
+                Some((b, rgb_of)) => BoxMask::Boxes {
+                    boxes: &b[i],
+                    rgb_of,
+                    margin: 4.0,
+                },
+                None => BoxMask::None,
+            };
+            pipe.run(&frames[i], &mask).map(|_| ())
+        })?;
+        return Ok(vec![BenchRow::new(
+            "pipeline",
+            "gpu",
+            backend.adapter(),
+            (width, height),
+            iters,
+            whole,
+        )]);
+    }
     let mut pipe = FramePipeline::new(&calib, &cfg.cloud, cfg.spear_pipeline().for_field())?;
     let mut k = 0;
     let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);

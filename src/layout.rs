@@ -236,8 +236,15 @@ pub struct ClusterSelectParams {
     pub max_size: u32,
     /// Clusters kept for the CP filter and the models.
     pub max_clusters: u32,
+    /// Slots of the cluster kernel's hash table as allocated (a power of two).
+    pub table_capacity: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
-shader_struct!(ClusterSelectParams in "cluster_select" { n_points, min_size, max_size, max_clusters });
+shader_struct!(ClusterSelectParams in "cluster_select" {
+    n_points, min_size, max_size, max_clusters, table_capacity, _pad0, _pad1, _pad2
+});
 
 /// Every shared struct, for the layout test.
 pub fn all() -> Vec<StructLayout> {

@@ -501,12 +501,8 @@ fn main() -> anyhow::Result<()> {
                             continue; // ONNX Runtime's CPU provider only
                         }
                         if st == "pipeline" {
-                            if matches!(b, Backend::Cpu) {
-                                eprintln!("bench pipeline {w}x{h} on the CPU…");
-                                rows.extend(bench::bench_pipeline(&cfg, w, h, iterations)?);
-                            } else {
-                                eprintln!("bench pipeline {w}x{h}: the GPU stages are not chained into one frame yet; skipped");
-                            }
+                            eprintln!("bench pipeline {w}x{h} on {} ({})…", b.name(), b.adapter());
+                            rows.extend(bench::bench_pipeline(&cfg, b, w, h, iterations)?);
                             continue;
                         }
                         eprintln!("bench {st} {w}x{h} on {} ({})…", b.name(), b.adapter());

@@ -8,10 +8,9 @@
 //! nothing (`tests/alloc.rs` counts). Its results are the stage-by-stage
 //! reference's ([`crate::spear::observe`]) exactly (`tests/pipeline.rs`).
 //!
-//! On the GPU backend the stages still run one by one from
-//! `src/engine.rs` (cloud, mask, plane and clusters as kernels, each with its
-//! own submission); chaining them into one submission per frame is still to
-//! do (see the README).
+//! The GPU backend's whole frame is [`crate::gpu::frame::GpuFramePipeline`]:
+//! the same stages recorded into one submission with one readback
+//! (`tests/gpu_frame.rs` counts them and compares the two backends).
 
 use std::sync::Arc;
 

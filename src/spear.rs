@@ -478,8 +478,10 @@ impl SpearPipelineConfig {
 /// detector's box mask; pass `cloud` again when there is none).
 ///
 /// The soil plane and the clusters run on `backend` (GPU kernels or their
-/// CPU twins, identical results); the CP filter and the models run on the
-/// CPU here (their kernels are not yet chained into one GPU submission).
+/// CPU twins, identical results), each stage with its own submission; the
+/// CP filter and the models run on the CPU here. The frame pipelines
+/// (`pipeline::FramePipeline`, `gpu::frame::GpuFramePipeline`) are the fast
+/// paths; this is their reference and MHM's GPU path.
 pub fn observe(
     cfg: &SpearPipelineConfig,
     backend: &crate::pipeline::Backend,

@@ -60,6 +60,12 @@ pub fn origin(points: &[Vec4]) -> [f32; 3] {
     crate::cpu::cluster::min_corner(points)
 }
 
+/// `origin`'s hash-table size for `n` points: twice them as a power of two,
+/// at least 1024, at most `capacity`.
+pub fn table_size(n: u32, capacity: u32) -> u32 {
+    (2 * n).max(1024).next_power_of_two().min(capacity)
+}
+
 /// `drop_flying`: labels of points the CP filter did not keep become none.
 pub fn drop_flying(labels: &mut [u32], keep: &[u32]) {
     for (l, &k) in labels.iter_mut().zip(keep) {

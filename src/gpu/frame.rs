@@ -244,6 +244,8 @@ impl GpuFramePipeline {
                     min_size: cfg.cluster.min_size.min(u32::MAX as usize) as u32,
                     max_size: cfg.cluster.max_size.min(u32::MAX as usize) as u32,
                     max_clusters,
+                    table_capacity: table,
+                    ..Default::default()
                 },
             );
             let select_groups = storage(c, "frame select groups", n.div_ceil(256) as u64 * 4);
@@ -488,7 +490,8 @@ impl GpuFramePipeline {
         sel.dispatch(e, "reset", &b.bg_select, (1, 1, 1))?;
         sel.dispatch_indirect(e, "bounds", &b.bg_select, rest_grid.0, rest_grid.1)?;
         sel.dispatch(e, "origin", &b.bg_select, (1, 1, 1))?;
-        patch(e, &b.info, 48, &b.cluster_params, 16, 16);
+        patch(e, &b.info, 48, &b.cluster_params, 16, 12);
+        patch(e, &b.info, 60, &b.cluster_params, 4, 4);
         e.clear_buffer(&b.keys, 0, None);
         e.clear_buffer(&b.slots, 0, None);
         e.clear_buffer(&b.stats, 0, None);
