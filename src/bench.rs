@@ -180,8 +180,9 @@ pub fn pipeline_frames(
 /// through [`pipeline_frames`]. Rows:
 /// `pipeline` (the whole frame) and `pipeline/STAGE` (each stage's median).
 /// On the GPU backend the frame is [`crate::gpu::frame::GpuFramePipeline`]
-/// (upload, one submission, one readback of the spear models): one
-/// `pipeline` row, no per-stage rows (no timestamp queries yet).
+/// (upload, one submission, one readback of the spear models): the
+/// `pipeline` row is wall clock; the `pipeline/STAGE` rows are GPU
+/// timestamps, given where the adapter has timestamp queries.
 pub fn bench_pipeline(
     cfg: &crate::config::Config,
     backend: &Backend,
@@ -191,6 +192,7 @@ pub fn bench_pipeline(
 ) -> Result<Vec<BenchRow>> {
     use crate::pipeline::{BoxMask, FramePipeline};
     let (calib, frames, boxes) = pipeline_frames(width, height, 8)?;
+    let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
     if let Backend::Gpu(ctx) = backend {
         let mut pipe = crate::gpu::frame::GpuFramePipeline::new(
             ctx.clone(),
@@ -211,20 +213,23 @@ pub fn bench_pipeline(
                 },
                 None => BoxMask::None,
             };
-            pipe.run(&frames[i], &mask).map(|_| ())
+            let m = pipe.run(&frames[i], &mask)?.ms;
+            stages.push([m.cloud, m.plane, m.residual, m.cluster, m.models]);
+            Ok(())
         })?;
-        return Ok(vec![BenchRow::new(
-            "pipeline",
+        let timed = ctx.timestamps;
+        return Ok(stage_rows(
             "gpu",
             backend.adapter(),
             (width, height),
             iters,
             whole,
-        )]);
+            &stages,
+            timed,
+        ));
     }
     let mut pipe = FramePipeline::new(&calib, &cfg.cloud, cfg.spear_pipeline().for_field())?;
     let mut k = 0;
-    let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
     let whole = time_ms(frames.len(), iters, || {
         let i = k % frames.len();
         k += 1;
@@ -241,16 +246,33 @@ pub fn bench_pipeline(
         stages.push([m.cloud, m.plane, m.residual, m.cluster, m.models]);
         Ok(())
     })?;
-    let stages = &stages[frames.len().min(stages.len())..];
     let adapter = format!("cpu ({} threads)", rayon::current_num_threads());
+    Ok(stage_rows("cpu", adapter, (width, height), iters, whole, &stages, true))
+}
+
+/// The `pipeline` row and, when `per_stage`, a `pipeline/STAGE` row per
+/// stage (medians over the timed frames: the warm-up's are dropped).
+fn stage_rows(
+    backend: &str,
+    adapter: String,
+    (width, height): (u32, u32),
+    iters: usize,
+    whole: (f64, f64),
+    stages: &[[f64; 5]],
+    per_stage: bool,
+) -> Vec<BenchRow> {
+    let stages = &stages[stages.len().saturating_sub(iters)..];
     let mut rows = vec![BenchRow::new(
         "pipeline",
-        "cpu",
+        backend,
         adapter.clone(),
         (width, height),
         iters,
         whole,
     )];
+    if !per_stage {
+        return rows;
+    }
     for (j, name) in ["cloud", "plane", "residual", "cluster", "models"].iter().enumerate() {
         let mut v: Vec<f64> = stages.iter().map(|s| s[j]).collect();
         v.sort_by(f64::total_cmp);
@@ -259,14 +281,14 @@ pub fn bench_pipeline(
         }
         rows.push(BenchRow::new(
             &format!("pipeline/{name}"),
-            "cpu",
+            backend,
             adapter.clone(),
             (width, height),
             iters,
             (v[v.len() / 2], v[0]),
         ));
     }
-    Ok(rows)
+    rows
 }
 
 /// Time the simulator: one 512x424 depth frame (with ToF effects) plus one

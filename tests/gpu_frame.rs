@@ -170,7 +170,15 @@ fn one_submission_and_one_readback_per_frame() {
     let (s0, r0) = (ctx.submissions(), ctx.readbacks());
     let mut spears = 0;
     for f in 0..12 {
-        spears += pipe.run(&frames[f % 4].depth, &mask(f % 4)).unwrap().spears.len();
+        let out = pipe.run(&frames[f % 4].depth, &mask(f % 4)).unwrap();
+        spears += out.spears.len();
+        // Per-stage GPU times ride in the same readback where the adapter stamps.
+        let m = out.ms;
+        if ctx.timestamps {
+            assert!(m.cloud > 0.0 && m.plane > 0.0 && m.cluster > 0.0, "{m:?}");
+        } else {
+            assert_eq!(m, Default::default());
+        }
     }
     assert_eq!(ctx.submissions() - s0, 12, "queue submissions over 12 frames");
     assert_eq!(ctx.readbacks() - r0, 12, "readbacks over 12 frames");

@@ -42,6 +42,9 @@ pub struct GpuContext {
     pub info: wgpu::AdapterInfo,
     /// True when `Features::SUBGROUP` was offered and enabled.
     pub subgroups: bool,
+    /// True when timestamp queries inside encoders were offered and enabled
+    /// (the GPU frame's per-stage times).
+    pub timestamps: bool,
     uncaptured: Arc<Mutex<Vec<String>>>,
     /// Queue submissions and mapped readbacks so far (every submission of
     /// this crate goes through [`GpuContext::submit`], every readback
@@ -149,6 +152,11 @@ impl GpuContext {
         if subgroups {
             required_features |= wgpu::Features::SUBGROUP;
         }
+        let ts = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_ENCODERS;
+        let timestamps = adapter.features().contains(ts) && std::env::var_os("ASPARAGUS_NO_TIMESTAMPS").is_none();
+        if timestamps {
+            required_features |= ts;
+        }
         let desc = wgpu::DeviceDescriptor {
             label: Some("asparagus-vision"),
             required_features,
@@ -170,6 +178,7 @@ impl GpuContext {
             queue,
             info,
             subgroups,
+            timestamps,
             uncaptured,
             submissions: AtomicU64::new(0),
             readbacks: AtomicU64::new(0),

@@ -15,7 +15,10 @@
 //! writes the depth image (and the mask's boxes or bits) with
 //! `Queue::write_buffer`, submits once, and maps one staging buffer holding
 //! the counters, the plane and the spear models (`tests/gpu_frame.rs`
-//! counts submissions and readbacks).
+//! counts submissions and readbacks). Where the adapter has timestamp
+//! queries inside encoders, the stage boundaries are stamped and resolved
+//! into the same readback: [`FrameOutput::ms`] then holds GPU milliseconds
+//! per stage (otherwise zeros).
 //!
 //! Against the CPU backend ([`crate::pipeline::FramePipeline`], f64 where
 //! the GPU is f32): the plane agrees to f32 rounding, and the clusters and
@@ -52,6 +55,8 @@ const OFF_STATE: u64 = 16;
 const OFF_REST: u64 = 48;
 const OFF_INFO: u64 = 64;
 const OFF_CLUSTERS: u64 = OFF_INFO + cluster_select::INFO_WORDS * 4;
+/// Timestamps: the frame's start and the end of each of its five stages.
+const STAMPS: u32 = 6;
 
 struct Kernels {
     cloud: depth_to_points::DepthToPoints,
@@ -90,6 +95,8 @@ struct Buffers {
     model_params: wgpu::Buffer,
     spears: wgpu::Buffer,
     staging: wgpu::Buffer,
+    /// Stage boundaries (where the adapter has timestamp queries).
+    timestamps: Option<(wgpu::QuerySet, wgpu::Buffer)>,
     bg_hyp: wgpu::BindGroup,
     bg_score: wgpu::BindGroup,
     bg_fit: wgpu::BindGroup,
@@ -119,6 +126,15 @@ pub struct GpuFramePipeline {
 /// Copy `len` bytes of `src` at `from` into `dst` at `to` (inside the encoder).
 fn patch(enc: &mut wgpu::CommandEncoder, src: &wgpu::Buffer, from: u64, dst: &wgpu::Buffer, to: u64, len: u64) {
     enc.copy_buffer_to_buffer(src, from, dst, to, len);
+}
+
+impl Buffers {
+    /// Write timestamp `i` (a stage boundary) when the adapter has them.
+    fn stamp(&self, enc: &mut wgpu::CommandEncoder, i: u32) {
+        if let Some((qs, _)) = &self.timestamps {
+            enc.write_timestamp(qs, i);
+        }
+    }
 }
 
 impl GpuFramePipeline {
@@ -269,9 +285,23 @@ impl GpuFramePipeline {
             let spears = storage(c, "frame spears", spear_bytes);
             let staging = c.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("frame readback"),
-                size: OFF_CLUSTERS + max_clusters as u64 * 8 + spear_bytes,
+                size: OFF_CLUSTERS + max_clusters as u64 * 8 + spear_bytes + STAMPS as u64 * 8,
                 usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                 mapped_at_creation: false,
+            });
+            let timestamps = c.timestamps.then(|| {
+                let qs = c.device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("frame stage timestamps"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: STAMPS,
+                });
+                let resolve = c.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("frame timestamps"),
+                    size: STAMPS as u64 * 8,
+                    usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                    mapped_at_creation: false,
+                });
+                (qs, resolve)
             });
             let pts = &valid.out_points;
             let bg_hyp = k.soil.hypotheses.kernel.bind_group(c, &[&ransac_params, pts, &hyp]);
@@ -345,6 +375,7 @@ impl GpuFramePipeline {
                 model_params,
                 spears,
                 staging,
+                timestamps,
                 bg_hyp,
                 bg_score,
                 bg_fit,
@@ -443,7 +474,9 @@ impl GpuFramePipeline {
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
         let e = &mut enc;
         // Section 3.2: depth → organised cloud.
+        b.stamp(e, 0);
         k.cloud.dispatch(e, &b.cloud)?;
+        b.stamp(e, 1);
         // Section 3.3.5: RANSAC on the valid points, refined, all on the GPU.
         k.soil.filter.dispatch(e, &b.valid)?;
         for dst in [&b.ransac_params, &b.fit_params, &b.solve_params] {
@@ -474,8 +507,10 @@ impl GpuFramePipeline {
         for dst in [&b.residual_params, &b.cp_params, &b.model_params] {
             patch(e, &b.state, 0, dst, 0, 16);
         }
+        b.stamp(e, 2);
         // Sections 3.3-3.4: soil band, below the soil and outside the boxes, in one pass.
         k.residual.dispatch(e, &b.bg_residual, n)?;
+        b.stamp(e, 3);
         for (dst, at) in [
             (&b.cluster_params, 0),
             (&b.select_params, 0),
@@ -508,6 +543,7 @@ impl GpuFramePipeline {
         sel.dispatch(e, "scan", &b.bg_select, (1, 1, 1))?;
         sel.dispatch_indirect(e, "assign", &b.bg_select, rest_grid.0, rest_grid.1)?;
         sel.dispatch_indirect(e, "relabel", &b.bg_select, rest_grid.0, rest_grid.1)?;
+        b.stamp(e, 4);
         patch(e, &b.info, 4, &b.cp_params, 20, 4);
         patch(e, &b.info, 4, &b.model_params, 20, 4);
         // Section 3.5.3: the CP filter.
@@ -522,6 +558,12 @@ impl GpuFramePipeline {
         }
         // Section 3.6.1: a spear model per cluster.
         k.model.kernel.dispatch_indirect(e, "main", &b.bg_model, &b.info, 20)?;
+        b.stamp(e, 5);
+        if let Some((qs, resolve)) = &b.timestamps {
+            e.resolve_query_set(qs, 0..STAMPS, resolve, 0);
+            let at = b.staging.size() - STAMPS as u64 * 8;
+            patch(e, resolve, 0, &b.staging, at, STAMPS as u64 * 8);
+        }
         // The frame's one readback.
         patch(e, &b.valid.total, 0, &b.staging, OFF_VALID, 16);
         patch(
@@ -549,7 +591,6 @@ impl GpuFramePipeline {
 
     /// One frame: upload, one submission, one readback.
     pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
-        let t = std::time::Instant::now();
         if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.b.cloud.len() {
             return Err(Error::Frame(format!(
                 "depth frame is {}x{} ({} samples) but the calibration is for {}x{}",
@@ -568,7 +609,15 @@ impl GpuFramePipeline {
         let words: Vec<u32> = ctx.read_mapped(&self.b.staging, (self.b.staging.size() / 4) as usize)?;
         self.decode(&words)?;
         self.out.ms = Default::default();
-        self.out.ms.cloud = t.elapsed().as_secs_f64() * 1e3;
+        if self.b.timestamps.is_some() {
+            let n = words.len();
+            let stamps = &words[n - 2 * STAMPS as usize..];
+            let at = |i: usize| stamps[2 * i] as u64 | (stamps[2 * i + 1] as u64) << 32;
+            let period_ms = ctx.queue.get_timestamp_period() as f64 * 1e-6;
+            let ms = |i: usize| at(i + 1).saturating_sub(at(i)) as f64 * period_ms;
+            let m = &mut self.out.ms;
+            (m.cloud, m.plane, m.residual, m.cluster, m.models) = (ms(0), ms(1), ms(2), ms(3), ms(4));
+        }
         Ok(&self.out)
     }
 
