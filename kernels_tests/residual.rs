@@ -1,7 +1,8 @@
 //! residual: GPU (lavapipe in CI) against the CPU twin. Tolerance: the same
 //! compacted list in pixel order, except points within 1e-6 m of the band's
 //! edges (f32 contraction may round them either way), which must explain
-//! every difference; each mask mode, frames above and below 65,535 pixels.
+//! every difference; each mask mode, frames above and below 65,535 pixels,
+//! boxes of an earlier camera pose (the odometry shift) on 512x424 frames.
 
 use asparagus_vision::cpu;
 use asparagus_vision::gpu::kernel::{storage, storage_indirect, storage_init, submit_and_read, uniform};
@@ -53,7 +54,7 @@ fn gpu_residual_matches_cpu() {
         let mut bits = Vec::new();
         cpu::residual::pack_bits((0..n).map(|_| rng.range(0.0, 1.0) < 0.5), &mut bits);
         let nrm = glam::Vec3::new(rng.range(-0.3, 0.3) as f32, -0.7, -0.7).normalize();
-        let params = ResidualParams {
+        let mut params = ResidualParams {
             plane: [nrm.x, nrm.y, nrm.z, 1.0],
             below: 0.02,
             above: rng.range(0.0, 0.2) as f32,
@@ -63,6 +64,13 @@ fn gpu_residual_matches_cpu() {
             margin: 4.0,
             ..Default::default()
         };
+        if n == 217_088 {
+            // Boxes made 5-15 cm of travel ago: looked up where each point was then.
+            params = params.with_camera(&asparagus_vision::sim::kinect_v2());
+            let d = rng.range(0.05, 0.15) as f32;
+            params.shift = [0.0, -0.7 * d, 0.7 * d, 1.0];
+            params.mask = 1;
+        }
         let mut want = Vec::new();
         cpu::residual::residual(&params, &pts, &rgb_of, &boxes, &bits, &mut want);
         let bufs = [

@@ -4,7 +4,10 @@
 //! c z + d > 0), and inside the mask: a CNN box warped into depth space
 //! through the homography (`mask` 1, mask_warp's test on the per-pixel table
 //! `rgb_of`, eq. 4.7), a per-pixel bit (`mask` 2: the simulator's truth), or
-//! everywhere (`mask` 0). The kept points are compacted in pixel order with
+//! everywhere (`mask` 0). Boxes made frames ago (a detector on its own
+//! thread) are met where the camera was then: with `shift` on, a point is
+//! looked up at the depth pixel it had before the robot moved (`mask_pixel`).
+//! The kept points are compacted in pixel order with
 //! plane_filter's deterministic three-pass scan, so GPU and CPU lists are
 //! the same list. The plane comes from plane_solve on the GPU (copied into
 //! the uniform inside the frame's submission).
@@ -31,8 +34,12 @@ struct ResidualParams {
     mask: u32,
     n_boxes: u32,
     margin: f32,
-    _pad0: u32,
-    _pad1: u32,
+    width: u32,
+    height: u32,
+    shift: vec4<f32>,
+    proj: vec4<f32>,
+    dist_k: vec4<f32>,
+    dist_p: vec4<f32>,
 }
 
 @group(0) @binding(0) var<uniform> params: ResidualParams;
@@ -44,14 +51,45 @@ struct ResidualParams {
 @group(0) @binding(6) var<storage, read_write> group_counts: array<u32>;
 @group(0) @binding(7) var<storage, read_write> total: array<u32>;
 
-fn inside(i: u32) -> bool {
+/// The depth pixel point `p` had when the boxes were made: `i` itself, or
+/// with `shift` on, p + shift projected through the depth camera (pinhole
+/// and Brown-Conrady, as the ray table inverts); 0xffffffff outside the image.
+fn mask_pixel(p: vec4<f32>, i: u32) -> u32 {
+    if params.shift.w == 0.0 {
+        return i;
+    }
+    let q = p.xyz + params.shift.xyz;
+    if !(q.z > 0.0) {
+        return 0xffffffffu;
+    }
+    let x = q.x / q.z;
+    let y = q.y / q.z;
+    let r2 = x * x + y * y;
+    let k = params.dist_k;
+    let t = params.dist_p;
+    let radial = 1.0 + r2 * (k.x + r2 * (k.y + r2 * k.z));
+    let xd = x * radial + 2.0 * t.x * x * y + t.y * (r2 + 2.0 * x * x);
+    let yd = y * radial + t.x * (r2 + 2.0 * y * y) + 2.0 * t.y * x * y;
+    let u = floor(params.proj.x * xd + params.proj.z + 0.5);
+    let v = floor(params.proj.y * yd + params.proj.w + 0.5);
+    if !(u >= 0.0 && v >= 0.0 && u < f32(params.width) && v < f32(params.height)) {
+        return 0xffffffffu;
+    }
+    return u32(v) * params.width + u32(u);
+}
+
+fn inside(p: vec4<f32>, i: u32) -> bool {
     if params.mask == 0u {
         return true;
     }
     if params.mask == 2u {
         return (bits[i / 32u] & (1u << (i % 32u))) != 0u;
     }
-    let q = rgb_of[i];
+    let j = mask_pixel(p, i);
+    if j == 0xffffffffu {
+        return false;
+    }
+    let q = rgb_of[j];
     let m = params.margin;
     for (var b = 0u; b < params.n_boxes; b = b + 1u) {
         let r = boxes[b];
@@ -75,7 +113,7 @@ fn keep(i: u32) -> bool {
     if (s >= -params.below && s <= params.above) || !(s > 0.0) {
         return false;
     }
-    return inside(i);
+    return inside(p, i);
 }
 
 var<workgroup> wg_flags: array<u32, 256>;

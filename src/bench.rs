@@ -210,6 +210,7 @@ pub fn bench_pipeline(
                     boxes: &b[i],
                     rgb_of,
                     margin: 4.0,
+                    shift: [0.0; 3],
                 },
                 None => BoxMask::None,
             };
@@ -238,6 +239,7 @@ pub fn bench_pipeline(
                 boxes: &b[i],
                 rgb_of,
                 margin: 4.0,
+                shift: [0.0; 3],
             },
             None => BoxMask::None,
         };

@@ -78,6 +78,8 @@ pub struct Engine<M: MotionController> {
     pub robot_x: f64,
     t_arm: f64,
     mask_kernel: Option<crate::gpu::mask_warp::MaskWarp>,
+    /// The depth camera, for boxes made at an earlier pose.
+    mask_params: crate::layout::ResidualParams,
     /// The CPU backend's whole frame (allocation-free); `None` on the GPU backend.
     frame_pipe: Option<Box<crate::pipeline::FramePipeline>>,
     /// The GPU backend's whole frame, one submission (RANSAC); `None` on the
@@ -136,6 +138,7 @@ impl<M: MotionController> Engine<M> {
             speed: 0.0,
             t_arm: f64::NEG_INFINITY,
             mask_kernel: None,
+            mask_params: crate::layout::ResidualParams::default().with_camera(&calib),
             frame_pipe,
             gpu_pipe,
             stats: EngineStats::default(),
@@ -217,7 +220,46 @@ impl<M: MotionController> Engine<M> {
         }
         let cloud = self.stage.run(depth)?;
         let masked = match &mask {
-            BoxMask::Boxes { boxes, rgb_of, margin } => {
+            BoxMask::Boxes {
+                boxes,
+                rgb_of,
+                margin,
+                shift,
+            } if *shift != [0.0; 3] => {
+                // Boxes of an earlier pose: the residual kernel's reprojection, on the CPU.
+                let n = cloud.points.len();
+                if rgb_of.len() != n {
+                    return Err(crate::Error::Frame(format!(
+                        "mask table has {} pixels, the frame {n}",
+                        rgb_of.len()
+                    )));
+                }
+                let mut mp = self.mask_params;
+                mp.shift = [shift[0], shift[1], shift[2], 1.0];
+                let points = cloud
+                    .points
+                    .iter()
+                    .enumerate()
+                    .map(|(i, &p)| {
+                        let keep = p.w != 0.0
+                            && crate::cpu::residual::mask_pixel(&mp, p, i)
+                                .is_some_and(|j| crate::cpu::mask_warp::inside(boxes, rgb_of[j], *margin));
+                        if keep {
+                            p
+                        } else {
+                            glam::Vec4::ZERO
+                        }
+                    })
+                    .collect();
+                OrganisedCloud {
+                    width: cloud.width,
+                    height: cloud.height,
+                    points,
+                }
+            }
+            BoxMask::Boxes {
+                boxes, rgb_of, margin, ..
+            } => {
                 let n = cloud.points.len();
                 if rgb_of.len() != n {
                     return Err(crate::Error::Frame(format!(

@@ -221,10 +221,35 @@ pub struct ResidualParams {
     pub n_boxes: u32,
     /// Boxes grow by this many RGB pixels on every side.
     pub margin: f32,
-    pub _pad0: u32,
-    pub _pad1: u32,
+    /// The depth image's size (for `shift`'s reprojection).
+    pub width: u32,
+    pub height: u32,
+    /// Where the camera was, in its present frame, when the boxes were made
+    /// (xyz, metres; w = 1 to apply it): a point is looked up in the mask at
+    /// the depth pixel it had then (mask 1 only).
+    pub shift: [f32; 4],
+    /// The depth camera: fx, fy, cx, cy (pixels).
+    pub proj: [f32; 4],
+    /// Its Brown-Conrady distortion: k1, k2, k3, and p1, p2.
+    pub dist_k: [f32; 4],
+    pub dist_p: [f32; 4],
 }
-shader_struct!(ResidualParams in "residual" { plane, below, above, n_points, mask, n_boxes, margin, _pad0, _pad1 });
+shader_struct!(ResidualParams in "residual" {
+    plane, below, above, n_points, mask, n_boxes, margin, width, height, shift, proj, dist_k, dist_p
+});
+
+impl ResidualParams {
+    /// The camera fields of `calib` (shift off).
+    pub fn with_camera(mut self, calib: &crate::calib::CameraCalibration) -> Self {
+        let d = &calib.distortion;
+        self.width = calib.width;
+        self.height = calib.height;
+        self.proj = [calib.fx as f32, calib.fy as f32, calib.cx as f32, calib.cy as f32];
+        self.dist_k = [d.k1 as f32, d.k2 as f32, d.k3 as f32, 0.0];
+        self.dist_p = [d.p1 as f32, d.p2 as f32, 0.0, 0.0];
+        self
+    }
+}
 
 /// Uniform of `cluster_select` (keep in sync with `shaders/cluster_select.wgsl`).
 #[repr(C)]

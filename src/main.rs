@@ -1236,6 +1236,7 @@ fn run_engine(
                         boxes: &boxes,
                         rgb_of: &feed.rgb_of,
                         margin: 4.0,
+                        shift: [0.0; 3],
                     };
                     engine.frame(t, &frame.depth, count, mask)
                 }

@@ -198,6 +198,11 @@ pub enum BoxMask<'a> {
         boxes: &'a [glam::Vec4],
         rgb_of: &'a [glam::Vec2],
         margin: f32,
+        /// Where the depth camera was, in its present frame, when the boxes
+        /// were made (metres; zero for boxes of this very frame): a point is
+        /// tested at the depth pixel it had then. [`crate::engine::Engine`]
+        /// sets it from the odometry when the detector runs on its own thread.
+        shift: [f32; 3],
     },
 }
 
@@ -242,6 +247,8 @@ pub struct FramePipeline {
     kept: Vec<u32>,
     scratch: SpearScratch,
     truth_mask: Option<OrganisedCloud>,
+    /// The depth camera, for boxes made at an earlier pose (`cpu::residual::mask_pixel`).
+    mask_params: crate::layout::ResidualParams,
     out: FrameOutput,
 }
 
@@ -264,6 +271,7 @@ impl FramePipeline {
             kept: Vec::with_capacity(c),
             scratch: SpearScratch::with_capacity(c),
             truth_mask: None,
+            mask_params: crate::layout::ResidualParams::default().with_camera(calib),
             out: FrameOutput {
                 spears: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
                 ..Default::default()
@@ -342,17 +350,24 @@ impl FramePipeline {
         let points = self.cloud.cpu_points().unwrap_or(&[]);
         let n = points.len();
         let boxes = match mask {
-            BoxMask::Boxes { boxes, rgb_of, margin } => {
+            BoxMask::Boxes {
+                boxes,
+                rgb_of,
+                margin,
+                shift,
+            } => {
                 if rgb_of.len() < n {
                     return Err(Error::Frame(format!(
                         "mask table has {} pixels, the frame {n}",
                         rgb_of.len()
                     )));
                 }
+                self.mask_params.shift = [shift[0], shift[1], shift[2], (*shift != [0.0; 3]) as u32 as f32];
                 Some((*boxes, *rgb_of, *margin))
             }
             _ => None,
         };
+        let mask_params = &self.mask_params;
         let truth = self
             .truth_mask
             .as_ref()
@@ -365,7 +380,8 @@ impl FramePipeline {
                 let mut keep = cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0;
                 if keep {
                     if let Some((boxes, rgb_of, m)) = boxes {
-                        keep = cpu::mask_warp::inside(boxes, rgb_of[i], m);
+                        keep = cpu::residual::mask_pixel(mask_params, p, i)
+                            .is_some_and(|j| cpu::mask_warp::inside(boxes, rgb_of[j], m));
                     } else if let Some(t) = truth {
                         keep = t.points[i].w != 0.0;
                     }

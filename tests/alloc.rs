@@ -56,6 +56,7 @@ fn frame_pipeline_allocates_nothing_per_frame() {
             boxes: &boxes[i % frames.len()],
             rgb_of: &rgb_of,
             margin: 4.0,
+            shift: [0.0; 3],
         };
         pipe.run(&frames[i % frames.len()], &mask).unwrap().spears.len()
     };

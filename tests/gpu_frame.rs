@@ -1,7 +1,7 @@
 //! The GPU frame pipeline (`gpu::frame::GpuFramePipeline`: one submission,
 //! one readback) against the CPU backend's (`pipeline::FramePipeline`) on
 //! simulated field frames with range noise and flying pixels, for each kind
-//! of mask, CP filter on and off; and the count of submissions and readbacks
+//! of mask (boxes of this frame and of a pose 5 cm back), CP filter on and off; and the count of submissions and readbacks
 //! per frame. Runs on whatever adapter wgpu finds (lavapipe in CI); a
 //! missing adapter fails with the install hint.
 
@@ -81,6 +81,13 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
                     boxes: &boxes,
                     rgb_of: &rgb_of,
                     margin: 4.0,
+                    shift: [0.0; 3],
+                },
+                BoxMask::Boxes {
+                    boxes: &boxes,
+                    rgb_of: &rgb_of,
+                    margin: 4.0,
+                    shift: [0.0, -0.035, 0.035],
                 },
             ];
             for (m, mask) in masks.iter().enumerate() {
@@ -134,7 +141,7 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
         }
     }
     eprintln!("{compared} frames compared, {exact} with the same residual; {matched} of {total} spears matched");
-    assert_eq!(compared, 36);
+    assert_eq!(compared, 48);
     // Most frames see the very same residual points, and nearly every spear
     // has its twin.
     assert!(
@@ -165,6 +172,7 @@ fn one_submission_and_one_readback_per_frame() {
         boxes: &boxes[i],
         rgb_of: &rgb_of,
         margin: 4.0,
+        shift: [0.0; 3],
     };
     pipe.run(&frames[0].depth, &mask(0)).unwrap(); // the first frame uploads the table
     let (s0, r0) = (ctx.submissions(), ctx.readbacks());
@@ -203,6 +211,7 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
                 boxes: &[],
                 rgb_of: &short,
                 margin: 4.0,
+                shift: [0.0; 3],
             },
         )
         .unwrap_err()

@@ -20,7 +20,9 @@ fn reference(
     match mask {
         BoxMask::None => {}
         BoxMask::Labels { labels, spears } => truth_label_mask(labels, spears, &mut masked),
-        BoxMask::Boxes { boxes, rgb_of, margin } => {
+        BoxMask::Boxes {
+            boxes, rgb_of, margin, ..
+        } => {
             let params = asparagus_vision::layout::MaskWarpParams {
                 n_pixels: cloud.points.len() as u32,
                 n_boxes: boxes.len() as u32,
@@ -63,6 +65,7 @@ fn frame_pipeline_equals_the_stage_by_stage_reference() {
                     boxes: &boxes,
                     rgb_of: &rgb_of,
                     margin: 4.0,
+                    shift: [0.0; 3],
                 },
             ];
             for (m, mask) in masks.iter().enumerate() {
@@ -103,6 +106,7 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
                 boxes: &[],
                 rgb_of: &short,
                 margin: 4.0,
+                shift: [0.0; 3],
             },
         )
         .unwrap_err()

@@ -29,11 +29,37 @@ pub fn keep(params: &ResidualParams, points: &[Vec4], rgb_of: &[Vec2], boxes: &[
         2 => bits.get(i / 32).is_some_and(|w| w & (1 << (i % 32)) != 0),
         _ => {
             let n = (params.n_boxes as usize).min(boxes.len());
-            rgb_of
-                .get(i)
+            mask_pixel(params, p, i)
+                .and_then(|j| rgb_of.get(j))
                 .is_some_and(|&q| crate::cpu::mask_warp::inside(&boxes[..n], q, params.margin))
         }
     }
+}
+
+/// The shader's `mask_pixel`: the depth pixel point `p` (pixel `i` now) had
+/// when the boxes were made, `None` outside the image.
+#[inline]
+pub fn mask_pixel(params: &ResidualParams, p: Vec4, i: usize) -> Option<usize> {
+    if params.shift[3] == 0.0 {
+        return Some(i);
+    }
+    let s = params.shift;
+    let q = [p.x + s[0], p.y + s[1], p.z + s[2]];
+    if !(q[2] > 0.0) {
+        return None;
+    }
+    let (x, y) = (q[0] / q[2], q[1] / q[2]);
+    let r2 = x * x + y * y;
+    let (k, t) = (params.dist_k, params.dist_p);
+    let radial = 1.0 + r2 * (k[0] + r2 * (k[1] + r2 * k[2]));
+    let xd = x * radial + 2.0 * t[0] * x * y + t[1] * (r2 + 2.0 * x * x);
+    let yd = y * radial + t[0] * (r2 + 2.0 * y * y) + 2.0 * t[1] * x * y;
+    let u = (params.proj[0] * xd + params.proj[2] + 0.5).floor();
+    let v = (params.proj[1] * yd + params.proj[3] + 0.5).floor();
+    if !(u >= 0.0 && v >= 0.0 && u < params.width as f32 && v < params.height as f32) {
+        return None;
+    }
+    Some(v as usize * params.width as usize + u as usize)
 }
 
 /// Compact the kept points into `out_points` (cleared first); returns how many.
@@ -65,5 +91,50 @@ pub fn pack_bits(keep: impl IntoIterator<Item = bool>, words: &mut Vec<u32>) {
         if k {
             *words.last_mut().expect("pushed above") |= 1 << (i % 32);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A point seen now at some pixel, moved by `shift`, reprojects to the
+    /// pixel whose ray (the calibration's inverse distortion) passes through
+    /// it: the shift's projection and the ray table agree.
+    #[test]
+    fn shifted_points_reproject_through_the_ray_table() {
+        let calib = crate::sim::kinect_v2();
+        let rays = calib.ray_table();
+        let mut params = ResidualParams::default().with_camera(&calib);
+        let shift = [0.01f32, -0.05, 0.07];
+        params.shift = [shift[0], shift[1], shift[2], 1.0];
+        let w = calib.width as usize;
+        let mut checked = 0;
+        for (v, u) in [
+            (10usize, 10usize),
+            (212, 256),
+            (400, 500),
+            (0, 511),
+            (423, 0),
+            (300, 77),
+        ] {
+            let j = v * w + u;
+            let r = rays.rays[j];
+            if r.w == 0.0 {
+                continue;
+            }
+            // The point then (on pixel j's ray at 1.3 m), and now.
+            let then = r.truncate() * 1.3 / r.z;
+            let now = Vec4::new(then.x - shift[0], then.y - shift[1], then.z - shift[2], 1.0);
+            assert_eq!(mask_pixel(&params, now, 0), Some(j), "pixel ({u}, {v})");
+            checked += 1;
+        }
+        assert!(checked >= 5);
+        // Behind the camera or outside the image: no pixel.
+        assert_eq!(mask_pixel(&params, Vec4::new(0.0, 0.0, -0.5, 1.0), 0), None);
+        assert_eq!(mask_pixel(&params, Vec4::new(5.0, 0.0, 1.0, 1.0), 0), None);
+        // Shift off: the pixel itself.
+        params.shift = [0.0; 4];
+        assert_eq!(mask_pixel(&params, Vec4::new(5.0, 0.0, 1.0, 1.0), 7), Some(7));
     }
 }

@@ -244,6 +244,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
                     boxes: &boxes,
                     rgb_of: &rgb_of,
                     margin: 4.0,
+                    shift: [0.0; 3],
                 };
                 let _ = engine.frame(t, &frame.depth, count, mask);
             }

@@ -193,7 +193,8 @@ impl GpuFramePipeline {
             above: cfg.soil.band_above,
             n_points: n,
             ..Default::default()
-        };
+        }
+        .with_camera(calib);
         let b = c.scoped("allocating the GPU frame pipeline", || -> Result<Buffers> {
             let valid = k.soil.filter.buffers(
                 c,
@@ -429,7 +430,12 @@ impl GpuFramePipeline {
                     .write_buffer(&self.b.bits, 0, bytemuck::cast_slice(&self.bits));
                 (2, 0, 0.0)
             }
-            BoxMask::Boxes { boxes, rgb_of, margin } => {
+            BoxMask::Boxes {
+                boxes,
+                rgb_of,
+                margin,
+                shift,
+            } => {
                 if rgb_of.len() < n {
                     return Err(Error::Frame(format!(
                         "mask table has {} pixels, the frame {n}",
@@ -452,6 +458,7 @@ impl GpuFramePipeline {
                 if !boxes.is_empty() {
                     ctx.queue.write_buffer(&self.b.boxes, 0, bytemuck::cast_slice(boxes));
                 }
+                self.residual.shift = [shift[0], shift[1], shift[2], (*shift != [0.0; 3]) as u32 as f32];
                 (1, boxes.len() as u32, *margin)
             }
         };
