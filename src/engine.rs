@@ -58,6 +58,24 @@ pub struct EngineStats {
     pub dropped: u64,
     pub detections: u64,
     pub primaries: u64,
+    /// Frames masked with the detector thread's boxes ([`Engine::frame_with_boxes`]),
+    /// and how many frames old those boxes were: in sum (for the mean) and at most.
+    pub box_frames: u64,
+    pub box_age_sum: u64,
+    pub box_age_max: u64,
+    /// Frames that came before the detector's first boxes (nothing kept).
+    pub no_boxes: u64,
+}
+
+impl EngineStats {
+    /// Mean age of the boxes that masked a frame, in frames.
+    pub fn box_age_mean(&self) -> f64 {
+        if self.box_frames == 0 {
+            0.0
+        } else {
+            self.box_age_sum as f64 / self.box_frames as f64
+        }
+    }
 }
 
 /// The engine.
@@ -175,6 +193,58 @@ impl<M: MotionController> Engine<M> {
     /// One frame at time `t` with the encoder reading `count`. A frame the
     /// pipeline cannot process is dropped and counted (its error returned).
     pub fn frame(&mut self, t: f64, depth: &DepthFrame, count: u32, mask: BoxMask) -> Result<()> {
+        let x = self.advance(t, count);
+        self.finish_frame(depth, mask, x)
+    }
+
+    /// One frame masked with the newest boxes of the detector's own thread
+    /// ([`crate::detect::worker`]), made `frame - boxes.frame` frames ago at
+    /// odometry x `boxes.robot_x`: each point is tested where it was then
+    /// (the shift the odometry gives, [`Engine::shift_since`]); the age is
+    /// counted in [`EngineStats`]. Without boxes yet nothing passes the mask.
+    #[allow(clippy::too_many_arguments)]
+    pub fn frame_with_boxes(
+        &mut self,
+        t: f64,
+        depth: &DepthFrame,
+        count: u32,
+        frame: u64,
+        boxes: Option<&crate::detect::worker::LatestBoxes>,
+        rgb_of: &[glam::Vec2],
+        margin: f32,
+    ) -> Result<()> {
+        let x = self.advance(t, count);
+        let (b, shift): (&[glam::Vec4], [f32; 3]) = match boxes {
+            Some(l) => {
+                let age = frame.saturating_sub(l.frame);
+                self.stats.box_frames += 1;
+                self.stats.box_age_sum += age;
+                self.stats.box_age_max = self.stats.box_age_max.max(age);
+                (&l.boxes, self.shift_since(l.robot_x, x))
+            }
+            None => {
+                self.stats.no_boxes += 1;
+                (&[], [0.0; 3])
+            }
+        };
+        let mask = BoxMask::Boxes {
+            boxes: b,
+            rgb_of,
+            margin,
+            shift,
+        };
+        self.finish_frame(depth, mask, x)
+    }
+
+    /// Where the depth camera was at odometry x `then`, in its frame at `now`:
+    /// R^T (C_now − C_then) with R the mount's rotation (camera → World) and
+    /// C the camera's position, which moves with the robot along World x.
+    pub fn shift_since(&self, then: f64, now: f64) -> [f32; 3] {
+        camera_shift(self.mount.tilt_deg, now - then)
+    }
+
+    /// Odometry and speed for a frame at `t` with encoder reading `count`.
+    fn advance(&mut self, t: f64, count: u32) -> f64 {
         self.stats.frames += 1;
         let x = self.mount.start_x + self.odometer.update(count);
         if let Some((t0, x0)) = self.last {
@@ -190,6 +260,10 @@ impl<M: MotionController> Engine<M> {
         }
         self.last = Some((t, x));
         self.robot_x = x;
+        x
+    }
+
+    fn finish_frame(&mut self, depth: &DepthFrame, mask: BoxMask, x: f64) -> Result<()> {
         let result = self.perceive(depth, mask, x);
         if result.is_err() {
             self.stats.dropped += 1;
@@ -310,6 +384,13 @@ impl<M: MotionController> Engine<M> {
     pub fn all_entries(&self) -> impl Iterator<Item = &Entry> {
         self.archive.iter().chain(&self.register.entries)
     }
+}
+
+/// Where a camera on a mount tilted `tilt_deg` was `travel` metres of
+/// forward travel ago, in its present frame: R^T (travel, 0, 0).
+pub fn camera_shift(tilt_deg: f64, travel: f64) -> [f32; 3] {
+    let d = mount_rotation(tilt_deg).transpose() * DVec3::new(travel, 0.0, 0.0);
+    [d.x as f32, d.y as f32, d.z as f32]
 }
 
 /// The cloud with pixels outside the mask invalidated.

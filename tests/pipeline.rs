@@ -120,3 +120,60 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
     let out = pipe.run(&frame.depth, &BoxMask::None).unwrap();
     assert!(out.plane.is_some(), "{out:?}");
 }
+
+/// Boxes made ten frames (10 cm of travel) ago, shifted by where the
+/// camera was then, find the spears the present frame's boxes find; without
+/// the shift many are lost (spears entering the view are lost either way). The shift is the engine's formula (the mount's
+/// rotation transposed, times the travel), checked against the simulator's
+/// posed cameras.
+#[test]
+fn boxes_of_an_earlier_pose_follow_the_odometry() {
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 4, 200).unwrap();
+    let calib = sim::kinect_v2();
+    let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
+    let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
+    let cfg = SpearPipelineConfig::default().for_field();
+    let mut pipe = FramePipeline::new(&calib, &Default::default(), cfg).unwrap();
+    let tilt = simu.profile.tilt_deg;
+    let (mut found_now, mut found_shifted, mut found_stale) = (0, 0, 0);
+    for k in (20..200).step_by(30) {
+        let (then, now) = (simu.frame(k - 10), simu.frame(k));
+        let (c0, c1) = (simu.depth_camera(k - 10), simu.depth_camera(k));
+        let posed = c1.world_from_cam.transpose() * (c1.position - c0.position);
+        let dx = simu.robot_x(k) - simu.robot_x(k - 10);
+        let shift = asparagus_vision::engine::camera_shift(tilt, dx);
+        let formula = glam::DVec3::new(shift[0] as f64, shift[1] as f64, shift[2] as f64);
+        assert!((posed - formula).length() < 1e-6, "{posed} / {formula}");
+        assert!(dx > 0.05, "the robot moved {dx} m");
+        let old = asparagus_vision::engine::detector_boxes(&mut det, &then, 4, 0.5).unwrap();
+        let cur = asparagus_vision::engine::detector_boxes(&mut det, &now, 4, 0.5).unwrap();
+        let mut run = |boxes: &[glam::Vec4], shift: [f32; 3]| {
+            let mask = BoxMask::Boxes {
+                boxes,
+                rgb_of: &rgb_of,
+                margin: 4.0,
+                shift,
+            };
+            pipe.run(&now.depth, &mask).unwrap().spears.clone()
+        };
+        let reference = run(&cur, [0.0; 3]);
+        let near = |s: &[asparagus_vision::spear::SpearObservation]| {
+            reference
+                .iter()
+                .filter(|r| {
+                    s.iter()
+                        .any(|m| (0..3).map(|i| (m.base[i] - r.base[i]).powi(2)).sum::<f64>().sqrt() < 0.01)
+                })
+                .count()
+        };
+        found_now += reference.len();
+        found_shifted += near(&run(&old, shift));
+        found_stale += near(&run(&old, [0.0; 3]));
+    }
+    eprintln!("present boxes find {found_now}; shifted old boxes {found_shifted}; unshifted {found_stale}");
+    assert!(found_now >= 10, "{found_now} spears");
+    assert!(
+        found_shifted * 10 >= found_now * 8 && (found_shifted - found_stale) * 10 >= found_now,
+        "present boxes find {found_now}; shifted old boxes {found_shifted}; unshifted {found_stale}"
+    );
+}

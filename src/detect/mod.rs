@@ -10,6 +10,7 @@
 
 pub mod onnx;
 pub mod sim;
+pub mod worker;
 
 use serde::Serialize;
 
