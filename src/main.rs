@@ -1008,6 +1008,15 @@ fn main() -> anyhow::Result<()> {
                     summary["detections"], summary["confirmed"], summary["targets"], summary["harvested"],
                     summary["backend"].as_str().unwrap_or("?")
                 );
+                let b = &summary["boxes"];
+                if b["frames"].as_u64().unwrap_or(0) > 0 {
+                    println!(
+                        "detector boxes (own thread): {:.1} frames old on average, {} at most; {} frames before the first boxes",
+                        b["age_mean_frames"].as_f64().unwrap_or(0.0),
+                        b["age_max_frames"],
+                        b["before_first"]
+                    );
+                }
             }
         }
         Cmd::GalilSim { port } => {
@@ -1149,14 +1158,28 @@ fn run_engine(
         Backend::Cpu => "cpu".to_string(),
         Backend::Gpu(ctx) => format!("gpu ({})", ctx.adapter_name()),
     };
+    let realtime_run = galil != "model";
     eprintln!(
-        "backend: {backend_name} for cloud, plane and clusters, CP filter and models on the CPU ({}); source {source}; detector {detector}; controller {galil}",
-        if matches!(backend, Backend::Cpu) { "no hardware GPU found or asked for" } else { "not yet one submission" }
+        "backend: {backend_name}, the whole frame ({}); source {source}; detector {detector}{}; controller {galil}",
+        if matches!(backend, Backend::Cpu) {
+            "no hardware GPU found or asked for"
+        } else if ecfg.pipeline.soil.method == asparagus_vision::soil::PlaneMethod::Ransac {
+            "one GPU submission per frame"
+        } else {
+            "MHM: one GPU submission per stage"
+        },
+        if realtime_run && detector != "truth" {
+            " on its own thread (boxes shifted by the odometry)"
+        } else {
+            ""
+        }
     );
     /// What the simulated camera feeds the engine with besides depth.
     struct Feed {
         spears: std::collections::HashSet<u16>,
         detector: Option<asparagus_vision::detect::sim::SimDetector>,
+        /// In real time the detector runs on its own thread (then `detector` is `None`).
+        worker: Option<asparagus_vision::detect::worker::DetectorWorker>,
         rgb_of: Vec<glam::Vec2>,
         seed: u64,
     }
@@ -1220,8 +1243,24 @@ fn run_engine(
                 }
             };
             enc_failures = 0;
-            let result = match feed.detector.as_mut() {
-                None => {
+            let result = match (feed.detector.as_mut(), feed.worker.as_ref()) {
+                (_, Some(w)) => {
+                    // The newest boxes, wherever the detector has got to; this
+                    // frame is offered to it afterwards (taken only when idle).
+                    let frame = sim.frame(k);
+                    let latest = w.latest();
+                    let r =
+                        engine.frame_with_boxes(t, &frame.depth, count, k as u64, latest.as_ref(), &feed.rgb_of, 4.0);
+                    let truth = asparagus_vision::detect::sim::truth_boxes(&frame, feed.seed);
+                    w.offer(asparagus_vision::detect::worker::DetectorJob {
+                        frame: k as u64,
+                        robot_x: engine.robot_x,
+                        rgb: frame.rgb,
+                        truth: Some(truth),
+                    });
+                    r
+                }
+                (None, None) => {
                     let (depth, labels) = sim.depth_frame_labelled(k);
                     let mask = BoxMask::Labels {
                         labels: &labels,
@@ -1229,7 +1268,7 @@ fn run_engine(
                     };
                     engine.frame(t, &depth, count, mask)
                 }
-                Some(d) => {
+                (Some(d), None) => {
                     let frame = sim.frame(k);
                     let boxes = asparagus_vision::engine::detector_boxes(d, &frame, feed.seed, 0.94)?;
                     let mask = BoxMask::Boxes {
@@ -1274,15 +1313,33 @@ fn run_engine(
             "confirmed": engine.all_entries().filter(|e| e.confirmed).count(),
             "targets": engine.arm.targets, "harvested": engine.arm.grips.len(), "aborted": engine.arm.aborted,
             "robot_x": engine.robot_x, "backend": backend_name, "encoder": qsb.stats,
+            "boxes": {
+                "frames": engine.stats.box_frames, "age_mean_frames": engine.stats.box_age_mean(),
+                "age_max_frames": engine.stats.box_age_max, "before_first": engine.stats.no_boxes,
+                "detected": feed.worker.as_ref().map(|w| w.counts().0),
+                "detector_errors": feed.worker.as_ref().map(|w| w.counts().1),
+            },
         }))
     }
     let lambda = 1.0 / p.counts_per_metre;
     let calib = sim::kinect_v2();
+    let sim_detector = match detector {
+        "truth" => None,
+        other => Some(asparagus_vision::detect::sim::SimDetector::new(other)?),
+    };
+    let (sim_detector, worker) = match sim_detector {
+        Some(d) if realtime_run => (
+            None,
+            Some(asparagus_vision::detect::worker::DetectorWorker::spawn(
+                Box::new(d),
+                0.94,
+            )?),
+        ),
+        d => (d, None),
+    };
     let mut feed = Feed {
-        detector: match detector {
-            "truth" => None,
-            other => Some(asparagus_vision::detect::sim::SimDetector::new(other)?),
-        },
+        detector: sim_detector,
+        worker,
         rgb_of: asparagus_vision::cpu::mask_warp::rgb_table(&sim.homography, calib.width, calib.height)?,
         spears,
         seed,

@@ -15,6 +15,16 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
         assert_eq!(v["dropped"], 0, "{v}");
         assert!(v["detections"].as_u64().unwrap() > 0, "{v}");
         assert!(v["robot_x"].as_f64().unwrap() > 0.0, "{v}");
+        let b = &v["boxes"];
+        if galil == "sim" {
+            // Real time: the detector on its own thread, its boxes' age counted.
+            assert!(b["frames"].as_u64().unwrap() > 30, "{v}");
+            assert!(b["detected"].as_u64().unwrap() > 0 && b["detector_errors"] == 0, "{v}");
+            assert!(b["age_mean_frames"].as_f64().unwrap() >= 0.0, "{v}");
+        } else {
+            // On the frames' clock: detected in the frame loop (deterministic), no ages.
+            assert_eq!(b["frames"], 0, "{v}");
+        }
     }
     // On lavapipe (cloud, plane and clusters as GPU kernels) the same detections as on the CPU.
     let cpu = json(&["run", "--frames", "8", "--galil", "model", "--backend", "cpu", "--json"]);
