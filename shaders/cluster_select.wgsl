@@ -33,6 +33,7 @@
 //!   2..5 link grid, 5..8 spear_model grid, 8..11 encoded lowest corner,
 //!   12..15 origin (f32 bits), 15 hash-table slots, 16..18 cluster stats (largest voxel, keys out of range).
 #import common
+#import compact
 
 // Keep in sync with src/layout.rs::ClusterSelectParams.
 struct ClusterSelectParams {
@@ -58,22 +59,6 @@ struct ClusterSelectParams {
 
 /// Members each `link` invocation of `cluster` scans (src/gpu/cluster.rs::CHUNK).
 const CHUNK: u32 = 2048u;
-
-/// Order-preserving u32 of an f32 (as cp_filter's).
-fn encode(x: f32) -> u32 {
-    let b = bitcast<u32>(x);
-    if (b & 0x80000000u) != 0u {
-        return ~b;
-    }
-    return b | 0x80000000u;
-}
-
-fn decode(u: u32) -> f32 {
-    if (u & 0x80000000u) != 0u {
-        return bitcast<f32>(u & 0x7fffffffu);
-    }
-    return bitcast<f32>(~u);
-}
 
 @compute @workgroup_size(1)
 fn reset() {
@@ -130,26 +115,6 @@ fn is_root(i: u32) -> bool {
     return s >= params.min_size && s <= params.max_size;
 }
 
-var<workgroup> wg_flags: array<u32, 256>;
-
-fn group_id(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return wid.x + wid.y * nwg.x;
-}
-
-/// Inclusive scan of wg_flags across the workgroup (Hillis-Steele).
-fn scan_flags(l: u32) {
-    for (var off = 1u; off < WG_SIZE; off = off * 2u) {
-        workgroupBarrier();
-        var v = wg_flags[l];
-        if l >= off {
-            v = v + wg_flags[l - off];
-        }
-        workgroupBarrier();
-        wg_flags[l] = v;
-    }
-    workgroupBarrier();
-}
-
 @compute @workgroup_size(WG_SIZE)
 fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
          @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -172,16 +137,15 @@ fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     for (var g = start; g < end; g = g + 1u) {
         s = s + group_counts[g];
     }
-    wg_flags[lid.x] = s;
-    scan_flags(lid.x);
-    var run = wg_flags[lid.x] - s;
+    let r = workgroup_exclusive(lid.x, s);
+    var run = r.x; // exclusive prefix of this invocation's chunk
     for (var g = start; g < end; g = g + 1u) {
         let c = group_counts[g];
         group_counts[g] = run;
         run = run + c;
     }
+    let total = r.y;
     if lid.x == WG_SIZE - 1u {
-        let total = wg_flags[lid.x];
         let kept = min(total, params.max_clusters);
         atomicStore(&info[0], total);
         atomicStore(&info[1], kept);

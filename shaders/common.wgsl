@@ -38,3 +38,20 @@ struct Hypothesis {
     _pad1: u32,
     _pad2: u32,
 }
+
+/// Order-preserving u32 of an f32 (keep in sync with src/cpu/cp_filter.rs::encode):
+/// atomicMin / atomicMax on it order floats.
+fn encode(x: f32) -> u32 {
+    let b = bitcast<u32>(x);
+    if (b & 0x80000000u) != 0u {
+        return ~b;
+    }
+    return b | 0x80000000u;
+}
+
+fn decode(u: u32) -> f32 {
+    if (u & 0x80000000u) != 0u {
+        return bitcast<f32>(u & 0x7fffffffu);
+    }
+    return bitcast<f32>(~u);
+}

@@ -35,22 +35,6 @@ struct CpFilterParams {
 @group(0) @binding(4) var<storage, read_write> pilots: array<atomic<u32>>;
 @group(0) @binding(5) var<storage, read_write> keep: array<u32>;
 
-/// Order-preserving u32 of an f32 (keep in sync with src/cpu/cp_filter.rs::encode).
-fn encode(x: f32) -> u32 {
-    let b = bitcast<u32>(x);
-    if (b & 0x80000000u) != 0u {
-        return ~b;
-    }
-    return b | 0x80000000u;
-}
-
-fn decode(u: u32) -> f32 {
-    if (u & 0x80000000u) != 0u {
-        return bitcast<f32>(u & 0x7fffffffu);
-    }
-    return bitcast<f32>(~u);
-}
-
 fn height(p: vec4<f32>) -> f32 {
     let q = params.plane;
     return q.x * p.x + q.y * p.y + q.z * p.z + q.w;

@@ -1,9 +1,8 @@
 //! plane_fit: moments of the inliers of a plane (in `Hypothesis` form, from
 //! `plane[0]`), about its point p0: one `Moments` per workgroup of 256
-//! points, by a tree reduction in workgroup memory. The host sums the
-//! partials in f64 and solves the 3x3 eigenproblem (src/cpu/plane_fit.rs)
-//! after a tiny readback (48 bytes per 256 points), for f64 precision; a GPU
-//! eigen-solve has not been written or measured yet.
+//! points, by a tree reduction in workgroup memory. The CPU backend sums the
+//! partials in f64 and solves the 3x3 eigenproblem (src/cpu/plane_fit.rs);
+//! the GPU frame sums and solves them on the GPU (plane_solve, f32).
 //!
 //! Invalid points (w = 0) never count.
 //!
@@ -15,7 +14,7 @@
 #import common
 #import ransac_common
 
-// Keep in sync with src/layout.rs::PlaneFitParams and Moments.
+// Keep in sync with src/layout.rs::PlaneFitParams (Moments: ransac_common).
 struct PlaneFitParams {
     n_points: u32,
     _pad0: u32,
@@ -23,20 +22,6 @@ struct PlaneFitParams {
     _pad2: u32,
 }
 
-struct Moments {
-    count: u32,
-    sx: f32,
-    sy: f32,
-    sz: f32,
-    sxx: f32,
-    sxy: f32,
-    sxz: f32,
-    syy: f32,
-    syz: f32,
-    szz: f32,
-    _pad0: u32,
-    _pad1: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: PlaneFitParams;
 @group(0) @binding(1) var<storage, read> plane: array<Hypothesis>;

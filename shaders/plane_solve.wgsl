@@ -25,8 +25,9 @@
 //!   @binding(4) state: PlaneState (written)
 //!   @binding(5) args: array<u32> (written: ransac_score's x, y, z groups)
 #import common
+#import ransac_common
 
-// Keep in sync with src/layout.rs::PlaneSolveParams, Moments and PlaneState.
+// Keep in sync with src/layout.rs::PlaneSolveParams and PlaneState (Moments: ransac_common).
 struct PlaneSolveParams {
     n_points: u32,
     n_samples: u32,
@@ -38,20 +39,6 @@ struct PlaneSolveParams {
     _pad2: u32,
 }
 
-struct Moments {
-    count: u32,
-    sx: f32,
-    sy: f32,
-    sz: f32,
-    sxx: f32,
-    sxy: f32,
-    sxz: f32,
-    syy: f32,
-    syz: f32,
-    szz: f32,
-    _pad0: u32,
-    _pad1: u32,
-}
 
 struct PlaneState {
     plane: vec4<f32>,

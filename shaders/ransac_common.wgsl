@@ -24,3 +24,20 @@ fn inlier_test(h: Hypothesis, p: vec3<f32>) -> vec2<u32> {
     }
     return vec2<u32>(0u, 65535u);
 }
+
+/// One workgroup's inlier moments about p0 (plane_fit writes them, plane_solve
+/// sums them; keep in sync with src/layout.rs::Moments).
+struct Moments {
+    count: u32,
+    sx: f32,
+    sy: f32,
+    sz: f32,
+    sxx: f32,
+    sxy: f32,
+    sxz: f32,
+    syy: f32,
+    syz: f32,
+    szz: f32,
+    _pad0: u32,
+    _pad1: u32,
+}

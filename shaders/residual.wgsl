@@ -24,6 +24,7 @@
 //!   @binding(7) total: array<u32> (total[0] = kept points; total[1..4] = indirect
 //!               dispatch arguments of a 1-D kernel over them)
 #import common
+#import compact
 
 // Keep in sync with src/layout.rs::ResidualParams.
 struct ResidualParams {
@@ -116,26 +117,6 @@ fn keep(i: u32) -> bool {
     return inside(p, i);
 }
 
-var<workgroup> wg_flags: array<u32, 256>;
-
-fn group_id(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
-    return wid.x + wid.y * nwg.x;
-}
-
-/// Inclusive scan of wg_flags across the workgroup (Hillis-Steele).
-fn scan_flags(l: u32) {
-    for (var off = 1u; off < WG_SIZE; off = off * 2u) {
-        workgroupBarrier();
-        var v = wg_flags[l];
-        if l >= off {
-            v = v + wg_flags[l - off];
-        }
-        workgroupBarrier();
-        wg_flags[l] = v;
-    }
-    workgroupBarrier();
-}
-
 @compute @workgroup_size(WG_SIZE)
 fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
          @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
@@ -146,8 +127,6 @@ fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocatio
         group_counts[group_id(wid, nwg)] = wg_flags[lid.x];
     }
 }
-
-var<workgroup> wg_sums: array<u32, 256>;
 
 /// One workgroup: group_counts becomes exclusive offsets; total[0] the sum.
 /// `params.n_points` fixes the number of groups.
@@ -161,16 +140,15 @@ fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     for (var g = start; g < end; g = g + 1u) {
         s = s + group_counts[g];
     }
-    wg_flags[lid.x] = s;
-    scan_flags(lid.x);
-    var run = wg_flags[lid.x] - s; // exclusive prefix of this thread's chunk
+    let r = workgroup_exclusive(lid.x, s);
+    var run = r.x; // exclusive prefix of this invocation's chunk
     for (var g = start; g < end; g = g + 1u) {
         let c = group_counts[g];
         group_counts[g] = run;
         run = run + c;
     }
+    let kept = r.y;
     if lid.x == WG_SIZE - 1u {
-        let kept = wg_flags[lid.x];
         total[0] = kept;
         // Indirect-dispatch arguments for a 1-D kernel over the kept points.
         let groups = (kept + WG_SIZE - 1u) / WG_SIZE;

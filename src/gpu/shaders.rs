@@ -12,6 +12,7 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("cluster", include_str!("../../shaders/cluster.wgsl")),
     ("cluster_select", include_str!("../../shaders/cluster_select.wgsl")),
     ("common", include_str!("../../shaders/common.wgsl")),
+    ("compact", include_str!("../../shaders/compact.wgsl")),
     ("cp_filter", include_str!("../../shaders/cp_filter.wgsl")),
     ("depth_to_points", include_str!("../../shaders/depth_to_points.wgsl")),
     ("mask_warp", include_str!("../../shaders/mask_warp.wgsl")),
