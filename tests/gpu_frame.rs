@@ -27,8 +27,9 @@ fn gpu() -> Arc<GpuContext> {
 
 /// Angle between two planes' normals (radians) and the difference of their d.
 fn plane_gap(a: [f64; 4], b: [f64; 4]) -> (f64, f64) {
-    let dot = a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
-    (dot.clamp(-1.0, 1.0).acos(), (a[3] - b[3]).abs())
+    // atan2(|a x b|, a . b): well conditioned near 0, blind to an f32 normal's length error.
+    let (a3, b3) = (glam::DVec3::new(a[0], a[1], a[2]), glam::DVec3::new(b[0], b[1], b[2]));
+    (a3.cross(b3).length().atan2(a3.dot(b3)), (a[3] - b[3]).abs())
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
@@ -152,6 +153,36 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
         total >= 60 && matched * 100 >= total * 97,
         "{matched} of {total} spears matched"
     );
+}
+
+/// Real data with more residual points than lavapipe's 65,535-iteration loop
+/// limit: the three vendored OpenNI frames (640x480, ~75k points above the
+/// floor, clusters of up to 25,000 points), PCL's clustering parameters.
+#[test]
+fn gpu_frame_agrees_with_the_cpu_frame_on_the_openni_frames() {
+    let ctx = gpu();
+    let (calib, frames, _) = asparagus_vision::bench::pipeline_frames(640, 480, 3).unwrap();
+    let mut cfg = SpearPipelineConfig::default();
+    cfg.cluster.min_size = 100;
+    let mut cpu = FramePipeline::new(&calib, &Default::default(), cfg.clone()).unwrap();
+    let mut gpu = GpuFramePipeline::new(ctx, &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
+    let mut most = 0;
+    for (k, f) in frames.iter().enumerate() {
+        let want = cpu.run(f, &BoxMask::None).unwrap().clone();
+        let got = gpu.run(f, &BoxMask::None).unwrap();
+        let (Some(gp), Some(cp)) = (got.plane, want.plane) else {
+            panic!("frame {k}: plane gpu {:?} cpu {:?}", got.plane, want.plane);
+        };
+        let (angle, dd) = plane_gap(gp, cp);
+        assert!(angle < 2e-5 && dd < 2e-5, "frame {k}: planes {gp:?} / {cp:?}");
+        let dres = got.residual.abs_diff(want.residual);
+        assert!(dres * 1000 <= want.residual, "frame {k}: residual {} / {}", got.residual, want.residual);
+        assert!(got.clusters.abs_diff(want.clusters) <= dres, "frame {k}: clusters");
+        let lost = unmatched(&got.spears, &want.spears, 2e-3);
+        assert!(lost <= 2 * dres, "frame {k}: {lost} models unmatched, residual differs by {dres}");
+        most = most.max(want.residual);
+    }
+    assert!(most > 65_535, "the frames leave {most} points");
 }
 
 #[test]
