@@ -176,10 +176,18 @@ fn gpu_frame_agrees_with_the_cpu_frame_on_the_openni_frames() {
         let (angle, dd) = plane_gap(gp, cp);
         assert!(angle < 2e-5 && dd < 2e-5, "frame {k}: planes {gp:?} / {cp:?}");
         let dres = got.residual.abs_diff(want.residual);
-        assert!(dres * 1000 <= want.residual, "frame {k}: residual {} / {}", got.residual, want.residual);
+        assert!(
+            dres * 1000 <= want.residual,
+            "frame {k}: residual {} / {}",
+            got.residual,
+            want.residual
+        );
         assert!(got.clusters.abs_diff(want.clusters) <= dres, "frame {k}: clusters");
         let lost = unmatched(&got.spears, &want.spears, 2e-3);
-        assert!(lost <= 2 * dres, "frame {k}: {lost} models unmatched, residual differs by {dres}");
+        assert!(
+            lost <= 2 * dres,
+            "frame {k}: {lost} models unmatched, residual differs by {dres}"
+        );
         most = most.max(want.residual);
     }
     assert!(most > 65_535, "the frames leave {most} points");
