@@ -193,43 +193,24 @@ pub fn bench_pipeline(
     use crate::pipeline::{BoxMask, FramePipeline};
     let (calib, frames, boxes) = pipeline_frames(width, height, 8)?;
     let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
-    if let Backend::Gpu(ctx) = backend {
-        let mut pipe = crate::gpu::frame::GpuFramePipeline::new(
-            ctx.clone(),
-            &calib,
-            &cfg.cloud,
-            cfg.spear_pipeline().for_field(),
-            cfg.gpu.max_clusters,
-        )?;
-        let mut k = 0;
-        let whole = time_ms(frames.len(), iters, || {
-            let i = k % frames.len();
-            k += 1;
-            let mask = match &boxes {
-                Some((b, rgb_of)) => BoxMask::Boxes {
-                    boxes: &b[i],
-                    rgb_of,
-                    margin: 4.0,
-                    shift: [0.0; 3],
-                },
-                None => BoxMask::None,
-            };
-            let m = pipe.run(&frames[i], &mask)?.ms;
-            stages.push([m.cloud, m.plane, m.residual, m.cluster, m.models]);
-            Ok(())
-        })?;
-        let timed = ctx.timestamps;
-        return Ok(stage_rows(
-            "gpu",
-            backend.adapter(),
-            (width, height),
-            iters,
-            whole,
-            &stages,
-            timed,
-        ));
+    enum Pipe {
+        Cpu(Box<FramePipeline>),
+        Gpu(Box<crate::gpu::frame::GpuFramePipeline>),
     }
-    let mut pipe = FramePipeline::new(&calib, &cfg.cloud, cfg.spear_pipeline().for_field())?;
+    let spc = cfg.spear_pipeline().for_field();
+    let (mut pipe, per_stage) = match backend {
+        Backend::Gpu(ctx) => (
+            Pipe::Gpu(Box::new(crate::gpu::frame::GpuFramePipeline::new(
+                ctx.clone(),
+                &calib,
+                &cfg.cloud,
+                spc,
+                cfg.gpu.max_clusters,
+            )?)),
+            ctx.timestamps,
+        ),
+        Backend::Cpu => (Pipe::Cpu(Box::new(FramePipeline::new(&calib, &cfg.cloud, spc)?)), true),
+    };
     let mut k = 0;
     let whole = time_ms(frames.len(), iters, || {
         let i = k % frames.len();
@@ -243,13 +224,22 @@ pub fn bench_pipeline(
             },
             None => BoxMask::None,
         };
-        let out = pipe.run(&frames[i], &mask)?;
-        let m = out.ms;
+        let m = match &mut pipe {
+            Pipe::Cpu(p) => p.run(&frames[i], &mask)?.ms,
+            Pipe::Gpu(p) => p.run(&frames[i], &mask)?.ms,
+        };
         stages.push([m.cloud, m.plane, m.residual, m.cluster, m.models]);
         Ok(())
     })?;
-    let adapter = format!("cpu ({} threads)", rayon::current_num_threads());
-    Ok(stage_rows("cpu", adapter, (width, height), iters, whole, &stages, true))
+    Ok(stage_rows(
+        backend.name(),
+        backend.adapter(),
+        (width, height),
+        iters,
+        whole,
+        &stages,
+        per_stage,
+    ))
 }
 
 /// The `pipeline` row and, when `per_stage`, a `pipeline/STAGE` row per

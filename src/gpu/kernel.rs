@@ -91,6 +91,14 @@ impl Kernel {
         })
     }
 
+    fn pipeline(&self, entry: &str) -> Result<&wgpu::ComputePipeline> {
+        self.pipelines
+            .iter()
+            .find(|(e, _)| *e == entry)
+            .map(|(_, p)| p)
+            .ok_or_else(|| Error::Gpu(format!("{}: no entry point {entry:?}", self.name)))
+    }
+
     /// Record entry point `entry` over a `groups` grid.
     pub fn dispatch(
         &self,
@@ -99,12 +107,7 @@ impl Kernel {
         bg: &wgpu::BindGroup,
         groups: (u32, u32, u32),
     ) -> Result<()> {
-        let p = self
-            .pipelines
-            .iter()
-            .find(|(e, _)| *e == entry)
-            .map(|(_, p)| p)
-            .ok_or_else(|| Error::Gpu(format!("{}: no entry point {entry:?}", self.name)))?;
+        let p = self.pipeline(entry)?;
         if groups.0 == 0 || groups.1 == 0 || groups.2 == 0 {
             return Ok(());
         }
@@ -130,12 +133,7 @@ impl Kernel {
         args: &wgpu::Buffer,
         offset: u64,
     ) -> Result<()> {
-        let p = self
-            .pipelines
-            .iter()
-            .find(|(e, _)| *e == entry)
-            .map(|(_, p)| p)
-            .ok_or_else(|| Error::Gpu(format!("{}: no entry point {entry:?}", self.name)))?;
+        let p = self.pipeline(entry)?;
         let mut pass = enc.begin_compute_pass(&wgpu::ComputePassDescriptor {
             label: Some(entry),
             timestamp_writes: None,
