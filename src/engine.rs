@@ -83,7 +83,9 @@ pub struct Engine<M: MotionController> {
     pub cfg: EngineConfig,
     mount: Mount,
     backend: Backend,
-    stage: CloudStage,
+    /// The stage-by-stage path's cloud (MHM on the GPU backend); `None`
+    /// when a whole-frame pipeline runs the frame.
+    stage: Option<CloudStage>,
     pub register: Register,
     /// Entries cropped from the register (behind the arm), for the record.
     pub archive: Vec<Entry>,
@@ -120,7 +122,6 @@ impl<M: MotionController> Engine<M> {
         rails: M,
     ) -> Result<Self> {
         cfg.arm.rails.validate()?;
-        let stage = CloudStage::new(&backend, &calib, &Default::default())?;
         let frame_pipe = match backend {
             Backend::Cpu => Some(Box::new(crate::pipeline::FramePipeline::new(
                 &calib,
@@ -139,6 +140,10 @@ impl<M: MotionController> Engine<M> {
                     cfg.gpu_max_clusters,
                 )?))
             }
+            _ => None,
+        };
+        let stage = match (&frame_pipe, &gpu_pipe) {
+            (None, None) => Some(CloudStage::new(&backend, &calib, &Default::default())?),
             _ => None,
         };
         Ok(Engine {
@@ -292,7 +297,11 @@ impl<M: MotionController> Engine<M> {
             }
             return Ok(());
         }
-        let cloud = self.stage.run(depth)?;
+        let stage = self
+            .stage
+            .as_mut()
+            .ok_or_else(|| crate::Error::Config("the engine has no cloud stage".into()))?;
+        let cloud = stage.run(depth)?;
         let masked = match &mask {
             BoxMask::Boxes {
                 boxes,

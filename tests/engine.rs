@@ -33,6 +33,23 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
     for k in ["detections", "confirmed", "targets", "frames"] {
         assert_eq!(cpu[k], gpu[k], "{k}: cpu {cpu} gpu {gpu}");
     }
+    // MHM on the GPU backend runs stage by stage (the GPU frame is RANSAC's).
+    let mhm = std::env::temp_dir().join(format!("asparagus-mhm-{}.toml", std::process::id()));
+    std::fs::write(&mhm, "[soil]\nmethod = \"mhm\"\n").unwrap();
+    let m = json(&[
+        "run",
+        "--frames",
+        "4",
+        "--galil",
+        "model",
+        "--backend",
+        "gpu",
+        "--json",
+        "--config",
+        mhm.to_str().unwrap(),
+    ]);
+    let _ = std::fs::remove_file(&mhm);
+    assert!(m["dropped"] == 0 && m["detections"].as_u64().unwrap() > 0, "{m}");
     let (ok, _, err) = run(&["run", "--frames", "5", "--galil", "nonsense"]);
     assert!(!ok && err.contains("expected sim, model or HOST:PORT"), "{err}");
     let (ok, _, err) = run(&["run", "--frames", "5", "--source", "camera:0"]);
