@@ -4,7 +4,9 @@
 //! config) picks by name, case-insensitive, and fails with the list of
 //! adapters when nothing matches. Otherwise a discrete GPU is preferred, then
 //! integrated, virtual and other; a software (CPU) adapter such as lavapipe is
-//! taken only when `allow_software` is set. Nothing here panics: a missing
+//! taken only when `allow_software` is set. Timestamp queries (the GPU
+//! frame's per-stage times) are enabled when the adapter offers them inside
+//! encoders; `ASPARAGUS_NO_TIMESTAMPS=1` leaves them off. Nothing here panics: a missing
 //! adapter, a failed device request or a validation error is an [`Error::Gpu`].
 
 use std::sync::atomic::{AtomicU64, Ordering};
