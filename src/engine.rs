@@ -302,6 +302,7 @@ impl<M: MotionController> Engine<M> {
             .as_mut()
             .ok_or_else(|| crate::Error::Config("the engine has no cloud stage".into()))?;
         let cloud = stage.run(depth)?;
+        mask.check(cloud.points.len())?;
         let masked = match &mask {
             BoxMask::Boxes {
                 boxes,
@@ -310,23 +311,14 @@ impl<M: MotionController> Engine<M> {
                 shift,
             } if *shift != [0.0; 3] => {
                 // Boxes of an earlier pose: the residual kernel's reprojection, on the CPU.
-                let n = cloud.points.len();
-                if rgb_of.len() != n {
-                    return Err(crate::Error::Frame(format!(
-                        "mask table has {} pixels, the frame {n}",
-                        rgb_of.len()
-                    )));
-                }
                 let mut mp = self.mask_params;
-                mp.shift = [shift[0], shift[1], shift[2], 1.0];
+                mp.set_shift(*shift);
                 let points = cloud
                     .points
                     .iter()
                     .enumerate()
                     .map(|(i, &p)| {
-                        let keep = p.w != 0.0
-                            && crate::cpu::residual::mask_pixel(&mp, p, i)
-                                .is_some_and(|j| crate::cpu::mask_warp::inside(boxes, rgb_of[j], *margin));
+                        let keep = p.w != 0.0 && crate::cpu::residual::in_boxes(&mp, p, i, rgb_of, boxes, *margin);
                         if keep {
                             p
                         } else {
@@ -344,12 +336,6 @@ impl<M: MotionController> Engine<M> {
                 boxes, rgb_of, margin, ..
             } => {
                 let n = cloud.points.len();
-                if rgb_of.len() != n {
-                    return Err(crate::Error::Frame(format!(
-                        "mask table has {} pixels, the frame {n}",
-                        rgb_of.len()
-                    )));
-                }
                 let params = crate::layout::MaskWarpParams {
                     n_pixels: n as u32,
                     n_boxes: boxes.len() as u32,

@@ -239,6 +239,12 @@ shader_struct!(ResidualParams in "residual" {
 });
 
 impl ResidualParams {
+    /// Look points up `shift` metres away (camera frame; zero turns it off).
+    pub fn set_shift(&mut self, shift: [f32; 3]) {
+        let on = shift != [0.0; 3];
+        self.shift = [shift[0], shift[1], shift[2], on as u32 as f32];
+    }
+
     /// The camera fields of `calib` (shift off).
     pub fn with_camera(mut self, calib: &crate::calib::CameraCalibration) -> Self {
         let d = &calib.distortion;

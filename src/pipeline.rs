@@ -206,6 +206,25 @@ pub enum BoxMask<'a> {
     },
 }
 
+impl BoxMask<'_> {
+    /// The mask's per-pixel tables cover a frame of `n` pixels (an error
+    /// naming both sizes otherwise).
+    pub fn check(&self, n: usize) -> Result<()> {
+        match self {
+            BoxMask::None => Ok(()),
+            BoxMask::Labels { labels, .. } if labels.len() < n => Err(Error::Frame(format!(
+                "label image has {} pixels, the frame {n}",
+                labels.len()
+            ))),
+            BoxMask::Boxes { rgb_of, .. } if rgb_of.len() < n => Err(Error::Frame(format!(
+                "mask table has {} pixels, the frame {n}",
+                rgb_of.len()
+            ))),
+            _ => Ok(()),
+        }
+    }
+}
+
 /// Milliseconds each stage of the last frame took (wall clock, this thread).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct StageTimes {
@@ -349,6 +368,7 @@ impl FramePipeline {
         };
         let points = self.cloud.cpu_points().unwrap_or(&[]);
         let n = points.len();
+        mask.check(n)?;
         let boxes = match mask {
             BoxMask::Boxes {
                 boxes,
@@ -356,13 +376,7 @@ impl FramePipeline {
                 margin,
                 shift,
             } => {
-                if rgb_of.len() < n {
-                    return Err(Error::Frame(format!(
-                        "mask table has {} pixels, the frame {n}",
-                        rgb_of.len()
-                    )));
-                }
-                self.mask_params.shift = [shift[0], shift[1], shift[2], (*shift != [0.0; 3]) as u32 as f32];
+                self.mask_params.set_shift(*shift);
                 Some((*boxes, *rgb_of, *margin))
             }
             _ => None,
@@ -380,8 +394,7 @@ impl FramePipeline {
                 let mut keep = cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0;
                 if keep {
                     if let Some((boxes, rgb_of, m)) = boxes {
-                        keep = cpu::residual::mask_pixel(mask_params, p, i)
-                            .is_some_and(|j| cpu::mask_warp::inside(boxes, rgb_of[j], m));
+                        keep = cpu::residual::in_boxes(mask_params, p, i, rgb_of, boxes, m);
                     } else if let Some(t) = truth {
                         keep = t.points[i].w != 0.0;
                     }

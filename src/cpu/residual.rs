@@ -29,11 +29,18 @@ pub fn keep(params: &ResidualParams, points: &[Vec4], rgb_of: &[Vec2], boxes: &[
         2 => bits.get(i / 32).is_some_and(|w| w & (1 << (i % 32)) != 0),
         _ => {
             let n = (params.n_boxes as usize).min(boxes.len());
-            mask_pixel(params, p, i)
-                .and_then(|j| rgb_of.get(j))
-                .is_some_and(|&q| crate::cpu::mask_warp::inside(&boxes[..n], q, params.margin))
+            in_boxes(params, p, i, rgb_of, &boxes[..n], params.margin)
         }
     }
+}
+
+/// Mask 1's test: point `p` (pixel `i` now), looked up where it was when the
+/// boxes were made ([`mask_pixel`]), falls in one of `boxes` through `rgb_of`.
+#[inline]
+pub fn in_boxes(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], boxes: &[Vec4], margin: f32) -> bool {
+    mask_pixel(params, p, i)
+        .and_then(|j| rgb_of.get(j))
+        .is_some_and(|&q| crate::cpu::mask_warp::inside(boxes, q, margin))
 }
 
 /// The shader's `mask_pixel`: the depth pixel point `p` (pixel `i` now) had
@@ -89,7 +96,7 @@ pub fn pack_bits(keep: impl IntoIterator<Item = bool>, words: &mut Vec<u32>) {
             words.push(0);
         }
         if k {
-            *words.last_mut().expect("pushed above") |= 1 << (i % 32);
+            words[i / 32] |= 1 << (i % 32);
         }
     }
 }

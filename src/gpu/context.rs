@@ -273,9 +273,23 @@ impl GpuContext {
     /// Map a `MAP_READ` buffer whose copy has been submitted, and return its
     /// first `len` elements.
     pub fn read_mapped<T: bytemuck::Pod>(&self, staging: &wgpu::Buffer, len: usize) -> Result<Vec<T>> {
+        let mut out = Vec::new();
+        self.read_mapped_into(staging, len, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`GpuContext::read_mapped`] into `out` (cleared first): no allocation
+    /// once `out` has held `len` elements (the GPU frame's readback).
+    pub fn read_mapped_into<T: bytemuck::Pod>(
+        &self,
+        staging: &wgpu::Buffer,
+        len: usize,
+        out: &mut Vec<T>,
+    ) -> Result<()> {
+        out.clear();
         let bytes = (len * std::mem::size_of::<T>()) as u64;
         if bytes == 0 {
-            return Ok(Vec::new());
+            return Ok(());
         }
         self.readbacks.fetch_add(1, Ordering::Relaxed);
         let slice = staging.slice(..bytes);
@@ -287,14 +301,14 @@ impl GpuContext {
         rx.recv()
             .map_err(|_| Error::Gpu("readback: map callback never ran".into()))?
             .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
-        let out = {
+        {
             let view = slice
                 .get_mapped_range()
                 .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
-            bytemuck::cast_slice::<u8, T>(&view).to_vec()
-        };
+            out.extend_from_slice(bytemuck::cast_slice::<u8, T>(&view));
+        }
         staging.unmap();
-        Ok(out)
+        Ok(())
     }
 }
 

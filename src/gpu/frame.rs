@@ -120,6 +120,9 @@ pub struct GpuFramePipeline {
     residual: ResidualParams,
     rgb_table: Vec<Vec2>,
     bits: Vec<u32>,
+    /// The readback's words and the clusters' order, reused frame after frame.
+    words: Vec<u32>,
+    order: Vec<usize>,
     out: FrameOutput,
 }
 
@@ -399,6 +402,8 @@ impl GpuFramePipeline {
             residual: residual_p,
             rgb_table: Vec::new(),
             bits: Vec::with_capacity(n.div_ceil(32) as usize),
+            words: Vec::new(),
+            order: Vec::with_capacity(max_clusters as usize),
             out: FrameOutput {
                 spears: Vec::with_capacity(max_clusters as usize),
                 ..Default::default()
@@ -415,15 +420,10 @@ impl GpuFramePipeline {
     fn write_mask(&mut self, mask: &BoxMask) -> Result<()> {
         let n = (self.width * self.height) as usize;
         let ctx = &*self.ctx;
+        mask.check(n)?;
         let (mode, n_boxes, margin) = match mask {
             BoxMask::None => (0, 0, 0.0),
             BoxMask::Labels { labels, spears } => {
-                if labels.len() < n {
-                    return Err(Error::Frame(format!(
-                        "label image has {} pixels, the frame {n}",
-                        labels.len()
-                    )));
-                }
                 let keep = crate::engine::truth_label_keep(labels, spears, self.width as usize, self.height as usize);
                 crate::cpu::residual::pack_bits(keep, &mut self.bits);
                 ctx.queue
@@ -436,12 +436,6 @@ impl GpuFramePipeline {
                 margin,
                 shift,
             } => {
-                if rgb_of.len() < n {
-                    return Err(Error::Frame(format!(
-                        "mask table has {} pixels, the frame {n}",
-                        rgb_of.len()
-                    )));
-                }
                 if boxes.len() > MAX_BOXES as usize {
                     return Err(Error::Frame(format!(
                         "{} detector boxes; the GPU frame takes at most {MAX_BOXES}",
@@ -458,7 +452,7 @@ impl GpuFramePipeline {
                 if !boxes.is_empty() {
                     ctx.queue.write_buffer(&self.b.boxes, 0, bytemuck::cast_slice(boxes));
                 }
-                self.residual.shift = [shift[0], shift[1], shift[2], (*shift != [0.0; 3]) as u32 as f32];
+                self.residual.set_shift(*shift);
                 (1, boxes.len() as u32, *margin)
             }
         };
@@ -613,8 +607,12 @@ impl GpuFramePipeline {
         let ctx = self.ctx.clone();
         let enc = ctx.scoped("recording the frame", || self.record())??;
         ctx.scoped("submitting the frame", || ctx.submit(enc.finish()))?;
-        let words: Vec<u32> = ctx.read_mapped(&self.b.staging, (self.b.staging.size() / 4) as usize)?;
-        self.decode(&words)?;
+        let mut words = std::mem::take(&mut self.words);
+        let read = ctx.read_mapped_into(&self.b.staging, (self.b.staging.size() / 4) as usize, &mut words);
+        let decoded = read.and_then(|()| self.decode(&words));
+        self.words = words;
+        decoded?;
+        let words = &self.words;
         self.out.ms = Default::default();
         if self.b.timestamps.is_some() {
             let n = words.len();
@@ -652,12 +650,14 @@ impl GpuFramePipeline {
                 info[0], self.max_clusters
             )));
         }
-        let kept = info[1] as usize;
+        let kept = (info[1] as usize).min(self.max_clusters as usize);
         let table = &words[at(OFF_CLUSTERS)..at(OFF_CLUSTERS) + 2 * kept];
         let spear_words = std::mem::size_of::<SpearOut>() / 4;
         let s0 = at(OFF_CLUSTERS) + 2 * self.max_clusters as usize;
         // The CPU backend's order: largest cluster first, ties by smallest root.
-        let mut order: Vec<usize> = (0..kept).collect();
+        let mut order = std::mem::take(&mut self.order);
+        order.clear();
+        order.extend(0..kept);
         order.sort_unstable_by_key(|&i| (std::cmp::Reverse(table[2 * i + 1]), table[2 * i]));
         for (rank, &i) in order.iter().enumerate() {
             let s: SpearOut = bytemuck::pod_read_unaligned(bytemuck::cast_slice(
@@ -678,6 +678,7 @@ impl GpuFramePipeline {
                 cluster_id: rank,
             });
         }
+        self.order = order;
         Ok(())
     }
 }
