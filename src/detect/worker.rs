@@ -7,7 +7,7 @@
 //! odometry x at capture. The engine masks later frames with them, each
 //! point looked up where it was when the boxes were made
 //! ([`crate::engine::Engine::frame_with_boxes`]), and counts how old they were.
-//! A detector error is counted and logged; the previous boxes stay.
+//! A detector error (or panic) is counted and logged; the previous boxes stay.
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{sync_channel, SyncSender, TrySendError};
@@ -61,7 +61,12 @@ impl DetectorWorker {
             .name(format!("detector {name}"))
             .spawn(move || {
                 while let Ok(job) = rx.recv() {
-                    match det.detect(&job.rgb, job.truth.as_ref()) {
+                    // A detector that panics is a failed frame, not a dead thread.
+                    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                        det.detect(&job.rgb, job.truth.as_ref())
+                    }));
+                    let result = run.unwrap_or_else(|_| Err(Error::Frame("the detector panicked".into())));
+                    match result {
                         Ok(b) => {
                             let boxes = b
                                 .into_iter()
@@ -143,6 +148,9 @@ mod tests {
             if rgb.data[0] == 1 {
                 return Err(Error::Frame("garbled image".into()));
             }
+            if rgb.data[0] == 2 {
+                panic!("a detector bug"); // ok: the test's stand-in for a crashing detector
+            }
             Ok(vec![DetBox {
                 x0: 10.0,
                 y0: 20.0,
@@ -154,14 +162,14 @@ mod tests {
         }
     }
 
-    fn job(frame: u64, bad: bool) -> DetectorJob {
+    fn job(frame: u64, bad: u8) -> DetectorJob {
         let mut rgb = RgbFrame {
             width: 4,
             height: 4,
             data: vec![0; 48],
             timestamp: 0.0,
         };
-        rgb.data[0] = bad as u8;
+        rgb.data[0] = bad;
         DetectorJob {
             frame,
             robot_x: frame as f64 * 0.01,
@@ -178,7 +186,7 @@ mod tests {
         let start = std::time::Instant::now();
         let mut k = 0;
         while start.elapsed().as_millis() < 400 {
-            if w.offer(job(k, false)) {
+            if w.offer(job(k, 0)) {
                 taken += 1;
             } else {
                 declined += 1;
@@ -199,9 +207,9 @@ mod tests {
     }
 
     #[test]
-    fn detector_errors_are_counted_and_the_old_boxes_stay() {
+    fn detector_errors_and_panics_are_counted_and_the_old_boxes_stay() {
         let w = DetectorWorker::spawn(Box::new(Slow { ms: 1, calls: 0 }), 0.5).unwrap();
-        let offer = |frame: u64, bad: bool| {
+        let offer = |frame: u64, bad: u8| {
             for _ in 0..1000 {
                 if w.offer(job(frame, bad)) {
                     return;
@@ -210,15 +218,25 @@ mod tests {
             }
             panic!("the detector never took a frame");
         };
-        offer(5, false);
+        offer(5, 0);
         while w.counts().0 < 1 {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
-        offer(6, true);
+        offer(6, 1);
         while w.counts().1 < 1 {
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
         assert_eq!(w.counts(), (1, 1));
         assert_eq!(w.latest().unwrap().frame, 5, "the garbled frame left the old boxes");
+        // A panicking detector: counted, and the thread lives on.
+        offer(7, 2);
+        while w.counts().1 < 2 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        offer(8, 0);
+        while w.counts().0 < 2 {
+            std::thread::sleep(std::time::Duration::from_millis(1));
+        }
+        assert_eq!(w.latest().unwrap().frame, 8);
     }
 }
