@@ -288,13 +288,12 @@ impl<M: MotionController> Engine<M> {
             (None, None) => None,
         };
         if let Some(out) = out {
-            for m in &out.spears {
-                self.stats.detections += 1;
-                let b = to_world(DVec3::from_array(m.base));
-                if let crate::track::register::Detection::Primary(_) = self.register.detect(b.to_array(), m.length) {
-                    self.stats.primaries += 1;
-                }
-            }
+            let dets: Vec<_> = out
+                .spears
+                .iter()
+                .map(|m| (to_world(DVec3::from_array(m.base)).to_array(), m.length))
+                .collect();
+            self.register_frame(&dets);
             return Ok(());
         }
         let stage = self
@@ -365,14 +364,24 @@ impl<M: MotionController> Engine<M> {
             _ => apply_mask(&cloud, &mask),
         };
         let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
-        for m in models {
-            let b = to_world(DVec3::from_array(m.base));
-            self.stats.detections += 1;
-            if let crate::track::register::Detection::Primary(_) = self.register.detect(b.to_array(), m.length) {
-                self.stats.primaries += 1;
-            }
-        }
+        let dets: Vec<_> = models
+            .iter()
+            .map(|m| (to_world(DVec3::from_array(m.base)).to_array(), m.length))
+            .collect();
+        self.register_frame(&dets);
         Ok(())
+    }
+
+    /// One frame's spears (world base, length) into the register, counted.
+    fn register_frame(&mut self, dets: &[([f64; 3], f64)]) {
+        self.stats.detections += dets.len() as u64;
+        let primaries = self
+            .register
+            .detect_frame(dets)
+            .iter()
+            .filter(|d| matches!(d, crate::track::register::Detection::Primary(_)))
+            .count();
+        self.stats.primaries += primaries as u64;
     }
 
     /// Every entry seen so far: archived and current.

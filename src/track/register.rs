@@ -3,7 +3,8 @@
 //! whose base point bp lies farther than d_T from every entry's base point
 //! b̂P (eq. 4.5, ‖bp − b̂P‖ > d_T) is a primary detection and opens an entry;
 //! otherwise it is a secondary detection of the nearest entry and joins its
-//! point and length lists. The base point is the mean of the point list;
+//! point and length lists (a frame's detections are associated together,
+//! at most one per entry: [`Register::detect_frame`]). The base point is the mean of the point list;
 //! harvestable when the mean length reaches h_t; confirmed when the entry
 //! has more than T_R detections; entries are cropped once their base is
 //! behind the reach of the arm.
@@ -21,6 +22,11 @@ pub struct RegisterConfig {
     pub t_r: usize,
     /// h_t: harvestable when the mean length is at least this, metres (default 0.23, line ~1760).
     pub h_t: f64,
+    /// One frame's detections are associated together and an entry takes at
+    /// most one of them (default true; false: the thesis' one detection at a
+    /// time, where two spears closer than d_T seen in one frame both join
+    /// the first one's entry). See [`Register::detect_frame`].
+    pub one_per_frame: bool,
 }
 
 impl Default for RegisterConfig {
@@ -29,6 +35,7 @@ impl Default for RegisterConfig {
             d_t: 0.03,
             t_r: 3,
             h_t: 0.23,
+            one_per_frame: true,
         }
     }
 }
@@ -84,37 +91,93 @@ impl Register {
         let bp = DVec3::from_array(base);
         let nearest = self
             .entries
-            .iter_mut()
-            .map(|e| (DVec3::from_array(e.base).distance(bp), e))
+            .iter()
+            .enumerate()
+            .map(|(k, e)| (DVec3::from_array(e.base).distance(bp), k))
             .filter(|(d, _)| *d <= self.cfg.d_t)
             .min_by(|a, b| a.0.total_cmp(&b.0));
         match nearest {
-            Some((_, e)) => {
-                e.points.push(base);
-                e.lengths.push(length);
-                let n = e.points.len() as f64;
-                let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
-                e.base = m.to_array();
-                e.harvestable = e.lengths.iter().sum::<f64>() / n >= self.cfg.h_t;
-                e.confirmed = e.points.len() > self.cfg.t_r;
-                Detection::Secondary(e.id)
-            }
-            None => {
-                let id = self.next_id;
-                self.next_id += 1;
-                self.entries.push(Entry {
-                    id,
-                    points: vec![base],
-                    lengths: vec![length],
-                    base,
-                    harvestable: length >= self.cfg.h_t,
-                    confirmed: 1 > self.cfg.t_r,
-                    attainable: true,
-                    harvested: false,
-                });
-                Detection::Primary(id)
+            Some((_, k)) => self.join(k, base, length),
+            None => self.open(base, length),
+        }
+    }
+
+    /// Add one frame's detections (base point, length). With
+    /// `one_per_frame` (the default) every detection follows eq. 4.5 against
+    /// the entries as they stood before the frame, with one constraint the
+    /// thesis' one-at-a-time rule lacks: spears seen apart in one frame are
+    /// different spears, so an entry takes at most one detection of a frame.
+    /// (detection, entry) pairs within d_T are taken nearest first; a
+    /// detection left without an entry is primary and opens one. Without
+    /// `one_per_frame` this is [`Register::detect`] in order. Returns what
+    /// each detection did, in order.
+    pub fn detect_frame(&mut self, dets: &[([f64; 3], f64)]) -> Vec<Detection> {
+        if !self.cfg.one_per_frame {
+            return dets.iter().map(|&(b, l)| self.detect(b, l)).collect();
+        }
+        let mut out = vec![Detection::Rejected; dets.len()];
+        let finite = |&(b, l): &([f64; 3], f64)| b.iter().all(|v| v.is_finite()) && l.is_finite();
+        let mut pairs = Vec::new();
+        for (i, d) in dets.iter().enumerate().filter(|(_, d)| finite(d)) {
+            let bp = DVec3::from_array(d.0);
+            for (k, e) in self.entries.iter().enumerate() {
+                let dist = DVec3::from_array(e.base).distance(bp);
+                if dist <= self.cfg.d_t {
+                    pairs.push((dist, i, k));
+                }
             }
         }
+        // Nearest first; ties by detection, then entry, so the result does not
+        // depend on the sort.
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let mut taken = vec![false; self.entries.len()];
+        let mut assigned = vec![None; dets.len()];
+        for (_, i, k) in pairs {
+            if assigned[i].is_none() && !taken[k] {
+                assigned[i] = Some(k);
+                taken[k] = true;
+            }
+        }
+        for (i, &(b, l)) in dets.iter().enumerate() {
+            if !finite(&(b, l)) {
+                continue;
+            }
+            out[i] = match assigned[i] {
+                Some(k) => self.join(k, b, l),
+                None => self.open(b, l),
+            };
+        }
+        out
+    }
+
+    /// A secondary detection of entry `k`.
+    fn join(&mut self, k: usize, base: [f64; 3], length: f64) -> Detection {
+        let e = &mut self.entries[k];
+        e.points.push(base);
+        e.lengths.push(length);
+        let n = e.points.len() as f64;
+        let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
+        e.base = m.to_array();
+        e.harvestable = e.lengths.iter().sum::<f64>() / n >= self.cfg.h_t;
+        e.confirmed = e.points.len() > self.cfg.t_r;
+        Detection::Secondary(e.id)
+    }
+
+    /// A primary detection: a new entry.
+    fn open(&mut self, base: [f64; 3], length: f64) -> Detection {
+        let id = self.next_id;
+        self.next_id += 1;
+        self.entries.push(Entry {
+            id,
+            points: vec![base],
+            lengths: vec![length],
+            base,
+            harvestable: length >= self.cfg.h_t,
+            confirmed: 1 > self.cfg.t_r,
+            attainable: true,
+            harvested: false,
+        });
+        Detection::Primary(id)
     }
 
     /// Take out every entry whose base x (along the row) is below
@@ -159,6 +222,54 @@ mod tests {
         q.detect([0.0, 0.0, 0.0], 0.1);
         assert_eq!(q.detect([0.0, 0.03, 0.0], 0.1), Detection::Secondary(1));
         assert_eq!(q.detect([f64::NAN, 0.0, 0.0], 0.1), Detection::Rejected);
+    }
+
+    #[test]
+    fn one_frame_two_spears_closer_than_d_t_are_two_entries() {
+        // Two spears 25 mm apart (closer than d_T = 30 mm), seen apart in one frame.
+        let frame = [([1.0, 0.0, 0.0], 0.30), ([1.025, 0.0, 0.0], 0.20)];
+        let mut thesis = Register::new(RegisterConfig {
+            one_per_frame: false,
+            ..Default::default()
+        });
+        thesis.detect_frame(&frame);
+        // One at a time, the second joins the first's entry.
+        assert_eq!(thesis.entries.len(), 1);
+        let mut r = Register::new(RegisterConfig::default());
+        assert_eq!(
+            r.detect_frame(&frame),
+            vec![Detection::Primary(1), Detection::Primary(2)]
+        );
+        // Next frame, listed the other way round and 2 mm on: each joins its own
+        // entry, nearest pairs first, although both lie within d_T of both.
+        let next = [([1.027, 0.0, 0.0], 0.22), ([1.002, 0.0, 0.0], 0.32)];
+        assert_eq!(
+            r.detect_frame(&next),
+            vec![Detection::Secondary(2), Detection::Secondary(1)]
+        );
+        assert_eq!(r.get(1).unwrap().lengths, vec![0.30, 0.32]);
+        assert_eq!(r.get(2).unwrap().lengths, vec![0.20, 0.22]);
+        assert!((r.get(1).unwrap().base[0] - 1.001).abs() < 1e-12);
+        // Three detections near one entry of a fresh register: the nearest
+        // joins it, the others open entries; a non-finite one is rejected.
+        let mut q = Register::new(RegisterConfig::default());
+        q.detect_frame(&[([0.0, 0.0, 0.0], 0.1)]);
+        let d = q.detect_frame(&[
+            ([0.02, 0.0, 0.0], 0.1),
+            ([f64::NAN, 0.0, 0.0], 0.1),
+            ([0.0, 0.01, 0.0], 0.1),
+            ([0.0, -0.025, 0.0], 0.1),
+        ]);
+        assert_eq!(
+            d,
+            vec![
+                Detection::Primary(2),
+                Detection::Rejected,
+                Detection::Secondary(1),
+                Detection::Primary(3)
+            ]
+        );
+        assert_eq!(q.entries.len(), 3);
     }
 
     #[test]
