@@ -115,6 +115,11 @@ pub struct Arm {
     /// Targets given up (passed before the grip, or X_r outside the rails).
     pub aborted: u64,
     pub targets: u64,
+    /// The last target sent (it passed the workspace check). Lifts and
+    /// plunges keep its x and y rather than re-sending the position read
+    /// back, which a controller reports quantised to encoder counts and can
+    /// put a hair outside the workspace when the target was on its boundary.
+    last_target: Option<[f64; 3]>,
 }
 
 impl Arm {
@@ -125,6 +130,7 @@ impl Arm {
             grips: Vec::new(),
             aborted: 0,
             targets: 0,
+            last_target: None,
         }
     }
 
@@ -133,13 +139,24 @@ impl Arm {
         robot_x - self.cfg.camera_ahead
     }
 
+    /// Move z only: x and y stay at the last target sent (or where the
+    /// rails are, before any target).
+    fn move_z(&mut self, rails: &mut dyn MotionController, z: f64) -> Result<()> {
+        let [x, y, _] = match self.last_target {
+            Some(t) => t,
+            None => rails.position()?,
+        };
+        rails.move_to([x, y, z])?;
+        self.last_target = Some([x, y, z]);
+        Ok(())
+    }
+
     fn give_up(&mut self, id: u64, reg: &mut Register, rails: &mut dyn MotionController) -> Result<()> {
         if let Some(e) = reg.get_mut(id) {
             e.attainable = false;
         }
         self.aborted += 1;
-        let p = rails.position()?;
-        rails.move_to([p[0], p[1], 0.0])?;
+        self.move_z(rails, 0.0)?;
         self.state = ArmState::DropOff {
             until: f64::NEG_INFINITY,
         };
@@ -192,6 +209,7 @@ impl Arm {
                 }
                 self.targets += 1;
                 rails.move_to(target)?;
+                self.last_target = Some(target);
                 self.state = ArmState::Approach { id };
             }
             ArmState::Approach { id } => {
@@ -211,7 +229,7 @@ impl Arm {
                     return self.give_up(id, reg, rails);
                 }
                 if xs - p[0] <= self.cfg.d_down(speed) {
-                    rails.move_to([p[0], p[1], self.cfg.z_down])?;
+                    self.move_z(rails, self.cfg.z_down)?;
                     self.state = ArmState::Down { id };
                 }
             }
@@ -250,7 +268,7 @@ impl Arm {
                         e.harvested = true;
                         e.attainable = false;
                     }
-                    rails.move_to([p[0], p[1], 0.0])?;
+                    self.move_z(rails, 0.0)?;
                     self.state = ArmState::DropOff {
                         until: t + self.cfg.t_drop,
                     };
@@ -302,7 +320,8 @@ impl SimRails {
     fn at(&self, i: usize) -> (f64, bool) {
         let m = self.axes[i];
         let (s, moving) = schedule::trapezoid(m.to - m.from, self.cfg.speed[i], self.cfg.accel[i], self.now - m.t0);
-        (m.from + s, moving)
+        // At rest the axis is at its target exactly (from + (to - from) need not be).
+        (if moving { m.from + s } else { m.to }, moving)
     }
 }
 
@@ -395,6 +414,59 @@ mod tests {
         assert_eq!(rails.outputs, 0, "gripper released after the drop-off");
         // Every commanded target was inside the workspace.
         assert!(rails.log.iter().all(|p| cfg.rails.workspace.check(*p).is_ok()));
+    }
+
+    /// Rails that report positions as a controller does, quantised to
+    /// encoder counts (rounded up here, so that a target on the workspace's
+    /// boundary reads back a hair outside it).
+    struct Quantised(SimRails, f64);
+
+    impl MotionController for Quantised {
+        fn move_to(&mut self, target: [f64; 3]) -> Result<()> {
+            self.0.move_to(target)
+        }
+        fn position(&mut self) -> Result<[f64; 3]> {
+            Ok(self.0.position()?.map(|v| (v * self.1).ceil() / self.1 + 1e-12))
+        }
+        fn in_motion(&mut self) -> Result<bool> {
+            self.0.in_motion()
+        }
+        fn set_output(&mut self, bit: u8, on: bool) -> Result<()> {
+            self.0.set_output(bit, on)
+        }
+        fn stop(&mut self) -> Result<()> {
+            self.0.stop()
+        }
+    }
+
+    /// A spear far ahead: X_r lies beyond the rails' front, so the arm waits
+    /// at x = max, on the workspace's boundary. The read-back position is a
+    /// hair outside; the plunge and the lift must still be sent (inside) and
+    /// the harvest complete (`eval harvest` once stopped on this).
+    #[test]
+    fn a_target_on_the_boundary_survives_quantised_read_back() {
+        let mut reg = Register::new(RegisterConfig {
+            t_r: 0,
+            ..Default::default()
+        });
+        let cfg = ArmConfig::default();
+        let robot0 = cfg.camera_ahead;
+        reg.detect([3.0, -0.35, 0.0], 0.3); // far ahead, on the y boundary too
+        reg.entries[0].confirmed = true;
+        let mut arm = Arm::new(cfg.clone());
+        let mut rails = Quantised(SimRails::new(cfg.rails.clone()), 1.0e5);
+        let v = 0.3;
+        for k in 0..3000 {
+            let t = k as f64 * 0.005;
+            rails.0.now = t;
+            arm.step(t, robot0 + v * t, v, &mut reg, &mut rails).unwrap();
+        }
+        let ws = &cfg.rails.workspace;
+        assert_eq!(rails.0.log[0], [ws.max[0], -0.35, 0.0], "waits at the front");
+        assert!(rails.0.log.len() >= 3, "plunge and lift sent: {:?}", rails.0.log);
+        assert!(rails.0.log.iter().all(|p| ws.check(*p).is_ok()));
+        assert_eq!(arm.grips.len(), 1);
+        assert!((arm.grips[0].jaws[0] - 3.0).abs() < 0.005, "{:?}", arm.grips[0]);
     }
 
     #[test]
