@@ -375,6 +375,7 @@ impl<M: MotionController> Engine<M> {
     /// One frame's spears (world base, length) into the register, counted.
     fn register_frame(&mut self, dets: &[([f64; 3], f64)]) {
         self.stats.detections += dets.len() as u64;
+        self.register.set_ground_speed(self.speed);
         let primaries = self
             .register
             .detect_frame(dets)

@@ -6,7 +6,8 @@
 //! point and length lists (a frame's detections are associated together,
 //! at most one per entry: [`Register::detect_frame`]). The base point is the mean of the point list;
 //! harvestable when the mean length reaches h_t; confirmed when the entry
-//! has more than T_R detections; entries are cropped once their base is
+//! has more than T_R detections (T_R shrinking with ground speed:
+//! [`RegisterConfig::t_r_speed`]); entries are cropped once their base is
 //! behind the reach of the arm.
 
 use glam::DVec3;
@@ -18,8 +19,15 @@ use serde::{Deserialize, Serialize};
 pub struct RegisterConfig {
     /// d_T of eq. 4.5, metres (default 0.03).
     pub d_t: f64,
-    /// T_R: an entry is confirmed with more than this many detections (default 3).
+    /// T_R: an entry is confirmed with more than this many detections
+    /// (default 3), at ground speeds up to `t_r_speed`.
     pub t_r: usize,
+    /// Faster than this, T_R shrinks with the number of frames a spear stays
+    /// in view (N ∝ 1/V, thesis line ~8004): T_R(V) = max(1, round(t_r ·
+    /// t_r_speed / V)), so 3 at 0.3 m/s, 2 at 0.5 and 1 at 0.7. The thesis
+    /// lowered T_R by hand for 0.7 m/s "in order to achieve any detections at
+    /// all" (lines ~7705, ~7988). m/s (default 0.3; 0: T_R fixed).
+    pub t_r_speed: f64,
     /// h_t: harvestable when the mean length is at least this, metres (default 0.23, line ~1760).
     pub h_t: f64,
     /// One frame's detections are associated together and an entry takes at
@@ -34,6 +42,7 @@ impl Default for RegisterConfig {
         RegisterConfig {
             d_t: 0.03,
             t_r: 3,
+            t_r_speed: 0.3,
             h_t: 0.23,
             one_per_frame: true,
         }
@@ -63,6 +72,8 @@ pub struct Register {
     pub cfg: RegisterConfig,
     pub entries: Vec<Entry>,
     next_id: u64,
+    /// Ground speed, m/s, for T_R(V) ([`Register::set_ground_speed`]).
+    speed: f64,
 }
 
 /// What a detection did.
@@ -80,6 +91,22 @@ impl Register {
             cfg,
             entries: Vec::new(),
             next_id: 1,
+            speed: 0.0,
+        }
+    }
+
+    /// The robot's ground speed now (the engine sets it every frame).
+    pub fn set_ground_speed(&mut self, v: f64) {
+        self.speed = if v.is_finite() { v.abs() } else { 0.0 };
+    }
+
+    /// T_R at the current ground speed (see [`RegisterConfig::t_r_speed`]).
+    pub fn t_r(&self) -> usize {
+        let (t_r, v0, v) = (self.cfg.t_r, self.cfg.t_r_speed, self.speed);
+        if v0 > 0.0 && v > v0 {
+            ((t_r as f64 * v0 / v).round() as usize).clamp(1, t_r.max(1))
+        } else {
+            t_r
         }
     }
 
@@ -152,6 +179,7 @@ impl Register {
 
     /// A secondary detection of entry `k`.
     fn join(&mut self, k: usize, base: [f64; 3], length: f64) -> Detection {
+        let t_r = self.t_r();
         let e = &mut self.entries[k];
         e.points.push(base);
         e.lengths.push(length);
@@ -159,7 +187,7 @@ impl Register {
         let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
         e.base = m.to_array();
         e.harvestable = e.lengths.iter().sum::<f64>() / n >= self.cfg.h_t;
-        e.confirmed = e.points.len() > self.cfg.t_r;
+        e.confirmed = e.points.len() > t_r;
         Detection::Secondary(e.id)
     }
 
@@ -173,7 +201,7 @@ impl Register {
             lengths: vec![length],
             base,
             harvestable: length >= self.cfg.h_t,
-            confirmed: 1 > self.cfg.t_r,
+            confirmed: 1 > self.t_r(),
             attainable: true,
             harvested: false,
         });
@@ -222,6 +250,35 @@ mod tests {
         q.detect([0.0, 0.0, 0.0], 0.1);
         assert_eq!(q.detect([0.0, 0.03, 0.0], 0.1), Detection::Secondary(1));
         assert_eq!(q.detect([f64::NAN, 0.0, 0.0], 0.1), Detection::Rejected);
+    }
+
+    #[test]
+    fn t_r_shrinks_with_ground_speed() {
+        let mut r = Register::new(RegisterConfig::default());
+        for (v, t_r) in [
+            (0.0, 3),
+            (0.3, 3),
+            (0.35, 3),
+            (0.5, 2),
+            (0.7, 1),
+            (2.0, 1),
+            (f64::NAN, 3),
+        ] {
+            r.set_ground_speed(v);
+            assert_eq!(r.t_r(), t_r, "at {v} m/s");
+        }
+        // At 0.7 m/s two detections confirm (more than T_R = 1).
+        r.set_ground_speed(0.7);
+        r.detect([1.0, 0.0, 0.0], 0.3);
+        assert!(!r.get(1).unwrap().confirmed);
+        r.detect([1.0, 0.001, 0.0], 0.3);
+        assert!(r.get(1).unwrap().confirmed);
+        let mut fixed = Register::new(RegisterConfig {
+            t_r_speed: 0.0,
+            ..Default::default()
+        });
+        fixed.set_ground_speed(0.7);
+        assert_eq!(fixed.t_r(), 3);
     }
 
     #[test]
