@@ -375,19 +375,25 @@ mod tests {
     use super::super::register::RegisterConfig;
     use super::*;
 
+    /// A register holding one confirmed harvestable spear (0.3 m long) at `base`.
+    fn one_confirmed(base: [f64; 3]) -> Register {
+        let mut reg = Register::new(RegisterConfig {
+            t_r: 0,
+            ..Default::default()
+        });
+        reg.detect(base, 0.3);
+        reg.entries[0].confirmed = true;
+        reg
+    }
+
     /// One confirmed harvestable spear 2 m ahead of the arm, the robot at
     /// 0.3 m/s: the arm goes to X_r, waits, moves down, grips with the jaws
     /// on the spear, lifts, and is idle again.
     #[test]
     fn one_spear_one_harvest() {
-        let mut reg = Register::new(RegisterConfig {
-            t_r: 0,
-            ..Default::default()
-        });
+        let mut reg = one_confirmed([2.0, 0.1, 0.0]);
         let cfg = ArmConfig::default();
         let robot0 = cfg.camera_ahead; // Base Link at world x 0
-        reg.detect([2.0, 0.1, 0.0], 0.3);
-        reg.entries[0].confirmed = true;
         let mut arm = Arm::new(cfg.clone());
         let mut rails = SimRails::new(cfg.rails.clone());
         let v = 0.3;
@@ -445,14 +451,9 @@ mod tests {
     /// the harvest complete (`eval harvest` once stopped on this).
     #[test]
     fn a_target_on_the_boundary_survives_quantised_read_back() {
-        let mut reg = Register::new(RegisterConfig {
-            t_r: 0,
-            ..Default::default()
-        });
+        let mut reg = one_confirmed([3.0, -0.35, 0.0]); // far ahead, on the y boundary too
         let cfg = ArmConfig::default();
         let robot0 = cfg.camera_ahead;
-        reg.detect([3.0, -0.35, 0.0], 0.3); // far ahead, on the y boundary too
-        reg.entries[0].confirmed = true;
         let mut arm = Arm::new(cfg.clone());
         let mut rails = Quantised(SimRails::new(cfg.rails.clone()), 1.0e5);
         let v = 0.3;
@@ -471,12 +472,7 @@ mod tests {
 
     #[test]
     fn a_spear_out_of_reach_is_not_attainable_and_nothing_moves() {
-        let mut reg = Register::new(RegisterConfig {
-            t_r: 0,
-            ..Default::default()
-        });
-        reg.detect([1.0, 0.6, 0.0], 0.3); // 0.6 m across: outside y ±0.35
-        reg.entries[0].confirmed = true;
+        let mut reg = one_confirmed([1.0, 0.6, 0.0]); // 0.6 m across: outside y ±0.35
         let cfg = ArmConfig::default();
         let mut arm = Arm::new(cfg.clone());
         let mut rails = SimRails::new(cfg.rails.clone());
