@@ -288,12 +288,7 @@ impl<M: MotionController> Engine<M> {
             (None, None) => None,
         };
         if let Some(out) = out {
-            let dets: Vec<_> = out
-                .spears
-                .iter()
-                .map(|m| (to_world(DVec3::from_array(m.base)).to_array(), m.length))
-                .collect();
-            self.register_frame(&dets);
+            register_spears(&mut self.register, &mut self.stats, self.speed, &to_world, &out.spears);
             return Ok(());
         }
         let stage = self
@@ -364,25 +359,8 @@ impl<M: MotionController> Engine<M> {
             _ => apply_mask(&cloud, &mask),
         };
         let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
-        let dets: Vec<_> = models
-            .iter()
-            .map(|m| (to_world(DVec3::from_array(m.base)).to_array(), m.length))
-            .collect();
-        self.register_frame(&dets);
+        register_spears(&mut self.register, &mut self.stats, self.speed, &to_world, &models);
         Ok(())
-    }
-
-    /// One frame's spears (world base, length) into the register, counted.
-    fn register_frame(&mut self, dets: &[([f64; 3], f64)]) {
-        self.stats.detections += dets.len() as u64;
-        self.register.set_ground_speed(self.speed);
-        let primaries = self
-            .register
-            .detect_frame(dets)
-            .iter()
-            .filter(|d| matches!(d, crate::track::register::Detection::Primary(_)))
-            .count();
-        self.stats.primaries += primaries as u64;
     }
 
     /// Every entry seen so far: archived and current.
@@ -405,6 +383,29 @@ fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
         truth_label_mask(labels, spears, &mut out);
     }
     out
+}
+
+/// One frame's spears (camera frame) into the register at ground speed
+/// `speed`, their bases through `to_world`; counted in `stats`.
+fn register_spears(
+    register: &mut Register,
+    stats: &mut EngineStats,
+    speed: f64,
+    to_world: &dyn Fn(DVec3) -> DVec3,
+    spears: &[crate::spear::SpearObservation],
+) {
+    let dets: Vec<_> = spears
+        .iter()
+        .map(|m| (to_world(DVec3::from_array(m.base)).to_array(), m.length))
+        .collect();
+    stats.detections += dets.len() as u64;
+    register.set_ground_speed(speed);
+    let primaries = register
+        .detect_frame(&dets)
+        .iter()
+        .filter(|d| matches!(d, crate::track::register::Detection::Primary(_)))
+        .count();
+    stats.primaries += primaries as u64;
 }
 
 /// Invalidate every point outside the depth-image boxes (grown by 4 px) of
