@@ -1,6 +1,7 @@
 //! cluster: GPU (lavapipe) labels against the CPU twin's (identical: the
 //! smallest index of each cluster) and the partition against the kd-tree
-//! oracle (identical sets of point indices) on seeded clouds and edge cases.
+//! oracle (identical sets of point indices) on seeded clouds and edge cases,
+//! box tags (w) among them.
 
 use asparagus_vision::cpu::cluster::{cluster_kdtree, cluster_voxel, clusters_from_labels, min_corner};
 use asparagus_vision::gpu::cluster::Cluster;
@@ -67,6 +68,18 @@ fn gpu_and_cpu_partitions_equal_the_kdtree_oracle() {
     let mut mixed = blobs(&mut rng, 20_000, 0.03, 3);
     mixed.extend(blobs(&mut rng, 2_000, 1.0, 1));
     cases.push(("dense and sparse".into(), mixed));
+    // Box tags (w, after the detector's mask): two dense chains, 5 mm apart,
+    // one per tag, and a third tag's points threaded between them. Each tag
+    // is its own cluster, however close the others come.
+    cases.push((
+        "box tags".into(),
+        (0..3000)
+            .map(|i| {
+                let t = (i % 3) as f32;
+                Vec4::new(0.002 * (i / 3) as f32, 0.005 * t, 1.0, 1.0 + t)
+            })
+            .collect(),
+    ));
     assert!(cases.len() >= 20);
     for (name, pts) in &cases {
         let origin = min_corner(pts);
@@ -83,6 +96,7 @@ fn gpu_and_cpu_partitions_equal_the_kdtree_oracle() {
             "one voxel" => assert_eq!(oracle.len(), 1),
             "spacing below tolerance" => assert_eq!(oracle.len(), 1, "a chain closer than κr links"),
             "spacing above tolerance" => assert_eq!(oracle.len(), 300, "a chain farther than κr does not"),
+            "box tags" => assert_eq!(oracle.len(), 3, "a cluster never spans two tags"),
             _ => {}
         }
     }

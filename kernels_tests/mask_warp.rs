@@ -52,6 +52,7 @@ fn gpu_mask_warp_matches_cpu_exactly() {
     let k = MaskWarp::new(ctx).unwrap();
     let mut rng = Rng::new(0x3a5c);
     let mut kept_total = 0usize;
+    let mut tags = std::collections::HashSet::new();
     for c in 0..24 {
         let (hm, boxes, points, w, h, margin) = case(&mut rng, c);
         let table = rgb_table(&hm, w, h).unwrap();
@@ -72,12 +73,23 @@ fn gpu_mask_warp_matches_cpu_exactly() {
             boxes.len()
         );
         let kept = cpu.iter().filter(|p| p.w != 0.0).count();
+        // Every kept point carries the tag of a box that holds it.
+        for (i, p) in cpu.iter().enumerate().filter(|(_, p)| p.w != 0.0) {
+            let b = boxes[p.w as usize - 1];
+            let (q, m) = (table[i], margin);
+            assert!(
+                q.x >= b.x - m && q.x <= b.z + m && q.y >= b.y - m && q.y <= b.w + m,
+                "case {c}: pixel {i}"
+            );
+        }
+        tags.extend(cpu.iter().filter(|p| p.w != 0.0).map(|p| p.w as u32));
         if boxes.is_empty() {
             assert_eq!(kept, 0, "case {c}: no boxes keep nothing");
         }
         kept_total += kept;
     }
     assert!(kept_total > 20_000, "the cases exercise kept pixels too ({kept_total})");
+    assert!(tags.len() > 20, "the cases exercise many box tags ({})", tags.len());
 }
 
 #[test]
@@ -99,6 +111,7 @@ fn a_hand_checked_box_and_a_singular_homography() {
     mask_warp(&params, &table, &boxes, &points, &mut out).unwrap();
     let kept: Vec<usize> = (0..100).filter(|&i| out[i].w != 0.0).collect();
     assert_eq!(kept, [9, 10, 11, 12, 13, 14, 16, 17, 18, 19, 20]);
+    assert!(kept.iter().all(|&i| out[i].w == 1.0), "the one box's tag is 1");
     let g = MaskWarp::new(gpu())
         .unwrap()
         .run(gpu(), &params, &table, &boxes, &points)
@@ -112,6 +125,26 @@ fn a_hand_checked_box_and_a_singular_homography() {
         .run(gpu(), &short, &table, &boxes, &points)
         .is_err());
     assert!(mask_warp(&params, &table[..50], &boxes, &points, &mut out).is_err());
+    // Two overlapping boxes, centres x = 14.5 and 24: the overlap 18..=20
+    // (margin 1) splits at the midpoint 19.25; a third box inside the first
+    // (centre 12, margin 10..=14) takes what lies nearer its centre.
+    let two = [
+        Vec4::new(10.0, -1.0, 19.0, 1.0),
+        Vec4::new(18.0, -1.0, 30.0, 1.0),
+        Vec4::new(11.0, -1.0, 13.0, 1.0),
+    ];
+    let p3 = MaskWarpParams { n_boxes: 3, ..params };
+    mask_warp(&p3, &table, &two, &points, &mut out).unwrap();
+    let tag = |i: usize| out[i].w as u32;
+    assert_eq!(
+        (9..=31).map(tag).collect::<Vec<_>>(),
+        [1, 3, 3, 3, 3, 1, 0, 1, 1, 1, 1, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2, 2]
+    );
+    let g = MaskWarp::new(gpu())
+        .unwrap()
+        .run(gpu(), &p3, &table, &two, &points)
+        .unwrap();
+    assert_eq!(g, out);
     let singular = [[1.0, 2.0, 0.0], [2.0, 4.0, 0.0], [0.0, 0.0, 1.0]];
     let e = rgb_table(&singular, 10, 10).unwrap_err().to_string();
     assert!(e.contains("singular"), "{e}");

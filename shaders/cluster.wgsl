@@ -2,7 +2,8 @@
 //! EuclideanClusterExtraction semantics) by voxel hashing and lock-free
 //! union-find. Points are hashed into voxels of edge κr (an open-addressing
 //! table built with atomics), every pair in neighbouring voxels is tested
-//! exactly (dx² + dy² + dz² < κr²), and unions hook the larger root under the
+//! exactly (dx² + dy² + dz² < κr², and the same w: a box tag after the
+//! detector's mask, 1 otherwise), and unions hook the larger root under the
 //! smaller, so every label ends as the smallest index of its cluster — the
 //! same labels as the CPU twin (src/cpu/cluster.rs::cluster_voxel).
 //! Entry points, in order: init, insert, scan, scatter, link, compress.
@@ -227,7 +228,7 @@ fn link(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wi
             let dx = p.x - q.x;
             let dy = p.y - q.y;
             let dz = p.z - q.z;
-            if dx * dx + dy * dy + dz * dz < params.r2 {
+            if dx * dx + dy * dy + dz * dz < params.r2 && p.w == q.w {
                 unite(i, j);
             }
         }

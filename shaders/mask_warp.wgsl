@@ -7,7 +7,9 @@
 //! in f64 once per homography, like the ray table), so the kernel only
 //! compares numbers and GPU and CPU agree exactly. Boxes with x1 < x0 or
 //! y1 < y0 hold nothing; pixels the homography sends behind the RGB camera
-//! carry (-1e30, -1e30) and are never inside.
+//! carry (-1e30, -1e30) and are never inside. A kept point's w is its box
+//! tag (`tag`): the cluster stage links only points of one tag, so a
+//! cluster never spans two of the detector's boxes.
 //! CPU twin: src/cpu/mask_warp.rs.
 //!
 //! Bindings (= host bind-group order = CPU argument order):
@@ -15,7 +17,7 @@
 //!   @binding(1) rgb_of: array<vec2<f32>> (RGB pixel of each depth pixel)
 //!   @binding(2) boxes: array<vec4<f32>> (x0, y0, x1, y1 in RGB pixels)
 //!   @binding(3) points: array<vec4<f32>> (the organised cloud)
-//!   @binding(4) out: array<vec4<f32>> (kept points; zero elsewhere)
+//!   @binding(4) out: array<vec4<f32>> (kept points, w = box tag; zero elsewhere)
 #import common
 
 // Keep in sync with src/layout.rs::MaskWarpParams.
@@ -39,22 +41,33 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) 
         return;
     }
     let p = points[i];
-    let q = rgb_of[i];
-    var keep = false;
+    var t = 0u;
     if p.w != 0.0 {
-        for (var b = 0u; b < params.n_boxes; b = b + 1u) {
-            let r = boxes[b];
-            if r.z >= r.x && r.w >= r.y
-                && q.x >= r.x - params.margin && q.x <= r.z + params.margin
-                && q.y >= r.y - params.margin && q.y <= r.w + params.margin {
-                keep = true;
-                break;
-            }
-        }
+        t = tag(rgb_of[i]);
     }
-    if keep {
-        out[i] = p;
+    if t != 0u {
+        out[i] = vec4<f32>(p.xyz, f32(t));
     } else {
         out[i] = vec4<f32>(0.0);
     }
+}
+
+/// 1 + the index of the box (grown by the margin) holding RGB pixel `q`
+/// whose centre is nearest across the image, ties to the smaller index; 0
+/// when none holds it (src/cpu/mask_warp.rs::tag, as residual.wgsl's `tag`).
+fn tag(q: vec2<f32>) -> u32 {
+    let m = params.margin;
+    var t = 0u;
+    var best = 3.0e38;
+    for (var b = 0u; b < params.n_boxes; b = b + 1u) {
+        let r = boxes[b];
+        if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
+            let d = abs(q.x - 0.5 * (r.x + r.z));
+            if d < best {
+                best = d;
+                t = b + 1u;
+            }
+        }
+    }
+    return t;
 }

@@ -4,7 +4,8 @@
 //! c z + d > 0), and inside the mask: a CNN box warped into depth space
 //! through the homography (`mask` 1, mask_warp's test on the per-pixel table
 //! `rgb_of`, eq. 4.7), a per-pixel bit (`mask` 2: the simulator's truth), or
-//! everywhere (`mask` 0). Boxes made frames ago (a detector on its own
+//! everywhere (`mask` 0). With boxes a kept point's w becomes its box tag
+//! (`tag`, as mask_warp's), so that the cluster stage keeps boxes apart. Boxes made frames ago (a detector on its own
 //! thread) are met where the camera was then: with `shift` on, a point is
 //! looked up at the depth pixel it had before the robot moved (`mask_pixel`).
 //! The kept points are compacted in pixel order with
@@ -19,7 +20,7 @@
 //!   @binding(2) rgb_of: array<vec2<f32>> (RGB pixel of each depth pixel; mask 1)
 //!   @binding(3) boxes: array<vec4<f32>> (x0, y0, x1, y1 in RGB pixels; mask 1)
 //!   @binding(4) bits: array<u32> (bit i % 32 of word i / 32: pixel i kept; mask 2)
-//!   @binding(5) out_points: array<vec4<f32>> (written)
+//!   @binding(5) out_points: array<vec4<f32>> (written; w = the box tag with mask 1, else 1)
 //!   @binding(6) group_counts: array<u32> (scratch, one per workgroup)
 //!   @binding(7) total: array<u32> (total[0] = kept points; total[1..4] = indirect
 //!               dispatch arguments of a 1-D kernel over them)
@@ -79,42 +80,61 @@ fn mask_pixel(p: vec4<f32>, i: u32) -> u32 {
     return u32(v) * params.width + u32(u);
 }
 
-fn inside(p: vec4<f32>, i: u32) -> bool {
-    if params.mask == 0u {
-        return true;
-    }
-    if params.mask == 2u {
-        return (bits[i / 32u] & (1u << (i % 32u))) != 0u;
-    }
-    let j = mask_pixel(p, i);
-    if j == 0xffffffffu {
-        return false;
-    }
-    let q = rgb_of[j];
+/// 1 + the index of the box (grown by the margin) holding RGB pixel `q`
+/// whose centre is nearest across the image, ties to the smaller index; 0
+/// when none holds it (src/cpu/mask_warp.rs::tag, as mask_warp.wgsl's `tag`).
+fn tag(q: vec2<f32>) -> u32 {
     let m = params.margin;
+    var t = 0u;
+    var best = 3.0e38;
     for (var b = 0u; b < params.n_boxes; b = b + 1u) {
         let r = boxes[b];
         if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
-            return true;
+            let d = abs(q.x - 0.5 * (r.x + r.z));
+            if d < best {
+                best = d;
+                t = b + 1u;
+            }
         }
     }
-    return false;
+    return t;
 }
 
-fn keep(i: u32) -> bool {
+/// The w point `p` (pixel `i`) keeps through the mask: 1 (mask 0, or its
+/// bit set with mask 2), its box tag (mask 1), or 0 when the mask removes it.
+fn mask_w(p: vec4<f32>, i: u32) -> u32 {
+    if params.mask == 0u {
+        return 1u;
+    }
+    if params.mask == 2u {
+        return select(0u, 1u, (bits[i / 32u] & (1u << (i % 32u))) != 0u);
+    }
+    let j = mask_pixel(p, i);
+    if j == 0xffffffffu {
+        return 0u;
+    }
+    return tag(rgb_of[j]);
+}
+
+/// Pixel `i`'s w as written (src/cpu/residual.rs::kept), 0 when removed.
+fn kept_w(i: u32) -> u32 {
     if i >= params.n_points {
-        return false;
+        return 0u;
     }
     let p = points[i];
     if p.w <= 0.0 {
-        return false;
+        return 0u;
     }
     let q = params.plane;
     let s = q.x * p.x + q.y * p.y + q.z * p.z + q.w;
     if (s >= -params.below && s <= params.above) || !(s > 0.0) {
-        return false;
+        return 0u;
     }
-    return inside(p, i);
+    return mask_w(p, i);
+}
+
+fn keep(i: u32) -> bool {
+    return kept_w(i) != 0u;
 }
 
 @compute @workgroup_size(WG_SIZE)
@@ -162,11 +182,12 @@ fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
 fn scatter(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>,
            @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear_index(gid, nwg);
-    let k = keep(i);
+    let w = kept_w(i);
+    let k = w != 0u;
     wg_flags[lid.x] = select(0u, 1u, k);
     scan_flags(lid.x);
     if k {
         let dst = group_counts[group_id(wid, nwg)] + wg_flags[lid.x] - 1u;
-        out_points[dst] = points[i];
+        out_points[dst] = vec4<f32>(points[i].xyz, f32(w));
     }
 }

@@ -312,11 +312,13 @@ impl<M: MotionController> Engine<M> {
                     .iter()
                     .enumerate()
                     .map(|(i, &p)| {
-                        let keep = p.w != 0.0 && crate::cpu::residual::in_boxes(&mp, p, i, rgb_of, boxes, *margin);
-                        if keep {
-                            p
-                        } else {
-                            glam::Vec4::ZERO
+                        // Kept points carry their box tag in w, as mask_warp writes them.
+                        match p.w != 0.0 {
+                            true => match crate::cpu::residual::box_tag(&mp, p, i, rgb_of, boxes, *margin) {
+                                0 => glam::Vec4::ZERO,
+                                t => p.truncate().extend(t as f32),
+                            },
+                            false => glam::Vec4::ZERO,
                         }
                     })
                     .collect();
@@ -450,10 +452,8 @@ pub fn detector_boxes(
     confidence: f32,
 ) -> Result<Vec<glam::Vec4>> {
     let truth = crate::detect::sim::truth_boxes(frame, seed);
-    Ok(det
-        .detect(&frame.rgb, Some(&truth))?
-        .into_iter()
-        .filter(|b| b.score > confidence)
-        .map(|b| glam::Vec4::new(b.x0, b.y0, b.x1 - 1.0, b.y1 - 1.0))
-        .collect())
+    Ok(crate::detect::mask_boxes(
+        det.detect(&frame.rgb, Some(&truth))?,
+        confidence,
+    ))
 }

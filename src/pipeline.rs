@@ -254,8 +254,9 @@ pub struct FramePipeline {
     pub cfg: SpearPipelineConfig,
     cloud: CloudStage,
     ransac: RansacWork,
-    /// Per pixel: 1 when the point survives the residual pass.
-    flags: Vec<u8>,
+    /// Per pixel: 0 when the point is removed by the residual pass, else the
+    /// `w` it keeps (its box tag with a detector's boxes, 1 otherwise).
+    flags: Vec<u32>,
     rest: Vec<glam::Vec4>,
     voxels: cpu::cluster::VoxelWork,
     size: Vec<u32>,
@@ -391,15 +392,15 @@ impl FramePipeline {
             for (k, flag) in f.iter_mut().enumerate() {
                 let i = c * CHUNK + k;
                 let p = points[i];
-                let mut keep = cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0;
-                if keep {
+                let mut tag = (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
+                if tag != 0 {
                     if let Some((boxes, rgb_of, m)) = boxes {
-                        keep = cpu::residual::in_boxes(mask_params, p, i, rgb_of, boxes, m);
+                        tag = cpu::residual::box_tag(mask_params, p, i, rgb_of, boxes, m);
                     } else if let Some(t) = truth {
-                        keep = t.points[i].w != 0.0;
+                        tag = (t.points[i].w != 0.0) as u32;
                     }
                 }
-                *flag = keep as u8;
+                *flag = tag;
             }
         });
         self.rest.clear();
@@ -408,7 +409,7 @@ impl FramePipeline {
                 .iter()
                 .zip(&self.flags[..n])
                 .filter(|(_, &f)| f != 0)
-                .map(|(p, _)| *p),
+                .map(|(p, &f)| p.truncate().extend(f as f32)),
         );
         self.out.residual = self.rest.len();
         Ok(())

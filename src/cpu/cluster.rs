@@ -17,11 +17,14 @@ use std::sync::atomic::{AtomicU32, Ordering};
 use glam::Vec4;
 use rayon::prelude::*;
 
-/// The neighbour test shared by every implementation (and the shader).
+/// The neighbour test shared by every implementation (and the shader):
+/// closer than κr, and the same `w`. A cloud's points all have w = 1 (PCL's
+/// semantics exactly); after a detector's mask `w` is the point's box tag
+/// ([`crate::cpu::mask_warp::tag`]), so a cluster never spans two boxes.
 #[inline]
 pub fn close(a: Vec4, b: Vec4, r2: f32) -> bool {
     let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
-    dx * dx + dy * dy + dz * dz < r2
+    dx * dx + dy * dy + dz * dz < r2 && a.w == b.w
 }
 
 /// Clusters as sorted index lists, largest first (ties: smallest first index).
@@ -172,6 +175,7 @@ pub struct VoxelWork {
     xs: Vec<f32>,
     ys: Vec<f32>,
     zs: Vec<f32>,
+    ws: Vec<f32>,
     parent: Vec<AtomicU32>,
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
@@ -207,7 +211,7 @@ impl VoxelWork {
         ] {
             v.reserve(n.saturating_sub(v.len()));
         }
-        for v in [&mut self.xs, &mut self.ys, &mut self.zs] {
+        for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.ws] {
             v.reserve(n.saturating_sub(v.len()));
         }
         self.keys.reserve(n.saturating_sub(self.keys.len()));
@@ -285,11 +289,13 @@ impl VoxelWork {
         self.xs.clear();
         self.ys.clear();
         self.zs.clear();
+        self.ws.clear();
         for &i in &self.order {
             let p = points[i as usize];
             self.xs.push(p.x);
             self.ys.push(p.y);
             self.zs.push(p.z);
+            self.ws.push(p.w);
         }
         for (i, a) in self.parent[..n].iter_mut().enumerate() {
             *a.get_mut() = i as u32;
@@ -301,11 +307,11 @@ impl VoxelWork {
             let (s0, e0) = (this.start[v] as usize, (this.start[v] + this.count[v]) as usize);
             let pair = |s1: usize, e1: usize, same: bool| {
                 for a in s0..e0 {
-                    let (ax, ay, az) = (this.xs[a], this.ys[a], this.zs[a]);
+                    let (ax, ay, az, aw) = (this.xs[a], this.ys[a], this.zs[a], this.ws[a]);
                     let from = if same { a + 1 } else { s1 };
                     for b in from..e1 {
                         let (dx, dy, dz) = (ax - this.xs[b], ay - this.ys[b], az - this.zs[b]);
-                        if dx * dx + dy * dy + dz * dz < r2 {
+                        if dx * dx + dy * dy + dz * dz < r2 && aw == this.ws[b] {
                             union(parent, this.order[a], this.order[b]);
                         }
                     }

@@ -1,5 +1,6 @@
 //! CPU twin of `shaders/mask_warp.wgsl`: the same comparisons per depth
-//! pixel, in parallel. Also the host-side table maker both backends use.
+//! pixel, in parallel; a kept point's `w` is its box [`tag`]. Also the
+//! host-side table maker both backends use.
 
 use glam::{Vec2, Vec4};
 use rayon::prelude::*;
@@ -60,8 +61,12 @@ pub fn mask_warp(
         .enumerate()
         .for_each(|(i, o)| {
             let (p, q) = (points[i], rgb_of[i]);
-            let keep = p.w != 0.0 && inside(boxes, q, m);
-            *o = if keep { p } else { Vec4::ZERO };
+            let t = if p.w != 0.0 { tag(boxes, q, m) } else { 0 };
+            *o = if t != 0 {
+                p.truncate().extend(t as f32)
+            } else {
+                Vec4::ZERO
+            };
         });
     Ok(())
 }
@@ -70,7 +75,28 @@ pub fn mask_warp(
 /// contain nothing)? The shader's test.
 #[inline]
 pub fn inside(boxes: &[Vec4], q: Vec2, m: f32) -> bool {
-    boxes
-        .iter()
-        .any(|r| r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m)
+    tag(boxes, q, m) != 0
+}
+
+/// Which box RGB pixel `q` belongs to: 1 + the index of the box (grown by
+/// `m`) whose centre is nearest to `q` across the image (|q.x − centre x|;
+/// ties to the smaller index), or 0 when no box holds it. The shaders' `tag`.
+///
+/// Kept points carry it in `w`, and the cluster stage links two points only
+/// when their tags are equal: the CNN saw one spear per box, so two spears
+/// in two boxes stay two clusters even where a flying pixel, a leaf or 2 cm
+/// of air would join them (spears stand up in the image, hence the x
+/// distance alone; a clod's box over a spear's base does not take the base).
+#[inline]
+pub fn tag(boxes: &[Vec4], q: Vec2, m: f32) -> u32 {
+    let mut best = (0u32, f32::INFINITY);
+    for (b, r) in boxes.iter().enumerate() {
+        if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
+            let d = (q.x - 0.5 * (r.x + r.z)).abs();
+            if d < best.1 {
+                best = (b as u32 + 1, d);
+            }
+        }
+    }
+    best.0
 }

@@ -12,24 +12,43 @@ use crate::layout::ResidualParams;
 /// The shader's test for pixel `i`.
 #[inline]
 pub fn keep(params: &ResidualParams, points: &[Vec4], rgb_of: &[Vec2], boxes: &[Vec4], bits: &[u32], i: usize) -> bool {
+    kept(params, points, rgb_of, boxes, bits, i).is_some()
+}
+
+/// The shader's `kept`: pixel `i`'s point as the kernel writes it, `None`
+/// when it is removed. With mask 1 its `w` becomes its box tag
+/// ([`crate::cpu::mask_warp::tag`]), which keeps spears of two boxes in two
+/// clusters; otherwise the point is written as it is (w = 1).
+#[inline]
+pub fn kept(
+    params: &ResidualParams,
+    points: &[Vec4],
+    rgb_of: &[Vec2],
+    boxes: &[Vec4],
+    bits: &[u32],
+    i: usize,
+) -> Option<Vec4> {
     if i >= params.n_points as usize {
-        return false;
+        return None;
     }
     let p = points[i];
     if p.w <= 0.0 {
-        return false;
+        return None;
     }
     let q = params.plane;
     let s = q[0] * p.x + q[1] * p.y + q[2] * p.z + q[3];
     if (s >= -params.below && s <= params.above) || !(s > 0.0) {
-        return false;
+        return None;
     }
     match params.mask {
-        0 => true,
-        2 => bits.get(i / 32).is_some_and(|w| w & (1 << (i % 32)) != 0),
+        0 => Some(p),
+        2 => bits.get(i / 32).is_some_and(|w| w & (1 << (i % 32)) != 0).then_some(p),
         _ => {
             let n = (params.n_boxes as usize).min(boxes.len());
-            in_boxes(params, p, i, rgb_of, &boxes[..n], params.margin)
+            match box_tag(params, p, i, rgb_of, &boxes[..n], params.margin) {
+                0 => None,
+                t => Some(p.truncate().extend(t as f32)),
+            }
         }
     }
 }
@@ -38,9 +57,16 @@ pub fn keep(params: &ResidualParams, points: &[Vec4], rgb_of: &[Vec2], boxes: &[
 /// boxes were made ([`mask_pixel`]), falls in one of `boxes` through `rgb_of`.
 #[inline]
 pub fn in_boxes(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], boxes: &[Vec4], margin: f32) -> bool {
+    box_tag(params, p, i, rgb_of, boxes, margin) != 0
+}
+
+/// Mask 1's box tag of point `p` (pixel `i` now), looked up where it was
+/// when the boxes were made: 0 outside every box.
+#[inline]
+pub fn box_tag(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], boxes: &[Vec4], margin: f32) -> u32 {
     mask_pixel(params, p, i)
         .and_then(|j| rgb_of.get(j))
-        .is_some_and(|&q| crate::cpu::mask_warp::inside(boxes, q, margin))
+        .map_or(0, |&q| crate::cpu::mask_warp::tag(boxes, q, margin))
 }
 
 /// The shader's `mask_pixel`: the depth pixel point `p` (pixel `i` now) had
@@ -80,11 +106,7 @@ pub fn residual(
 ) -> usize {
     out_points.clear();
     let n = (params.n_points as usize).min(points.len());
-    out_points.extend(
-        (0..n)
-            .filter(|&i| keep(params, points, rgb_of, boxes, bits, i))
-            .map(|i| points[i]),
-    );
+    out_points.extend((0..n).filter_map(|i| kept(params, points, rgb_of, boxes, bits, i)));
     out_points.len()
 }
 

@@ -46,6 +46,18 @@ impl DetBox {
         ((self.x1 - self.x0).max(0.0) as f64) * ((self.y1 - self.y0).max(0.0) as f64)
     }
 
+    /// |A ∩ B| / min(|A|, |B|): how much of the smaller box the other covers.
+    pub fn overlap_of_smaller(&self, o: &DetBox) -> f64 {
+        let iw = (self.x1.min(o.x1) - self.x0.max(o.x0)).max(0.0) as f64;
+        let ih = (self.y1.min(o.y1) - self.y0.max(o.y0)).max(0.0) as f64;
+        let small = self.area().min(o.area());
+        if small > 0.0 {
+            iw * ih / small
+        } else {
+            0.0
+        }
+    }
+
     /// Eq. 4.3: |A ∩ B| / |A ∪ B| (0 for empty boxes).
     pub fn iou(&self, o: &DetBox) -> f64 {
         let iw = (self.x1.min(o.x1) - self.x0.max(o.x0)).max(0.0) as f64;
@@ -237,6 +249,40 @@ pub fn pr_curve(images: &[(Vec<DetBox>, Vec<DetBox>)], cts: &[f32], min_iou: f64
         .collect()
 }
 
+/// The boxes the depth mask takes ([`crate::pipeline::BoxMask::Boxes`]):
+/// those scoring above C_t `confidence`, as inclusive pixel boxes (x0, y0,
+/// x1, y1). A box that lies mostly (≥ [`NESTED`] of its area) inside another
+/// is one object seen twice, say a spear's top and the whole spear, which
+/// non-maximum suppression at an IOU threshold keeps: the two become their
+/// union, so that the cluster stage, which keeps boxes apart
+/// ([`crate::cpu::mask_warp::tag`]), does not cut that object in two.
+pub fn mask_boxes(dets: impl IntoIterator<Item = DetBox>, confidence: f32) -> Vec<glam::Vec4> {
+    let mut kept: Vec<DetBox> = Vec::new();
+    for d in dets.into_iter().filter(|b| b.score > confidence) {
+        let mut d = d;
+        // Merge until no kept box nests with `d` (a union can nest with more).
+        while let Some(k) = kept.iter().position(|k| k.overlap_of_smaller(&d) >= NESTED) {
+            let k = kept.swap_remove(k);
+            d = DetBox {
+                x0: d.x0.min(k.x0),
+                y0: d.y0.min(k.y0),
+                x1: d.x1.max(k.x1),
+                y1: d.y1.max(k.y1),
+                score: d.score.max(k.score),
+                ..d
+            };
+        }
+        kept.push(d);
+    }
+    kept.into_iter()
+        .map(|b| glam::Vec4::new(b.x0, b.y0, b.x1 - 1.0, b.y1 - 1.0))
+        .collect()
+}
+
+/// The share of a box's area inside another above which [`mask_boxes`]
+/// takes the two for one object.
+pub const NESTED: f64 = 0.6;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -250,6 +296,35 @@ mod tests {
             score,
             class: 1,
         }
+    }
+
+    #[test]
+    fn nested_boxes_merge_and_neighbours_stay_apart() {
+        let d = [
+            b(0.0, 0.0, 10.0, 40.0, 0.99),  // a spear
+            b(1.0, 0.0, 9.0, 12.0, 0.97),   // its top again (all inside): merged
+            b(8.0, 0.0, 18.0, 40.0, 0.98),  // its neighbour, 20 % overlap: kept
+            b(30.0, 0.0, 40.0, 40.0, 0.50), // below C_t: dropped
+            b(8.0, 30.0, 17.0, 46.0, 0.96), // 62.5 % inside the neighbour: merged
+        ];
+        let m = mask_boxes(d, 0.94);
+        assert_eq!(
+            m,
+            [
+                glam::Vec4::new(0.0, 0.0, 9.0, 39.0),
+                glam::Vec4::new(8.0, 0.0, 17.0, 45.0)
+            ]
+        );
+        // The union of a merge can swallow a third box it now nests with.
+        let m = mask_boxes(
+            [
+                b(0.0, 0.0, 10.0, 10.0, 1.0),
+                b(10.0, 0.0, 20.0, 10.0, 1.0),
+                b(4.0, 0.0, 16.0, 10.0, 1.0),
+            ],
+            0.5,
+        );
+        assert_eq!(m, [glam::Vec4::new(0.0, 0.0, 19.0, 9.0)]);
     }
 
     #[test]

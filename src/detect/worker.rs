@@ -68,11 +68,7 @@ impl DetectorWorker {
                     let result = run.unwrap_or_else(|_| Err(Error::Frame("the detector panicked".into())));
                     match result {
                         Ok(b) => {
-                            let boxes = b
-                                .into_iter()
-                                .filter(|b| b.score > confidence)
-                                .map(|b| Vec4::new(b.x0, b.y0, b.x1 - 1.0, b.y1 - 1.0))
-                                .collect();
+                            let boxes = crate::detect::mask_boxes(b, confidence);
                             let new = LatestBoxes {
                                 frame: job.frame,
                                 robot_x: job.robot_x,
