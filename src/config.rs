@@ -21,6 +21,9 @@ pub struct Config {
     /// Spear models.
     pub model: crate::spear::SpearModelConfig,
     pub gpu: GpuConfig,
+    /// Lengths of detections whose top may be hidden left out of the
+    /// register's mean (off by default, as in the thesis).
+    pub top_view: crate::spear::TopViewConfig,
 }
 
 impl Config {

@@ -37,6 +37,8 @@ pub struct EngineConfig {
     /// Clusters one GPU frame keeps (the readback's size; a frame with more
     /// is dropped with an error saying so); 0 = 256.
     pub gpu_max_clusters: u32,
+    /// When a detection's top may be hidden, its length is not averaged.
+    pub top_view: crate::spear::TopViewConfig,
 }
 
 /// Where the depth camera sits on the robot (the AHR-1 mount).
@@ -57,6 +59,8 @@ pub struct EngineStats {
     /// Frames that failed (a corrupt frame, a stage error): dropped and counted.
     pub dropped: u64,
     pub detections: u64,
+    /// Detections whose top may be hidden (their lengths are not averaged).
+    pub hidden_tops: u64,
     pub primaries: u64,
     /// Frames masked with the detector thread's boxes ([`Engine::frame_with_boxes`]),
     /// and how many frames old those boxes were: in sum (for the mean) and at most.
@@ -100,6 +104,8 @@ pub struct Engine<M: MotionController> {
     mask_kernel: Option<crate::gpu::mask_warp::MaskWarp>,
     /// The depth camera, for boxes made at an earlier pose.
     mask_params: crate::layout::ResidualParams,
+    /// Is a spear's top seen (else its length does not count)?
+    top_view: crate::spear::TopView,
     /// The CPU backend's whole frame (allocation-free); `None` on the GPU backend.
     frame_pipe: Option<Box<crate::pipeline::FramePipeline>>,
     /// The GPU backend's whole frame, one submission (RANSAC); `None` on the
@@ -146,6 +152,7 @@ impl<M: MotionController> Engine<M> {
             (None, None) => Some(CloudStage::new(&backend, &calib, &Default::default())?),
             _ => None,
         };
+        let top_view = cfg.top_view.clone();
         Ok(Engine {
             register: Register::new(cfg.register.clone()),
             arm: Arm::new(cfg.arm.clone()),
@@ -162,6 +169,7 @@ impl<M: MotionController> Engine<M> {
             t_arm: f64::NEG_INFINITY,
             mask_kernel: None,
             mask_params: crate::layout::ResidualParams::default().with_camera(&calib),
+            top_view: crate::spear::TopView::new(&calib, top_view),
             frame_pipe,
             gpu_pipe,
             stats: EngineStats::default(),
@@ -288,7 +296,15 @@ impl<M: MotionController> Engine<M> {
             (None, None) => None,
         };
         if let Some(out) = out {
-            register_spears(&mut self.register, &mut self.stats, self.speed, &to_world, &out.spears);
+            let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
+            register_spears(
+                &mut self.register,
+                &mut self.stats,
+                self.speed,
+                &to_world,
+                &hidden,
+                &out.spears,
+            );
             return Ok(());
         }
         let stage = self
@@ -361,7 +377,15 @@ impl<M: MotionController> Engine<M> {
             _ => apply_mask(&cloud, &mask),
         };
         let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
-        register_spears(&mut self.register, &mut self.stats, self.speed, &to_world, &models);
+        let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
+        register_spears(
+            &mut self.register,
+            &mut self.stats,
+            self.speed,
+            &to_world,
+            &hidden,
+            &models,
+        );
         Ok(())
     }
 
@@ -394,11 +418,16 @@ fn register_spears(
     stats: &mut EngineStats,
     speed: f64,
     to_world: &dyn Fn(DVec3) -> DVec3,
+    top_hidden: &dyn Fn([f64; 3]) -> bool,
     spears: &[crate::spear::SpearObservation],
 ) {
     let dets: Vec<_> = spears
         .iter()
-        .map(|m| (to_world(DVec3::from_array(m.base)).to_array(), m.length))
+        .map(|m| {
+            let length = (!top_hidden(m.top)).then_some(m.length);
+            stats.hidden_tops += length.is_none() as u64;
+            (to_world(DVec3::from_array(m.base)).to_array(), length)
+        })
         .collect();
     stats.detections += dets.len() as u64;
     register.set_ground_speed(speed);

@@ -275,6 +275,15 @@ enum EvalCmd {
         /// Section length, metres.
         #[arg(long, default_value_t = 10.0)]
         length: f64,
+        /// Spears are cleared from this many metres before each section (the
+        /// thesis' "small zone", line ~7691, so that the arm is idle when the
+        /// section begins; its size is not given). Default: the rails'
+        /// workspace length along the row, the arm's reach.
+        #[arg(long)]
+        cleared: Option<f64>,
+        /// More `field-nz` overrides for the rows, e.g. `eligible=0.37,density=10`.
+        #[arg(long, default_value = "")]
+        row: String,
         /// Camera frame rate, frames/s (the thesis' pipeline delivered fewer than its Kinect's 30).
         #[arg(long, default_value_t = 10.0)]
         fps: f64,
@@ -908,6 +917,8 @@ fn main() -> anyhow::Result<()> {
                     speeds,
                     sections,
                     length,
+                    cleared,
+                    row,
                     fps,
                     strategy,
                     detector,
@@ -923,6 +934,8 @@ fn main() -> anyhow::Result<()> {
                 speeds,
                 sections,
                 section_length: length,
+                cleared,
+                row,
                 fps,
                 seed,
                 detector: detector.clone(),
@@ -1118,6 +1131,7 @@ fn engine_config(cfg: &Config) -> asparagus_vision::engine::EngineConfig {
         arm_rate_hz: 100.0,
         pipeline: cfg.spear_pipeline().for_field(),
         gpu_max_clusters: cfg.gpu.max_clusters,
+        top_view: cfg.top_view.clone(),
         ..Default::default()
     }
 }

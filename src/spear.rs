@@ -110,6 +110,83 @@ pub struct SpearObservation {
     pub cluster_id: usize,
 }
 
+/// Is a spear's top seen, or may the spear go on where the camera cannot
+/// see? Looking along the row, a spear is often crossed by a nearer one or a
+/// leaf: its cluster ends where the occluder begins, and its length is then
+/// only a lower bound. With `rows` > 0 the register averages only the
+/// lengths of detections whose top is seen against something farther away
+/// ([`crate::track::register::Register::sighting`]); off by default, as in
+/// the thesis (every length counts). On `eval harvest` (`[top_view] rows =
+/// 3` in the configuration) it raises Harvests recall at 0.3 m/s and lowers
+/// Targets Only precision at 0.7 m/s: the lengths it leaves out are short
+/// ones, so short spears whose clusters take in something taller are
+/// classified harvestable more often.
+/// Most short far-range lengths come from clusters broken by range noise and
+/// flying pixels, not from occluders, and this test does not see those.
+///
+/// The test, on the raw depth image (so both backends share it): project
+/// the model's top point into the depth image (pinhole and Brown-Conrady);
+/// the top may be hidden when any of the `rows` pixels above it, in its
+/// column and the two beside it, holds a return nearer the camera than the
+/// top by more than `closer` metres, or lies beyond the image's edge.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TopViewConfig {
+    /// Rows above the top to look at (default 0: never hidden, every length
+    /// counts, as in the thesis; 3 is a working value).
+    pub rows: u32,
+    /// A return this much nearer than the top hides it, metres (default 0.03).
+    pub closer: f64,
+}
+
+impl Default for TopViewConfig {
+    fn default() -> Self {
+        TopViewConfig { rows: 0, closer: 0.03 }
+    }
+}
+
+/// [`TopViewConfig`]'s test for one camera.
+#[derive(Clone, Debug)]
+pub struct TopView {
+    pub cfg: TopViewConfig,
+    calib: crate::calib::CameraCalibration,
+}
+
+impl TopView {
+    pub fn new(calib: &crate::calib::CameraCalibration, cfg: TopViewConfig) -> Self {
+        TopView {
+            cfg,
+            calib: calib.clone(),
+        }
+    }
+
+    /// May the top point `top` (camera frame, metres) be hidden in `depth`?
+    /// A frame of another size than the calibration's: always.
+    pub fn hidden(&self, depth: &crate::frame::DepthFrame, top: [f64; 3]) -> bool {
+        let c = &self.calib;
+        if self.cfg.rows == 0 {
+            return false;
+        }
+        if !(top[2] > 0.0) || (depth.width, depth.height) != (c.width, c.height) {
+            return true;
+        }
+        let (xd, yd) = c.distortion.distort(top[0] / top[2], top[1] / top[2]);
+        let (u, v) = ((c.fx * xd + c.cx).round(), (c.fy * yd + c.cy).round());
+        let rows = self.cfg.rows as f64;
+        if !(u >= 1.0 && u <= c.width as f64 - 2.0 && v >= rows && v < c.height as f64) {
+            return true;
+        }
+        let (u, v, w) = (u as usize, v as usize, c.width as usize);
+        let near = top[2] - self.cfg.closer;
+        (v - self.cfg.rows as usize..v).any(|r| {
+            (u - 1..=u + 1).any(|q| {
+                let d = depth.data[r * w + q];
+                d != 0 && (d as f64 * c.depth_scale) < near
+            })
+        })
+    }
+}
+
 /// Height of `p` above `plane` in f64 (the reference's test of "above the soil").
 pub fn height_above(plane: &[f64; 4], p: Vec4) -> f64 {
     height(plane, v3(p))
@@ -364,6 +441,49 @@ pub fn spear_model_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A top seen against the soil behind counts; a nearer return just above
+    /// it, or the image's edge, hides it; `rows` 0 turns the test off.
+    #[test]
+    fn a_top_is_hidden_by_something_nearer_just_above_it() {
+        let mut calib = crate::sim::kinect_v2();
+        calib.distortion = Default::default();
+        let (w, h) = (calib.width as usize, calib.height as usize);
+        // Everything 2.0 m away (z), a spear top at pixel (300, 200), 1.5 m.
+        let mut depth = vec![2000u16; w * h];
+        let top = [
+            (300.0 - calib.cx) * 1.5 / calib.fx,
+            (200.0 - calib.cy) * 1.5 / calib.fy,
+            1.5,
+        ];
+        depth[200 * w + 300] = 1500;
+        let frame = |d: &Vec<u16>| crate::frame::DepthFrame::new(w as u32, h as u32, d.clone()).unwrap();
+        let view = TopView::new(&calib, TopViewConfig { rows: 3, closer: 0.03 });
+        assert!(!view.hidden(&frame(&depth), top), "seen against the soil");
+        // A leaf 40 mm nearer, three rows up and one column over: hidden.
+        let mut leaf = depth.clone();
+        leaf[197 * w + 301] = 1460;
+        assert!(view.hidden(&frame(&leaf), top));
+        // 20 mm nearer is within `closer` (noise, the tip itself): seen.
+        let mut tip = depth.clone();
+        tip[199 * w + 300] = 1480;
+        assert!(!view.hidden(&frame(&tip), top));
+        // Four rows up is beyond `rows`: seen; an invalid pixel (0) hides nothing.
+        let mut far = depth.clone();
+        far[196 * w + 300] = 1000;
+        far[199 * w + 299] = 0;
+        assert!(!view.hidden(&frame(&far), top));
+        // At the top edge of the image, or behind the camera: hidden.
+        let edge = [top[0], (1.0 - calib.cy) * 1.5 / calib.fy, 1.5];
+        assert!(view.hidden(&frame(&depth), edge));
+        assert!(view.hidden(&frame(&depth), [0.0, 0.0, -1.0]));
+        // A frame of another size: hidden (no pixel to trust).
+        let small = crate::frame::DepthFrame::new(4, 4, vec![0; 16]).unwrap();
+        assert!(view.hidden(&small, top));
+        // Off.
+        let off = TopView::new(&calib, TopViewConfig::default());
+        assert!(!off.hidden(&frame(&leaf), top));
+    }
 
     /// Front half of a vertical cylinder of radius 10 mm (axis at x = 0, z = 0.9 in the camera frame; the
     /// soil plane y = 0.3 with the camera above it: plane (0, -1, 0, 0.3)),

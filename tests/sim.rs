@@ -275,7 +275,29 @@ fn field_rows_have_the_thesis_density_and_eligibility() {
         eligible * 100.0
     );
     assert!((per_m - 12.7).abs() < 0.05);
-    assert!((eligible - 0.37).abs() < 0.06, "{eligible}");
+    // Table 5.4: 223 eligible of 761 spears (see src/sim/profile.rs).
+    assert!((eligible - 0.293).abs() < 0.05, "{eligible}");
+}
+
+/// The thesis cleared a zone before each test section: no spear stands
+/// there, and the rest of the row keeps its density.
+#[test]
+fn a_cleared_zone_holds_no_spears() {
+    let p = Profile::parse("field-nz:clear_from=5,clear_to=7").unwrap();
+    let s = Simulator::new(p.clone(), TofConfig::off(), 9, 1).unwrap();
+    let inside = s.scene.spears.iter().filter(|x| (5.0..7.0).contains(&x.base.x)).count();
+    // Pair partners and hidden spears stand a few cm from their primary.
+    assert!(inside <= 2, "{inside} spears in the cleared zone");
+    let per_m = s.scene.spears.len() as f64 / (p.length - 2.0);
+    assert!((per_m - 12.7).abs() < 0.3, "{per_m} spears/m outside the zone");
+    let plain = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::off(), 9, 1).unwrap();
+    let before = plain
+        .scene
+        .spears
+        .iter()
+        .filter(|x| (5.0..7.0).contains(&x.base.x))
+        .count();
+    assert!(before > 15, "{before} spears there without the zone");
 }
 
 #[test]

@@ -2,7 +2,9 @@
 //! ~7485-8060, Table 5.4) on simulated `field-nz` rows. Per ground speed,
 //! `sections` test sections of `section_length` metres, each its own seeded
 //! row with a run-up so that the robot is at speed and the register and arm
-//! are in their steady state before the section; the engine runs end to end
+//! are in their steady state before the section, and, as the thesis did
+//! (line ~7691), no spears in the last `cleared` metres before it, so that
+//! the arm is idle when the section begins; the engine runs end to end
 //! on the CPU backend with the rails as a kinematic model ([`SimRails`]),
 //! and the ground truth is the simulator's: every spear whose base lies in
 //! the section, eligible when its z-height is at least h_t (the thesis used
@@ -44,6 +46,11 @@ pub struct HarvestEval {
     pub speeds: Vec<f64>,
     pub sections: usize,
     pub section_length: f64,
+    /// Metres before each section cleared of spears (the thesis' protocol);
+    /// `None`: the rails' workspace length along the row (the arm's reach).
+    pub cleared: Option<f64>,
+    /// More `field-nz` profile overrides (`key=value,…`; empty for none).
+    pub row: String,
     /// Camera frame rate, frames/s.
     pub fps: f64,
     pub seed: u64,
@@ -191,7 +198,19 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     // Run until the arm's home has passed the section's end.
     let x_end = b + cfg.arm.camera_ahead + 0.5;
     let frames = (x_end / speed * e.fps).ceil() as usize + 1;
-    let profile = Profile::parse(&format!("field-nz:speed={speed},fps={},length={}", e.fps, x_end + 4.0))?;
+    let ws = &cfg.arm.rails.workspace;
+    let cleared = e.cleared.unwrap_or(ws.max[0] - ws.min[0]).max(0.0);
+    let extra = if e.row.is_empty() {
+        String::new()
+    } else {
+        format!(",{}", e.row)
+    };
+    let profile = Profile::parse(&format!(
+        "field-nz:speed={speed},fps={},length={},clear_from={},clear_to={a}{extra}",
+        e.fps,
+        x_end + 4.0,
+        a - cleared,
+    ))?;
     let sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
     let p = &sim.profile;
     let mount = Mount {

@@ -10,7 +10,11 @@
 //!   plate, camera 0.9 m up at 45°. `dowel-grid:pos=12`.
 //! - `field-nz` (chapter 5's New Zealand trials): a flat bed with roughness,
 //!   bumps and dips (SE3, Table 5.5), about 12.7 spears per metre of row with
-//!   about 37 % of them harvest-eligible (h_t = 230 mm, line ~1760), close
+//!   about 29 % of them harvest-eligible (h_t = 230 mm, line ~1760): Table
+//!   5.4's Harvests block gives its sections' eligible spears (TP + FN =
+//!   entries / (1 + R (1/P − 1)): 74, 65 and 84) and its All Detections
+//!   block all of their spears (the entries: 257, 252 and 252, the "761
+//!   ground-truth z-height measurements" of line ~7668), 223 / 761; close
 //!   pairs (CE2), hidden spears (CE1), malformed and ferning spears (CE3),
 //!   fallen spears, weeds, clods and stones; camera 0.95 m up at 45° looking
 //!   along the row (AHR-1, line ~4660), moving at 0.3 m/s, 30 frames/s.
@@ -59,7 +63,14 @@ pub struct Profile {
     /// Clutter level (lab-sandbox), 0-6.
     pub clutter: u32,
     pub spears_per_m: f64,
+    /// Share of spears drawn at or above h_t (before malformed, fallen and
+    /// hidden ones, which the truth does not count as eligible).
     pub eligible_fraction: f64,
+    /// No spear stands with its base x in [clear.0, clear.1) (row layout):
+    /// the thesis' field trial cleared "a small zone immediately before each
+    /// test section" so that the arm was idle when the section began (line
+    /// ~7691). Empty by default.
+    pub clear: (f64, f64),
     /// Harvest height threshold h_t, metres.
     pub h_t: f64,
     pub spear_height_max: f64,
@@ -106,7 +117,8 @@ impl Profile {
             fps: 30.0,
             clutter: 0,
             spears_per_m: 12.7,
-            eligible_fraction: 0.37,
+            eligible_fraction: 0.29,
+            clear: (0.0, 0.0),
             h_t: 0.23,
             spear_height_max: 0.35,
             diameter: (0.008, 0.025),
@@ -237,6 +249,8 @@ impl Profile {
                 "height" => p.camera_height = num()?,
                 "density" => p.spears_per_m = num()?,
                 "eligible" => p.eligible_fraction = num()?,
+                "clear_from" => p.clear.0 = num()?,
+                "clear_to" => p.clear.1 = num()?,
                 "length" => p.length = num()?,
                 "lighting" => p.lighting = v.parse().map_err(Error::Config)?,
                 _ => return Err(Error::Config(format!("unknown profile override {k:?}"))),
@@ -306,13 +320,20 @@ impl Profile {
                 }
             }
             Layout::Row => {
-                // Spears per metre counts every spear: primaries, pair partners and hidden ones.
-                let n = (self.spears_per_m * self.length).round() as usize;
+                // Spears per metre counts every spear: primaries, pair partners and
+                // hidden ones, over the row less its cleared zone.
+                let row = (self.start_x + 0.3, self.start_x + self.length);
+                let cleared = (self.clear.1.min(row.1) - self.clear.0.max(row.0)).max(0.0);
+                let share = 1.0 - cleared / (row.1 - row.0).max(1e-9);
+                let n = (self.spears_per_m * self.length * share).round() as usize;
                 for k in 0u64.. {
                     if b.scene.spears.len() >= n {
                         break;
                     }
                     let x = self.start_x + 0.3 + (self.length - 0.3) * u(1, k);
+                    if x >= self.clear.0 && x < self.clear.1 {
+                        continue;
+                    }
                     let y = self.spread_y * super::tof::gaussian(seed ^ 0x5EED, k).clamp(-3.0, 3.0);
                     let tilt = self.max_tilt_deg * u(3, k).powi(2);
                     let az = u(4, k) * std::f64::consts::TAU;

@@ -5,7 +5,9 @@
 //! otherwise it is a secondary detection of the nearest entry and joins its
 //! point and length lists (a frame's detections are associated together,
 //! at most one per entry: [`Register::detect_frame`]). The base point is the mean of the point list;
-//! harvestable when the mean length reaches h_t; confirmed when the entry
+//! harvestable when the mean length reaches h_t (the mean of the lengths
+//! measured: a spear whose top may be hidden is a sighting whose base counts
+//! and whose length does not, [`Register::sighting`]); confirmed when the entry
 //! has more than T_R detections (T_R shrinking with ground speed:
 //! [`RegisterConfig::t_r_speed`]); entries are cropped once their base is
 //! behind the reach of the arm.
@@ -55,6 +57,7 @@ pub struct Entry {
     pub id: u64,
     /// World-frame base points, primary detection first.
     pub points: Vec<[f64; 3]>,
+    /// The measured lengths (a detection whose top may be hidden has none).
     pub lengths: Vec<f64>,
     /// Mean of `points`.
     pub base: [f64; 3],
@@ -112,7 +115,14 @@ impl Register {
 
     /// Add one detection: a base point in the world frame and a length.
     pub fn detect(&mut self, base: [f64; 3], length: f64) -> Detection {
-        if !(base.iter().all(|v| v.is_finite()) && length.is_finite()) {
+        self.sighting(base, Some(length))
+    }
+
+    /// Add one detection whose length may be unknown (`None`: the spear's top
+    /// may be hidden, behind something nearer or beyond the frame's edge, so
+    /// its base counts and its length does not).
+    pub fn sighting(&mut self, base: [f64; 3], length: Option<f64>) -> Detection {
+        if !finite(&(base, length)) {
             return Detection::Rejected;
         }
         let bp = DVec3::from_array(base);
@@ -138,12 +148,12 @@ impl Register {
     /// detection left without an entry is primary and opens one. Without
     /// `one_per_frame` this is [`Register::detect`] in order. Returns what
     /// each detection did, in order.
-    pub fn detect_frame(&mut self, dets: &[([f64; 3], f64)]) -> Vec<Detection> {
+    /// A length of `None` is a sighting without a length ([`Register::sighting`]).
+    pub fn detect_frame(&mut self, dets: &[([f64; 3], Option<f64>)]) -> Vec<Detection> {
         if !self.cfg.one_per_frame {
-            return dets.iter().map(|&(b, l)| self.detect(b, l)).collect();
+            return dets.iter().map(|&(b, l)| self.sighting(b, l)).collect();
         }
         let mut out = vec![Detection::Rejected; dets.len()];
-        let finite = |&(b, l): &([f64; 3], f64)| b.iter().all(|v| v.is_finite()) && l.is_finite();
         let mut pairs = Vec::new();
         for (i, d) in dets.iter().enumerate().filter(|(_, d)| finite(d)) {
             let bp = DVec3::from_array(d.0);
@@ -178,29 +188,30 @@ impl Register {
     }
 
     /// A secondary detection of entry `k`.
-    fn join(&mut self, k: usize, base: [f64; 3], length: f64) -> Detection {
+    fn join(&mut self, k: usize, base: [f64; 3], length: Option<f64>) -> Detection {
         let t_r = self.t_r();
         let e = &mut self.entries[k];
         e.points.push(base);
-        e.lengths.push(length);
+        e.lengths.extend(length);
         let n = e.points.len() as f64;
         let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
         e.base = m.to_array();
-        e.harvestable = e.lengths.iter().sum::<f64>() / n >= self.cfg.h_t;
+        e.harvestable = harvestable(&e.lengths, self.cfg.h_t);
         e.confirmed = e.points.len() > t_r;
         Detection::Secondary(e.id)
     }
 
     /// A primary detection: a new entry.
-    fn open(&mut self, base: [f64; 3], length: f64) -> Detection {
+    fn open(&mut self, base: [f64; 3], length: Option<f64>) -> Detection {
         let id = self.next_id;
         self.next_id += 1;
+        let lengths: Vec<f64> = length.into_iter().collect();
         self.entries.push(Entry {
             id,
             points: vec![base],
-            lengths: vec![length],
+            harvestable: harvestable(&lengths, self.cfg.h_t),
+            lengths,
             base,
-            harvestable: length >= self.cfg.h_t,
             confirmed: 1 > self.t_r(),
             attainable: true,
             harvested: false,
@@ -225,6 +236,17 @@ impl Register {
     pub fn get_mut(&mut self, id: u64) -> Option<&mut Entry> {
         self.entries.iter_mut().find(|e| e.id == id)
     }
+}
+
+/// A detection usable by the register: a finite base point and a finite
+/// length, or none.
+fn finite(&(b, l): &([f64; 3], Option<f64>)) -> bool {
+    b.iter().all(|v| v.is_finite()) && l.is_none_or(f64::is_finite)
+}
+
+/// Harvestable: the mean of the measured lengths reaches h_t (none measured: not yet).
+fn harvestable(lengths: &[f64], h_t: f64) -> bool {
+    !lengths.is_empty() && lengths.iter().sum::<f64>() / lengths.len() as f64 >= h_t
 }
 
 #[cfg(test)]
@@ -282,9 +304,28 @@ mod tests {
     }
 
     #[test]
+    fn a_sighting_without_a_length_moves_the_base_but_not_the_length() {
+        let mut r = Register::new(RegisterConfig::default());
+        // Top hidden: no length yet, so not harvestable.
+        assert_eq!(r.sighting([1.0, 0.0, 0.0], None), Detection::Primary(1));
+        assert!(!r.get(1).unwrap().harvestable);
+        r.sighting([1.002, 0.0, 0.0], Some(0.25));
+        // Two views with the top hidden, had they counted 0.10 each, would
+        // have made the mean 0.15 < h_t.
+        r.sighting([1.004, 0.0, 0.0], None);
+        r.sighting([1.006, 0.0, 0.0], None);
+        let e = r.get(1).unwrap();
+        assert_eq!(e.lengths, vec![0.25]);
+        assert_eq!(e.points.len(), 4);
+        assert!((e.base[0] - 1.003).abs() < 1e-12);
+        assert!(e.harvestable && e.confirmed);
+        assert_eq!(r.sighting([1.0, 0.0, 0.0], Some(f64::INFINITY)), Detection::Rejected);
+    }
+
+    #[test]
     fn one_frame_two_spears_closer_than_d_t_are_two_entries() {
         // Two spears 25 mm apart (closer than d_T = 30 mm), seen apart in one frame.
-        let frame = [([1.0, 0.0, 0.0], 0.30), ([1.025, 0.0, 0.0], 0.20)];
+        let frame = [([1.0, 0.0, 0.0], Some(0.30)), ([1.025, 0.0, 0.0], Some(0.20))];
         let mut thesis = Register::new(RegisterConfig {
             one_per_frame: false,
             ..Default::default()
@@ -299,7 +340,7 @@ mod tests {
         );
         // Next frame, listed the other way round and 2 mm on: each joins its own
         // entry, nearest pairs first, although both lie within d_T of both.
-        let next = [([1.027, 0.0, 0.0], 0.22), ([1.002, 0.0, 0.0], 0.32)];
+        let next = [([1.027, 0.0, 0.0], Some(0.22)), ([1.002, 0.0, 0.0], Some(0.32))];
         assert_eq!(
             r.detect_frame(&next),
             vec![Detection::Secondary(2), Detection::Secondary(1)]
@@ -310,12 +351,12 @@ mod tests {
         // Three detections near one entry of a fresh register: the nearest
         // joins it, the others open entries; a non-finite one is rejected.
         let mut q = Register::new(RegisterConfig::default());
-        q.detect_frame(&[([0.0, 0.0, 0.0], 0.1)]);
+        q.detect_frame(&[([0.0, 0.0, 0.0], Some(0.1))]);
         let d = q.detect_frame(&[
-            ([0.02, 0.0, 0.0], 0.1),
-            ([f64::NAN, 0.0, 0.0], 0.1),
-            ([0.0, 0.01, 0.0], 0.1),
-            ([0.0, -0.025, 0.0], 0.1),
+            ([0.02, 0.0, 0.0], Some(0.1)),
+            ([f64::NAN, 0.0, 0.0], Some(0.1)),
+            ([0.0, 0.01, 0.0], Some(0.1)),
+            ([0.0, -0.025, 0.0], Some(0.1)),
         ]);
         assert_eq!(
             d,
