@@ -55,3 +55,14 @@ fn decode(u: u32) -> f32 {
     }
     return bitcast<f32>(~u);
 }
+
+/// How far RGB pixel `q` lies from box `r`'s centre across the image
+/// (|q.x − centre x|), when `r` grown by `m` holds it; −1 when it does not
+/// (boxes with x1 < x0 or y1 < y0 hold nothing). The box tag's step
+/// (src/cpu/mask_warp.rs::tag), shared by mask_warp and residual.
+fn box_distance(r: vec4<f32>, q: vec2<f32>, m: f32) -> f32 {
+    if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
+        return abs(q.x - 0.5 * (r.x + r.z));
+    }
+    return -1.0;
+}

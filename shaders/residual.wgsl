@@ -84,17 +84,13 @@ fn mask_pixel(p: vec4<f32>, i: u32) -> u32 {
 /// whose centre is nearest across the image, ties to the smaller index; 0
 /// when none holds it (src/cpu/mask_warp.rs::tag, as mask_warp.wgsl's `tag`).
 fn tag(q: vec2<f32>) -> u32 {
-    let m = params.margin;
     var t = 0u;
     var best = 3.0e38;
     for (var b = 0u; b < params.n_boxes; b = b + 1u) {
-        let r = boxes[b];
-        if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
-            let d = abs(q.x - 0.5 * (r.x + r.z));
-            if d < best {
-                best = d;
-                t = b + 1u;
-            }
+        let d = box_distance(boxes[b], q, params.margin);
+        if d >= 0.0 && d < best {
+            best = d;
+            t = b + 1u;
         }
     }
     return t;

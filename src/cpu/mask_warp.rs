@@ -91,12 +91,19 @@ pub fn inside(boxes: &[Vec4], q: Vec2, m: f32) -> bool {
 pub fn tag(boxes: &[Vec4], q: Vec2, m: f32) -> u32 {
     let mut best = (0u32, f32::INFINITY);
     for (b, r) in boxes.iter().enumerate() {
-        if r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m {
-            let d = (q.x - 0.5 * (r.x + r.z)).abs();
+        if let Some(d) = box_distance(*r, q, m) {
             if d < best.1 {
                 best = (b as u32 + 1, d);
             }
         }
     }
     best.0
+}
+
+/// |q.x − box centre x| when box `r` grown by `m` holds `q`, else `None`
+/// (common.wgsl's `box_distance`).
+#[inline]
+fn box_distance(r: Vec4, q: Vec2, m: f32) -> Option<f32> {
+    (r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m)
+        .then(|| (q.x - 0.5 * (r.x + r.z)).abs())
 }
