@@ -329,12 +329,15 @@ impl<M: MotionController> Engine<M> {
                     .enumerate()
                     .map(|(i, &p)| {
                         // Kept points carry their box tag in w, as mask_warp writes them.
-                        match p.w != 0.0 {
-                            true => match crate::cpu::residual::box_tag(&mp, p, i, rgb_of, boxes, *margin) {
-                                0 => glam::Vec4::ZERO,
-                                t => p.truncate().extend(t as f32),
-                            },
-                            false => glam::Vec4::ZERO,
+                        let t = if p.w != 0.0 {
+                            crate::cpu::residual::box_tag(&mp, p, i, rgb_of, boxes, *margin)
+                        } else {
+                            0
+                        };
+                        if t != 0 {
+                            p.truncate().extend(t as f32)
+                        } else {
+                            glam::Vec4::ZERO
                         }
                     })
                     .collect();

@@ -71,16 +71,10 @@ pub fn mask_warp(
     Ok(())
 }
 
-/// Is RGB pixel `q` inside one of `boxes` grown by `m` (degenerate boxes
-/// contain nothing)? The shader's test.
-#[inline]
-pub fn inside(boxes: &[Vec4], q: Vec2, m: f32) -> bool {
-    tag(boxes, q, m) != 0
-}
-
 /// Which box RGB pixel `q` belongs to: 1 + the index of the box (grown by
 /// `m`) whose centre is nearest to `q` across the image (|q.x − centre x|;
-/// ties to the smaller index), or 0 when no box holds it. The shaders' `tag`.
+/// ties to the smaller index), or 0 when no box holds it (degenerate boxes
+/// hold nothing). The shaders' `tag`.
 ///
 /// Kept points carry it in `w`, and the cluster stage links two points only
 /// when their tags are equal: the CNN saw one spear per box, so two spears

@@ -9,13 +9,7 @@ use glam::{Vec2, Vec4};
 
 use crate::layout::ResidualParams;
 
-/// The shader's test for pixel `i`.
-#[inline]
-pub fn keep(params: &ResidualParams, points: &[Vec4], rgb_of: &[Vec2], boxes: &[Vec4], bits: &[u32], i: usize) -> bool {
-    kept(params, points, rgb_of, boxes, bits, i).is_some()
-}
-
-/// The shader's `kept`: pixel `i`'s point as the kernel writes it, `None`
+/// The shader's `kept_w`: pixel `i`'s point as the kernel writes it, `None`
 /// when it is removed. With mask 1 its `w` becomes its box tag
 /// ([`crate::cpu::mask_warp::tag`]), which keeps spears of two boxes in two
 /// clusters; otherwise the point is written as it is (w = 1).
@@ -53,15 +47,9 @@ pub fn kept(
     }
 }
 
-/// Mask 1's test: point `p` (pixel `i` now), looked up where it was when the
-/// boxes were made ([`mask_pixel`]), falls in one of `boxes` through `rgb_of`.
-#[inline]
-pub fn in_boxes(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], boxes: &[Vec4], margin: f32) -> bool {
-    box_tag(params, p, i, rgb_of, boxes, margin) != 0
-}
-
 /// Mask 1's box tag of point `p` (pixel `i` now), looked up where it was
-/// when the boxes were made: 0 outside every box.
+/// when the boxes were made ([`mask_pixel`]) through `rgb_of`: 0 outside
+/// every box.
 #[inline]
 pub fn box_tag(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], boxes: &[Vec4], margin: f32) -> u32 {
     mask_pixel(params, p, i)

@@ -147,8 +147,8 @@ impl Register {
     /// (detection, entry) pairs within d_T are taken nearest first; a
     /// detection left without an entry is primary and opens one. Without
     /// `one_per_frame` this is [`Register::detect`] in order. Returns what
-    /// each detection did, in order.
-    /// A length of `None` is a sighting without a length ([`Register::sighting`]).
+    /// each detection did, in order. A length of `None` is a sighting
+    /// without a length ([`Register::sighting`]).
     pub fn detect_frame(&mut self, dets: &[([f64; 3], Option<f64>)]) -> Vec<Detection> {
         if !self.cfg.one_per_frame {
             return dets.iter().map(|&(b, l)| self.sighting(b, l)).collect();
