@@ -290,30 +290,38 @@ impl<M: MotionController> Engine<M> {
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
         let to_world = self.camera_to_world(robot_x);
-        let out = match (self.frame_pipe.as_mut(), self.gpu_pipe.as_mut()) {
-            (Some(pipe), _) => Some(pipe.run(depth, &mask)?),
-            (None, Some(pipe)) => Some(pipe.run(depth, &mask)?),
-            (None, None) => None,
+        // Without a whole-frame pipeline (MHM on the GPU), stage by stage.
+        let staged = if self.frame_pipe.is_none() && self.gpu_pipe.is_none() {
+            self.observe_in_stages(depth, &mask)?
+        } else {
+            Vec::new()
         };
-        if let Some(out) = out {
-            let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
-            register_spears(
-                &mut self.register,
-                &mut self.stats,
-                self.speed,
-                &to_world,
-                &hidden,
-                &out.spears,
-            );
-            return Ok(());
-        }
+        let spears = match (self.frame_pipe.as_mut(), self.gpu_pipe.as_mut()) {
+            (Some(pipe), _) => &pipe.run(depth, &mask)?.spears,
+            (None, Some(pipe)) => &pipe.run(depth, &mask)?.spears,
+            (None, None) => &staged,
+        };
+        let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
+        register_spears(
+            &mut self.register,
+            &mut self.stats,
+            self.speed,
+            &to_world,
+            &hidden,
+            spears,
+        );
+        Ok(())
+    }
+
+    /// The stage-by-stage reference path's spears of one frame (`spear::observe`).
+    fn observe_in_stages(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<Vec<crate::spear::SpearObservation>> {
         let stage = self
             .stage
             .as_mut()
             .ok_or_else(|| crate::Error::Config("the engine has no cloud stage".into()))?;
         let cloud = stage.run(depth)?;
         mask.check(cloud.points.len())?;
-        let masked = match &mask {
+        let masked = match mask {
             BoxMask::Boxes {
                 boxes,
                 rgb_of,
@@ -377,19 +385,9 @@ impl<M: MotionController> Engine<M> {
                     points,
                 }
             }
-            _ => apply_mask(&cloud, &mask),
+            _ => apply_mask(&cloud, mask),
         };
-        let (_, models) = observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?;
-        let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
-        register_spears(
-            &mut self.register,
-            &mut self.stats,
-            self.speed,
-            &to_world,
-            &hidden,
-            &models,
-        );
-        Ok(())
+        Ok(observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?.1)
     }
 
     /// Every entry seen so far: archived and current.

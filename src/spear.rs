@@ -179,9 +179,12 @@ impl TopView {
         let (u, v, w) = (u as usize, v as usize, c.width as usize);
         let near = top[2] - self.cfg.closer;
         (v - self.cfg.rows as usize..v).any(|r| {
+            // A frame whose data is short (its fields are public) hides the top.
             (u - 1..=u + 1).any(|q| {
-                let d = depth.data[r * w + q];
-                d != 0 && (d as f64 * c.depth_scale) < near
+                depth
+                    .data
+                    .get(r * w + q)
+                    .is_none_or(|&d| d != 0 && (d as f64 * c.depth_scale) < near)
             })
         })
     }
