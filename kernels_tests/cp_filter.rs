@@ -22,13 +22,7 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
         let Some((plane, rest, clusters, labels)) = clustered(cloud, 10) else {
             continue;
         };
-        let params = CpFilterParams {
-            plane: plane.map(|v| v as f32),
-            n_points: rest.len() as u32,
-            n_clusters: clusters.len() as u32,
-            n_bands: cfg.bands as u32,
-            threshold: cfg.threshold,
-        };
+        let params = cfg.params(plane, rest.len(), clusters.len());
         let mut c = vec![0u32; rest.len()];
         cpu::cp_filter::cp_filter(&params, &rest, &labels, &mut c);
         let g = k.keep(ctx, &params, &rest, &labels).unwrap();
@@ -65,6 +59,7 @@ fn edge_cases() {
         n_clusters: 0,
         n_bands: 10,
         threshold: 0.02,
+        ..Default::default()
     };
     assert!(k.keep(ctx, &params, &[], &[]).unwrap().is_empty());
     // One point, one cluster (flat: kept); an unclustered point (dropped).
@@ -79,4 +74,42 @@ fn edge_cases() {
     cpu::cp_filter::cp_filter(&params, &pts, &[0, u32::MAX], &mut c);
     assert_eq!(g, vec![1, 0]);
     assert_eq!(g, c);
+}
+
+/// `range_scaled`: one band (soil plane y = 0.3 below the camera, normal
+/// towards it) whose pilot lies 2 m away; a point 30 mm behind it in the band
+/// plane is kept when the threshold grows with depth (0.02 x 2 = 0.04 m) and
+/// dropped when it does not (0.02 m). A point 50 mm behind goes either way.
+/// GPU, CPU twin and f64 reference agree.
+#[test]
+fn the_threshold_grows_with_the_pilots_depth() {
+    let ctx = gpu();
+    let k = CpFilter::new(ctx).unwrap();
+    let plane = [0.0, -1.0, 0.0, 0.3];
+    // All three at one height (a flat band would be kept whole), plus a
+    // second height so the cluster has extent: two bands, the low one tested.
+    let pts = [
+        glam::Vec4::new(0.0, 0.25, 2.0, 1.0),
+        glam::Vec4::new(0.0, 0.25, 2.03, 1.0),
+        glam::Vec4::new(0.0, 0.25, 2.05, 1.0),
+        glam::Vec4::new(0.0, 0.05, 2.0, 1.0),
+    ];
+    let labels = [0u32; 4];
+    for (scaled, want) in [(true, vec![1, 1, 0, 1]), (false, vec![1, 0, 0, 1])] {
+        let cfg = CpFilterConfig {
+            bands: 2,
+            threshold: 0.02,
+            range_scaled: scaled,
+        };
+        let params = cfg.params(plane, pts.len(), 1);
+        let g = k.keep(ctx, &params, &pts, &labels).unwrap();
+        let mut c = vec![9; pts.len()];
+        cpu::cp_filter::cp_filter(&params, &pts, &labels, &mut c);
+        assert_eq!(g, want, "GPU, range_scaled {scaled}");
+        assert_eq!(c, want, "CPU twin, range_scaled {scaled}");
+        let mut r = spear::cp_filter(&cfg, plane, &pts, &[0, 1, 2, 3]);
+        r.sort();
+        let w: Vec<u32> = (0..4).filter(|&i| want[i as usize] == 1).collect();
+        assert_eq!(r, w, "f64 reference, range_scaled {scaled}");
+    }
 }

@@ -4,8 +4,9 @@
 //!   extent — per cluster, the lowest and highest height above the soil plane
 //!   pilot  — per (cluster, band), the smallest camera z (the pilot point's depth)
 //!   choose — per (cluster, band), the lowest index with that z (the pilot point)
-//!   keep   — per point, 1 when within `threshold` of its band's pilot point,
-//!            measured in the band plane; 0 for a flying pixel
+//!   keep   — per point, 1 when within `threshold` (× max(1, pilot z / 1 m)
+//!            when `range_scaled`) of its band's pilot point, measured in the
+//!            band plane; 0 for a flying pixel
 //! Floats are reduced with integer atomics on an order-preserving encoding,
 //! so the result does not depend on the order the GPU runs in.
 //! CPU twin: src/cpu/cp_filter.rs (same operations, same order).
@@ -26,6 +27,10 @@ struct CpFilterParams {
     n_clusters: u32,
     n_bands: u32,
     threshold: f32,
+    range_scaled: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
 @group(0) @binding(0) var<uniform> params: CpFilterParams;
@@ -126,5 +131,6 @@ fn keep_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     let d = vec3<f32>(p.x - pp.x, p.y - pp.y, p.z - pp.z);
     let dn = d.x * n.x + d.y * n.y + d.z * n.z;
     let v = vec3<f32>(d.x - n.x * dn, d.y - n.y * dn, d.z - n.z * dn);
-    keep[i] = select(0u, 1u, v.x * v.x + v.y * v.y + v.z * v.z <= params.threshold * params.threshold);
+    let t = select(params.threshold, params.threshold * max(pp.z, 1.0), params.range_scaled != 0u);
+    keep[i] = select(0u, 1u, v.x * v.x + v.y * v.y + v.z * v.z <= t * t);
 }

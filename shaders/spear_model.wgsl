@@ -4,8 +4,10 @@
 //! reduce in workgroup memory — a fixed tree, so the float sums come out the
 //! same run after run — first the cluster's height extent, then per band
 //! the centroid q, then per band the width across the view direction. Thread
-//! 0 then applies the surface correction, extends the line q1 → q0 to the
-//! soil plane for the base point, lifts the top band's centroid to the
+//! 0 then applies the surface correction (π/4 of half the median band
+//! width, along each band's view direction), fits the base line through the
+//! lowest `base_fit_bands` centroids (2: the thesis' q1 → q0) and extends it
+//! to the soil plane for the base point, lifts the top band's centroid to the
 //! highest point for the top, and sums the polyline length.
 //! CPU twin: src/cpu/spear_model.rs (the same threads, tree and order).
 //!
@@ -198,17 +200,38 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     }
     let n = params.plane.xyz;
     var pts: array<vec3<f32>, 16>;
+    var dirs: array<vec3<f32>, 16>;
+    var ws: array<f32, 16>;
     var m = 0u;
     for (var b = 0u; b < nb; b = b + 1u) {
         if q[b].w > 0.0 {
             let w = span[b].y - span[b].x;
             out.widths[m / 4u][m % 4u] = w;
-            var cen = q[b].xyz;
-            if params.surface_correction != 0u {
-                cen = cen + view[b].xyz * (0.7853982 * w / 2.0); // π/4, the same f32 as Rust's FRAC_PI_4
-            }
-            pts[m] = cen;
+            ws[m] = w;
+            pts[m] = q[b].xyz;
+            dirs[m] = view[b].xyz;
             m = m + 1u;
+        }
+    }
+    if params.surface_correction != 0u {
+        // One width for every band: the median by rank, the (m/2)-th smallest.
+        var wm = 0.0;
+        let h = m / 2u;
+        for (var j = 0u; j < m; j = j + 1u) {
+            var less = 0u;
+            var leq = 0u;
+            for (var i = 0u; i < m; i = i + 1u) {
+                less = less + select(0u, 1u, ws[i] < ws[j]);
+                leq = leq + select(0u, 1u, ws[i] <= ws[j]);
+            }
+            if less <= h && h < leq {
+                wm = ws[j];
+                break;
+            }
+        }
+        let r = 0.7853982 * wm / 2.0; // π/4, the same f32 as Rust's FRAC_PI_4
+        for (var j = 0u; j < m; j = j + 1u) {
+            pts[j] = pts[j] + dirs[j] * r;
         }
     }
     let q0 = pts[0];

@@ -651,13 +651,7 @@ pub fn bench_spear_kernel_on(
     let (plane, rest, clusters, labels) = clustered(cloud, 15)?;
     let nc = clusters.len();
     let cp = crate::spear::CpFilterConfig::default();
-    let cpp = crate::layout::CpFilterParams {
-        plane: plane.map(|v| v as f32),
-        n_points: rest.len() as u32,
-        n_clusters: nc as u32,
-        n_bands: cp.bands as u32,
-        threshold: cp.threshold,
-    };
+    let cpp = cp.params(plane, rest.len(), nc);
     let smp = crate::spear::SpearModelConfig::default().params(plane, rest.len(), nc);
     let ms = match (backend, stage) {
         (Backend::Cpu, "cp_filter") => {

@@ -104,10 +104,16 @@ pub struct CpFilterParams {
     pub n_points: u32,
     pub n_clusters: u32,
     pub n_bands: u32,
-    /// Largest distance from the pilot point in the band plane, metres.
+    /// Largest distance from the pilot point in the band plane, metres (at
+    /// 1 m and nearer when `range_scaled`).
     pub threshold: f32,
+    /// 1: the threshold is multiplied by max(1, pilot z / 1 m).
+    pub range_scaled: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
-shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold });
+shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, _pad0, _pad1, _pad2 });
 
 /// Uniform of `mask_warp` (keep in sync with `shaders/mask_warp.wgsl`).
 #[repr(C)]

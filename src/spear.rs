@@ -28,6 +28,16 @@ pub struct CpFilterConfig {
     /// Points farther than this from their band's pilot point, measured in the
     /// band plane (eq. 3.35), are flying pixels, metres (default 0.02).
     pub threshold: f32,
+    /// Grow the threshold with the pilot point's depth z, as
+    /// `threshold` · max(1, z / 1 m) (default true; false is the thesis'
+    /// constant threshold). ToF range noise grows with range (`sim::TofConfig`:
+    /// σ ∝ range^1.5), and the pilot is the *nearest* of its band's noisy
+    /// points, so a constant threshold cuts more and more of a far spear's own
+    /// back half and pulls its base towards the camera. `eval spears` (base
+    /// error p95) and `eval cp-filter` (dowel means against truth) measure
+    /// both settings with `--config`; growth as z^0.5 and z^1.5 measured
+    /// worse than z on `eval spears`.
+    pub range_scaled: bool,
 }
 
 impl Default for CpFilterConfig {
@@ -35,6 +45,33 @@ impl Default for CpFilterConfig {
         CpFilterConfig {
             bands: 10,
             threshold: 0.02,
+            range_scaled: true,
+        }
+    }
+}
+
+impl CpFilterConfig {
+    /// The `cp_filter` kernel's uniform for `n_clusters` clusters of
+    /// `n_points` points on `plane`.
+    pub fn params(&self, plane: [f64; 4], n_points: usize, n_clusters: usize) -> crate::layout::CpFilterParams {
+        crate::layout::CpFilterParams {
+            plane: plane.map(|v| v as f32),
+            n_points: n_points as u32,
+            n_clusters: n_clusters as u32,
+            n_bands: self.bands.clamp(1, 256) as u32,
+            threshold: self.threshold,
+            range_scaled: self.range_scaled as u32,
+            ..Default::default()
+        }
+    }
+
+    /// The threshold of a band whose pilot point lies at depth `z`, metres.
+    pub fn threshold_at(&self, z: f64) -> f64 {
+        let t = self.threshold as f64;
+        if self.range_scaled {
+            t * z.max(1.0)
+        } else {
+            t
         }
     }
 }
@@ -49,13 +86,21 @@ pub struct SpearModelConfig {
     /// Clusters whose lowest point is higher than this above the soil are
     /// fragments and are rejected (the thesis' SE2 remedy, line ~8460), metres (default 0.05).
     pub max_base_height: f32,
-    /// Move band centroids from the visible front surface to the axis, by
-    /// π/4 of the band's half width along the view direction (default true;
-    /// the thesis used the raw centroids).
+    /// Move band centroids from the visible front surface to the axis, along
+    /// the view direction by π/4 of half the cluster's median band width (the
+    /// mean depth of a cylinder's visible half behind its front line; default
+    /// true; the thesis used the raw centroids). One width for every band: a
+    /// band's own span is a noisy reading of the same diameter, and a per-band
+    /// correction carried that noise into the base line's lean (`eval
+    /// cp-filter`'s base-point spread, filtered and unfiltered, fell by about
+    /// a sixth against per-band widths).
     pub surface_correction: bool,
     /// Lowest band centroids the base line is fitted through by least squares
-    /// (default 5; 2 is the thesis' line q1 → q0, which carries the noise of two
-    /// centroids into the extrapolation: `eval cp-filter` measures both).
+    /// (default 6 of the 7 bands; 2 is the thesis' line q1 → q0, which carries
+    /// the noise of two centroids into the extrapolation: `eval cp-filter`
+    /// measures both; the top band, the tip or a dowel's flat top, is left
+    /// out: fitting all seven moved `eval cp-filter`'s dowel means off the
+    /// truth).
     pub base_fit_bands: usize,
     /// A fitted base line leaning more than this from the soil normal is
     /// noise, not lean (spears lean up to about 30°, thesis chapter 3.2.1); the
@@ -70,7 +115,7 @@ impl Default for SpearModelConfig {
             planes: 8,
             max_base_height: 0.05,
             surface_correction: true,
-            base_fit_bands: 5,
+            base_fit_bands: 6,
             max_lean_deg: 30.0,
         }
     }
@@ -317,15 +362,27 @@ pub fn cp_filter_with(
             *slot = Some(p);
         }
     }
-    let t = cfg.threshold as f64;
     kept.extend(cluster.iter().enumerate().filter_map(|(k, &i)| {
         let Some(pp) = pilot[scratch.band[k] as usize] else {
             return Some(i);
         };
+        let t = cfg.threshold_at(pp.z);
         let d = v3(points[i as usize]) - pp;
         // Eq. 3.35 in the band plane: remove the component along the soil normal.
         ((d - n * d.dot(n)).length() <= t).then_some(i)
     }));
+}
+
+/// The median of band widths as the kernel picks it: the ⌊n/2⌋-th smallest
+/// (the upper median of an even count).
+/// At most [`MAX_BANDS`] widths are read; no allocation (the frame path's rule).
+pub fn median_width(w: &[f64]) -> f64 {
+    let mut a = [0f64; MAX_BANDS];
+    let n = w.len().min(MAX_BANDS);
+    a[..n].copy_from_slice(&w[..n]);
+    let s = &mut a[..n];
+    s.sort_unstable_by(f64::total_cmp);
+    s.get(n / 2).copied().unwrap_or(0.0)
 }
 
 /// The spear model of one cluster (section 3.6.1), `None` for a fragment
@@ -363,6 +420,7 @@ pub fn spear_model_with(
     }
     let mut q = [DVec3::ZERO; MAX_BANDS];
     let mut nq = 0;
+    let mut views = [DVec3::ZERO; MAX_BANDS];
     let mut widths = Widths::default();
     for (b, &(sum, count)) in sums[..bands].iter().enumerate() {
         if count == 0 {
@@ -387,12 +445,15 @@ pub fn spear_model_with(
         }
         let w = a1 - a0;
         widths.push(w);
-        q[nq] = if cfg.surface_correction {
-            c + view * (std::f64::consts::FRAC_PI_4 * w / 2.0)
-        } else {
-            c
-        };
+        q[nq] = c;
+        views[nq] = view;
         nq += 1;
+    }
+    if cfg.surface_correction && nq > 0 {
+        let r = std::f64::consts::FRAC_PI_4 * median_width(&widths.w[..nq]) / 2.0;
+        for (c, v) in q[..nq].iter_mut().zip(&views) {
+            *c += *v * r;
+        }
     }
     let q = &q[..nq];
     let q0 = *q.first()?;
@@ -444,6 +505,31 @@ pub fn spear_model_with(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The surface correction's one width: the ⌊n/2⌋-th smallest, by sort
+    /// here and by rank in the kernel's twin, equal on ties and even counts.
+    #[test]
+    fn the_median_band_width_is_the_upper_median_in_both_twins() {
+        let cases: [&[f64]; 5] = [
+            &[3.0, 1.0, 2.0],
+            &[4.0, 1.0, 3.0, 2.0],
+            &[2.0, 2.0, 1.0, 2.0],
+            &[0.5],
+            &[],
+        ];
+        for (w, want) in cases.iter().zip([2.0, 3.0, 2.0, 0.5, 0.0]) {
+            assert_eq!(median_width(w), want, "{w:?}");
+            let w32: Vec<f32> = w.iter().map(|&x| x as f32).collect();
+            assert_eq!(crate::cpu::spear_model::median(&w32) as f64, want, "{w:?}");
+        }
+        for n in 1..=16u64 {
+            let w32: Vec<f32> = (0..n)
+                .map(|k| (crate::rng::uniform(n, k) * 8.0).floor() as f32 * 0.002)
+                .collect();
+            let w: Vec<f64> = w32.iter().map(|&x| x as f64).collect();
+            assert_eq!(median_width(&w), crate::cpu::spear_model::median(&w32) as f64, "{w:?}");
+        }
+    }
 
     /// A top seen against the soil behind counts; a nearer return just above
     /// it, or the image's edge, hides it; `rows` 0 turns the test off.

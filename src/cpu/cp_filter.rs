@@ -58,7 +58,6 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
         }
     }
     let q = params.plane;
-    let t2 = params.threshold * params.threshold;
     for i in 0..n {
         keep[i] = if (labels[i] as usize) >= nc {
             0
@@ -70,7 +69,12 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
                     let d = [p.x - pp.x, p.y - pp.y, p.z - pp.z];
                     let dn = d[0] * q[0] + d[1] * q[1] + d[2] * q[2];
                     let v = [d[0] - q[0] * dn, d[1] - q[1] * dn, d[2] - q[2] * dn];
-                    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] <= t2) as u32
+                    let t = if params.range_scaled != 0 {
+                        params.threshold * pp.z.max(1.0)
+                    } else {
+                        params.threshold
+                    };
+                    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] <= t * t) as u32
                 }
             }
         };

@@ -34,6 +34,20 @@ fn minmax(a: Vec4, b: Vec4) -> Vec4 {
     Vec4::new(a.x.min(b.x), a.y.max(b.y), 0.0, 0.0)
 }
 
+/// The ⌊n/2⌋-th smallest of `w` by rank (the shader's `median`): the value
+/// with fewer than n/2 smaller entries and more than n/2 not larger.
+pub fn median(w: &[f32]) -> f32 {
+    let h = w.len() / 2;
+    for &x in w {
+        let less = w.iter().filter(|&&y| y < x).count();
+        let leq = w.iter().filter(|&&y| y <= x).count();
+        if less <= h && h < leq {
+            return x;
+        }
+    }
+    0.0
+}
+
 /// The model of cluster `c` (the shader's `main` for workgroup c).
 pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32) -> SpearOut {
     let n = (params.n_points as usize).min(points.len());
@@ -125,15 +139,18 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
         return out;
     }
     let mut pts = Vec::new();
+    let mut views = Vec::new();
     for b in 0..nb {
         if q[b].w > 0.0 {
-            let w = span[b].1 - span[b].0;
-            out.widths[pts.len()] = w;
-            let mut cen = q[b].truncate();
-            if params.surface_correction != 0 {
-                cen += view[b] * (std::f32::consts::FRAC_PI_4 * w / 2.0);
-            }
-            pts.push(cen);
+            out.widths[pts.len()] = span[b].1 - span[b].0;
+            pts.push(q[b].truncate());
+            views.push(view[b]);
+        }
+    }
+    if params.surface_correction != 0 {
+        let r = std::f32::consts::FRAC_PI_4 * median(&out.widths[..pts.len()]) / 2.0;
+        for (c, v) in pts.iter_mut().zip(&views) {
+            *c += *v * r;
         }
     }
     let h3 = |p: Vec3| height(params.plane, p.extend(1.0));

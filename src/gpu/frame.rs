@@ -38,8 +38,8 @@ use crate::gpu::context::GpuContext;
 use crate::gpu::kernel::{groups_1d, storage, storage_indirect, uniform};
 use crate::gpu::{cluster, cluster_select, cp_filter, depth_to_points, plane_solve, residual, soil, spear_model};
 use crate::layout::{
-    ClusterParams, ClusterSelectParams, CpFilterParams, DepthToPointsParams, Hypothesis, Moments, PlaneFilterParams,
-    PlaneFitParams, PlaneSolveParams, PlaneState, ResidualParams, SpearOut,
+    ClusterParams, ClusterSelectParams, DepthToPointsParams, Hypothesis, Moments, PlaneFilterParams, PlaneFitParams,
+    PlaneSolveParams, PlaneState, ResidualParams, SpearOut,
 };
 use crate::pipeline::{BoxMask, FrameOutput};
 use crate::soil::PlaneMethod;
@@ -273,15 +273,7 @@ impl GpuFramePipeline {
             let labels = storage(c, "frame labels", n as u64 * 4);
             let keep = storage(c, "frame keep", n as u64 * 4);
             let info = storage_indirect(c, "frame cluster info", cluster_select::INFO_WORDS * 4);
-            let cp_params = uniform(
-                c,
-                "frame cp params",
-                &CpFilterParams {
-                    n_bands: cp_bands,
-                    threshold: cfg.cp_filter.threshold,
-                    ..Default::default()
-                },
-            );
+            let cp_params = uniform(c, "frame cp params", &cfg.cp_filter.params([0.0; 4], 0, 0));
             let extent = storage(c, "frame cp extent", 2 * max_clusters as u64 * 4);
             let pilots = storage(c, "frame cp pilots", 2 * max_clusters as u64 * cp_bands as u64 * 4);
             let model_params = uniform(c, "frame model params", &cfg.model.params([0.0; 4], 0, 0));
