@@ -96,11 +96,11 @@ pub struct SpearModelConfig {
     /// a sixth against per-band widths).
     pub surface_correction: bool,
     /// Lowest band centroids the base line is fitted through by least squares
-    /// (default 6 of the 7 bands; 2 is the thesis' line q1 → q0, which carries
+    /// (default 5 of the 7 bands; 2 is the thesis' line q1 → q0, which carries
     /// the noise of two centroids into the extrapolation: `eval cp-filter`
-    /// measures both; the top band, the tip or a dowel's flat top, is left
-    /// out: fitting all seven moved `eval cp-filter`'s dowel means off the
-    /// truth).
+    /// measures both). 6 steadies the dowels' base points further, but `eval
+    /// harvest --speeds 0.7` gave about 0.02 lower Targets precision with it
+    /// on three of four seeded rows, so 5 stays.
     pub base_fit_bands: usize,
     /// A fitted base line leaning more than this from the soil normal is
     /// noise, not lean (spears lean up to about 30°, thesis chapter 3.2.1); the
@@ -115,7 +115,7 @@ impl Default for SpearModelConfig {
             planes: 8,
             max_base_height: 0.05,
             surface_correction: true,
-            base_fit_bands: 6,
+            base_fit_bands: 5,
             max_lean_deg: 30.0,
         }
     }

@@ -48,6 +48,8 @@ pub struct SpearRecord {
     /// Base error split in the camera frame (x, y, z), mm.
     pub base_delta_mm: Option<[f64; 3]>,
     pub z_height_error_mm: Option<f64>,
+    /// Modelled minus true length (the register's harvest test reads lengths), mm.
+    pub length_error_mm: Option<f64>,
     pub model_points: Option<usize>,
 }
 
@@ -141,6 +143,7 @@ pub fn run(
                 base_error_mm: None,
                 base_delta_mm: None,
                 z_height_error_mm: None,
+                length_error_mm: None,
                 model_points: None,
             };
             match best {
@@ -150,6 +153,7 @@ pub fn run(
                     rec.base_error_mm = Some(d * 1e3);
                     rec.base_delta_mm = Some([0, 1, 2].map(|i| (m.base[i] - b[i]) * 1e3));
                     rec.z_height_error_mm = Some((m.z_height - s.z_height) * 1e3);
+                    rec.length_error_mm = Some((m.length - s.length) * 1e3);
                     rec.model_points = Some(m.n_points);
                 }
                 _ => missed += 1,
