@@ -79,15 +79,15 @@ fn edge_cases() {
 /// `range_scaled`: one band (soil plane y = 0.3 below the camera, normal
 /// towards it) whose pilot lies 2 m away; a point 30 mm behind it in the band
 /// plane is kept when the threshold grows with depth (0.02 x 2 = 0.04 m) and
-/// dropped when it does not (0.02 m). A point 50 mm behind goes either way.
-/// GPU, CPU twin and f64 reference agree.
+/// dropped when it does not (0.02 m); one 50 mm behind is dropped either
+/// way. GPU, CPU twin and f64 reference agree.
 #[test]
 fn the_threshold_grows_with_the_pilots_depth() {
     let ctx = gpu();
     let k = CpFilter::new(ctx).unwrap();
     let plane = [0.0, -1.0, 0.0, 0.3];
-    // All three at one height (a flat band would be kept whole), plus a
-    // second height so the cluster has extent: two bands, the low one tested.
+    // Three points in the low band (h = 0.05 m) and one in the high band
+    // (h = 0.25 m), so that the cluster has a height extent to band.
     let pts = [
         glam::Vec4::new(0.0, 0.25, 2.0, 1.0),
         glam::Vec4::new(0.0, 0.25, 2.03, 1.0),
