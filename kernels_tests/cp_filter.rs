@@ -74,6 +74,23 @@ fn edge_cases() {
     cpu::cp_filter::cp_filter(&params, &pts, &[0, u32::MAX], &mut c);
     assert_eq!(g, vec![1, 0]);
     assert_eq!(g, c);
+    // `bands` 0 is taken as 1 by the uniform and by the f64 reference alike.
+    let cfg = CpFilterConfig {
+        bands: 0,
+        ..Default::default()
+    };
+    let pts = [
+        glam::Vec4::new(0.0, 0.25, 1.0, 1.0),
+        glam::Vec4::new(0.0, 0.2, 1.1, 1.0),
+        glam::Vec4::new(0.0, 0.15, 1.0, 1.0),
+    ];
+    let params = cfg.params([0.0, -1.0, 0.0, 0.3], 3, 1);
+    assert_eq!(params.n_bands, 1);
+    let g = k.keep(ctx, &params, &pts, &[0; 3]).unwrap();
+    assert_eq!(g, vec![1, 0, 1]);
+    let mut r = spear::cp_filter(&cfg, [0.0, -1.0, 0.0, 0.3], &pts, &[0, 1, 2]);
+    r.sort();
+    assert_eq!(r, vec![0, 2]);
 }
 
 /// `range_scaled`: one band (soil plane y = 0.3 below the camera, normal

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CpFilterConfig {
-    /// Bands per cluster (default 10; at most 256, more are taken as 256).
+    /// Bands per cluster (default 10; 1 to 256, 0 is taken as 1 and more as 256).
     pub bands: usize,
     /// Points farther than this from their band's pilot point, measured in the
     /// band plane (eq. 3.35), are flying pixels, metres (default 0.02).
@@ -347,7 +347,8 @@ pub fn cp_filter_with(
     kept: &mut Vec<u32>,
 ) {
     kept.clear();
-    let bands = cfg.bands.min(256);
+    // As the kernel's uniform (`CpFilterConfig::params`): 0 is taken as 1.
+    let bands = cfg.bands.clamp(1, 256);
     if scratch.bands_of(&plane, points, cluster, bands).is_none() {
         kept.extend_from_slice(cluster);
         return;
