@@ -1,5 +1,6 @@
 //! cp_filter: GPU (lavapipe) keep flags against the CPU twin's, on the
-//! clusters of seeded simulated frames (flying pixels on) and edge cases.
+//! clusters of seeded simulated frames (flying pixels on; suspect bands'
+//! gated pilots among them) and edge cases.
 //! Tolerance: identical flags (integer-atomic reductions of the same f32
 //! values); and the twin agrees with the f64 single-cluster reference
 //! `spear::cp_filter` except for points within 1e-6 m of a band edge or of
@@ -17,7 +18,7 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
     let ctx = gpu();
     let k = CpFilter::new(ctx).unwrap();
     let cfg = CpFilterConfig::default();
-    let mut checked = 0;
+    let (mut checked, mut regated) = (0, 0);
     for (f, cloud) in sim_clouds(20, 500).iter().enumerate() {
         let Some((plane, rest, clusters, labels)) = clustered(cloud, 10) else {
             continue;
@@ -27,6 +28,19 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
         cpu::cp_filter::cp_filter(&params, &rest, &labels, &mut c);
         let g = k.keep(ctx, &params, &rest, &labels).unwrap();
         assert_eq!(g, c, "frame {f}");
+        // Points whose flag the suspect bands' gated pilots changed.
+        let thesis = CpFilterConfig {
+            min_support: 0.0,
+            ..cfg.clone()
+        };
+        let mut t = vec![0u32; rest.len()];
+        cpu::cp_filter::cp_filter(
+            &thesis.params(plane, rest.len(), clusters.len()),
+            &rest,
+            &labels,
+            &mut t,
+        );
+        regated += t.iter().zip(&c).filter(|(a, b)| a != b).count();
         // The f64 reference, cluster by cluster.
         let (mut diff, mut agree) = (0, 0);
         for idx in &clusters {
@@ -47,6 +61,10 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
         checked += clusters.len();
     }
     assert!(checked > 20, "{checked} clusters");
+    assert!(
+        regated > 0,
+        "no suspect band changed a flag: the gated passes went untested"
+    );
 }
 
 #[test]
@@ -117,6 +135,7 @@ fn the_threshold_grows_with_the_pilots_depth() {
             bands: 2,
             threshold: 0.02,
             range_scaled: scaled,
+            ..Default::default()
         };
         let params = cfg.params(plane, pts.len(), 1);
         let g = k.keep(ctx, &params, &pts, &labels).unwrap();
@@ -128,5 +147,66 @@ fn the_threshold_grows_with_the_pilots_depth() {
         r.sort();
         let w: Vec<u32> = (0..4).filter(|&i| want[i as usize] == 1).collect();
         assert_eq!(r, w, "f64 reference, range_scaled {scaled}");
+    }
+}
+
+/// `min_support` and `gate`: three bands of a spear standing 1.5 m away
+/// (soil plane y = 0.3, threshold 0.02 x 1.5 = 0.03 m). The low band holds
+/// four of the spear's points and, nearer the camera, two stray points 30 mm
+/// beside it and 50 mm in front (a weed blade): the thesis' pilot is a stray,
+/// which keeps the strays and drops the spear (`min_support` 0). Its pilot
+/// keeps 2 of 6 points, so the band is suspect, and its pilot becomes the
+/// nearest point within 0.5 x 0.03 m of the middle band's pilot: the spear's.
+/// The high band holds the spear's front, the top and four flying pixels
+/// 60-100 mm behind: suspect too (3 of 7), and the gated pilot is the same
+/// front point, so the flying pixels still go. GPU, CPU twin and f64
+/// reference agree.
+#[test]
+fn a_stray_in_front_of_a_low_band_does_not_become_its_pilot() {
+    let ctx = gpu();
+    let k = CpFilter::new(ctx).unwrap();
+    let plane = [0.0, -1.0, 0.0, 0.3];
+    let v = |x: f32, h: f32, z: f32| glam::Vec4::new(x, 0.3 - h, z, 1.0);
+    let pts = [
+        // Low band (h = 0.02): the spear, then two strays.
+        v(0.0, 0.02, 1.5),
+        v(0.005, 0.02, 1.503),
+        v(-0.005, 0.02, 1.503),
+        v(0.0, 0.02, 1.51),
+        v(0.03, 0.02, 1.45),
+        v(0.033, 0.02, 1.452),
+        // Middle band (h = 0.12): the spear alone.
+        v(0.0, 0.12, 1.5),
+        v(0.005, 0.12, 1.503),
+        v(-0.005, 0.12, 1.503),
+        // High band (h = 0.22, and the top at 0.30): the spear, flying pixels behind.
+        v(0.0, 0.22, 1.5),
+        v(0.005, 0.22, 1.503),
+        v(0.0, 0.22, 1.56),
+        v(0.0, 0.22, 1.58),
+        v(0.0, 0.22, 1.6),
+        v(0.0, 0.22, 1.56),
+        v(0.0, 0.30, 1.5),
+    ];
+    let labels = vec![0u32; pts.len()];
+    let idx: Vec<u32> = (0..pts.len() as u32).collect();
+    let gated = vec![1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1];
+    let thesis = vec![0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1];
+    for (min_support, want) in [(0.5, gated), (0.0, thesis)] {
+        let cfg = CpFilterConfig {
+            bands: 3,
+            min_support,
+            ..Default::default()
+        };
+        let params = cfg.params(plane, pts.len(), 1);
+        let g = k.keep(ctx, &params, &pts, &labels).unwrap();
+        let mut c = vec![9; pts.len()];
+        cpu::cp_filter::cp_filter(&params, &pts, &labels, &mut c);
+        assert_eq!(g, want, "GPU, min_support {min_support}");
+        assert_eq!(c, want, "CPU twin, min_support {min_support}");
+        let mut r = spear::cp_filter(&cfg, plane, &pts, &idx);
+        r.sort();
+        let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
+        assert_eq!(r, w, "f64 reference, min_support {min_support}");
     }
 }

@@ -4,6 +4,14 @@
 //!   extent — per cluster, the lowest and highest height above the soil plane
 //!   pilot  — per (cluster, band), the smallest camera z (the pilot point's depth)
 //!   choose — per (cluster, band), the lowest index with that z (the pilot point)
+//!   support — per (cluster, band), the band's points and how many of them lie
+//!            within the threshold of the pilot; a band whose pilot keeps
+//!            less than `min_support` of it is suspect (a stray in front)
+//!   regate — per suspect band, the smallest z among its points within
+//!            `gate` × the threshold of the pilot of the nearest trusted band
+//!            of the cluster (above first)
+//!   rechoose — the lowest index with that z among those points (the suspect
+//!            band's pilot)
 //!   keep   — per point, 1 when within `threshold` (× max(1, pilot z / 1 m)
 //!            when `range_scaled`) of its band's pilot point, measured in the
 //!            band plane; 0 for a flying pixel
@@ -16,7 +24,8 @@
 //!   @binding(1) points: array<vec4<f32>>
 //!   @binding(2) labels: array<u32> (cluster of each point, 0xffffffff = none)
 //!   @binding(3) extent: array<atomic<u32>> (2 per cluster: encoded min, max height)
-//!   @binding(4) pilots: array<atomic<u32>> (2 per band: encoded min z, pilot index)
+//!   @binding(4) pilots: array<atomic<u32>> (6 per band: encoded min z, pilot
+//!     index, points, points the pilot keeps, gated encoded min z, gated index)
 //!   @binding(5) keep: array<u32> (written)
 #import common
 
@@ -28,10 +37,12 @@ struct CpFilterParams {
     n_bands: u32,
     threshold: f32,
     range_scaled: u32,
+    min_support: f32,
+    gate: f32,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
+
+const PW: u32 = 6u; // words per band in `pilots`
 
 @group(0) @binding(0) var<uniform> params: CpFilterParams;
 @group(0) @binding(1) var<storage, read> points: array<vec4<f32>>;
@@ -61,16 +72,38 @@ fn band_of(i: u32) -> u32 {
     return c * params.n_bands + b;
 }
 
+/// The threshold of a pilot at depth z.
+fn threshold_at(z: f32) -> f32 {
+    return select(params.threshold, params.threshold * max(z, 1.0), params.range_scaled != 0u);
+}
+
+/// |p - q|² in the band plane (eq. 3.35: the part along the soil normal removed).
+fn apart2(p: vec4<f32>, pp: vec4<f32>) -> f32 {
+    let n = params.plane;
+    let d = vec3<f32>(p.x - pp.x, p.y - pp.y, p.z - pp.z);
+    let dn = d.x * n.x + d.y * n.y + d.z * n.z;
+    let v = vec3<f32>(d.x - n.x * dn, d.y - n.y * dn, d.z - n.z * dn);
+    return v.x * v.x + v.y * v.y + v.z * v.z;
+}
+
+/// Is band k trusted: not empty, and its pilot keeps at least `min_support` of it?
+fn trusted(k: u32) -> bool {
+    let total = atomicLoad(&pilots[PW * k + 2u]);
+    return total > 0u && f32(atomicLoad(&pilots[PW * k + 3u])) >= params.min_support * f32(total);
+}
+
 /// Before `extent_pass` when the buffers are reused: extent minima to the
-/// largest code, maxima to 0, pilots to none (the host's initial values).
+/// largest code, maxima to 0, pilots to none and their counts to 0 (the
+/// host's initial values, `gpu::cp_filter::pilots_init`).
 @compute @workgroup_size(WG_SIZE)
 fn reset(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear_index(gid, nwg);
     if i < 2u * params.n_clusters {
         atomicStore(&extent[i], select(0u, 0xffffffffu, i % 2u == 0u));
     }
-    if i < 2u * params.n_clusters * params.n_bands {
-        atomicStore(&pilots[i], 0xffffffffu);
+    if i < PW * params.n_clusters * params.n_bands {
+        let w = i % PW;
+        atomicStore(&pilots[i], select(0xffffffffu, 0u, w == 2u || w == 3u));
     }
 }
 
@@ -93,7 +126,7 @@ fn pilot(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     let k = band_of(i);
     if k != 0xffffffffu {
-        atomicMin(&pilots[2u * k], encode(points[i].z));
+        atomicMin(&pilots[PW * k], encode(points[i].z));
     }
 }
 
@@ -104,8 +137,75 @@ fn choose(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         return;
     }
     let k = band_of(i);
-    if k != 0xffffffffu && encode(points[i].z) == atomicLoad(&pilots[2u * k]) {
-        atomicMin(&pilots[2u * k + 1u], i);
+    if k != 0xffffffffu && encode(points[i].z) == atomicLoad(&pilots[PW * k]) {
+        atomicMin(&pilots[PW * k + 1u], i);
+    }
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn support(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i >= params.n_points {
+        return;
+    }
+    let k = band_of(i);
+    if k == 0xffffffffu {
+        return;
+    }
+    let pp = points[atomicLoad(&pilots[PW * k + 1u])];
+    let t = threshold_at(pp.z);
+    atomicAdd(&pilots[PW * k + 2u], 1u);
+    if apart2(points[i], pp) <= t * t {
+        atomicAdd(&pilots[PW * k + 3u], 1u);
+    }
+}
+
+/// Is point i of suspect band k within `gate` × the threshold of the pilot
+/// of the nearest trusted band of its cluster (above first)? False with none.
+fn in_gate(i: u32, k: u32) -> bool {
+    let nb = params.n_bands;
+    let b = k % nb;
+    let first = k - b;
+    var r = 0xffffffffu;
+    for (var d = 1u; d < nb; d = d + 1u) {
+        if b + d < nb && trusted(first + b + d) {
+            r = first + b + d;
+            break;
+        }
+        if b >= d && trusted(first + b - d) {
+            r = first + b - d;
+            break;
+        }
+    }
+    if r == 0xffffffffu {
+        return false;
+    }
+    let rp = points[atomicLoad(&pilots[PW * r + 1u])];
+    let g = params.gate * threshold_at(rp.z);
+    return apart2(points[i], rp) <= g * g;
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn regate(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i >= params.n_points {
+        return;
+    }
+    let k = band_of(i);
+    if k != 0xffffffffu && !trusted(k) && in_gate(i, k) {
+        atomicMin(&pilots[PW * k + 4u], encode(points[i].z));
+    }
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn rechoose(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    if i >= params.n_points {
+        return;
+    }
+    let k = band_of(i);
+    if k != 0xffffffffu && encode(points[i].z) == atomicLoad(&pilots[PW * k + 4u]) && in_gate(i, k) {
+        atomicMin(&pilots[PW * k + 5u], i);
     }
 }
 
@@ -125,12 +225,8 @@ fn keep_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         keep[i] = 1u; // a flat cluster: nothing to filter
         return;
     }
-    let p = points[i];
-    let pp = points[atomicLoad(&pilots[2u * k + 1u])];
-    let n = params.plane;
-    let d = vec3<f32>(p.x - pp.x, p.y - pp.y, p.z - pp.z);
-    let dn = d.x * n.x + d.y * n.y + d.z * n.z;
-    let v = vec3<f32>(d.x - n.x * dn, d.y - n.y * dn, d.z - n.z * dn);
-    let t = select(params.threshold, params.threshold * max(pp.z, 1.0), params.range_scaled != 0u);
-    keep[i] = select(0u, 1u, v.x * v.x + v.y * v.y + v.z * v.z <= t * t);
+    let gated = atomicLoad(&pilots[PW * k + 5u]);
+    let pp = points[select(atomicLoad(&pilots[PW * k + 1u]), gated, gated != 0xffffffffu)];
+    let t = threshold_at(pp.z);
+    keep[i] = select(0u, 1u, apart2(points[i], pp) <= t * t);
 }

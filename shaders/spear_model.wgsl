@@ -6,7 +6,8 @@
 //! the centroid q, then per band the width across the view direction. Thread
 //! 0 then applies the surface correction (π/4 of half the median band
 //! width, along each band's view direction), fits the base line through the
-//! lowest `base_fit_bands` centroids (2: the thesis' q1 → q0) and extends it
+//! lowest `base_fit_bands` centroids (2: the thesis' q1 → q0; its slope
+//! shrunk towards upright by the lean prior's ridge) and extends it
 //! to the soil plane for the base point, lifts the top band's centroid to the
 //! highest point for the top, and sums the polyline length.
 //! CPU twin: src/cpu/spear_model.rs (the same threads, tree and order).
@@ -30,7 +31,7 @@ struct SpearModelParams {
     max_base_height: f32,
     base_fit_bands: u32,
     max_lean_tan: f32,
-    _pad0: u32,
+    lean_lambda_1m: f32,
 }
 
 struct SpearOut {
@@ -257,7 +258,10 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
             den = den + dh * dh;
         }
         if den > 1e-12 {
-            let slope = num / den;
+            // The lean prior's ridge: lean_lambda_1m z³ / (points per band).
+            let z = max(q0.z, 0.0);
+            let ridge = params.lean_lambda_1m * z * z * z * f32(m) / max(total, 1.0);
+            let slope = num / (den + ridge);
             let sn = dot(slope, n);
             let lean = length(slope - n * sn) / max(abs(sn), 1e-12);
             if lean <= params.max_lean_tan {

@@ -109,11 +109,15 @@ pub struct CpFilterParams {
     pub threshold: f32,
     /// 1: the threshold is multiplied by max(1, pilot z / 1 m).
     pub range_scaled: u32,
+    /// A band whose nearest point keeps less than this fraction of it is
+    /// suspect (0: never).
+    pub min_support: f32,
+    /// A suspect band's pilot lies within `gate` x the threshold of the
+    /// nearest trusted band's pilot.
+    pub gate: f32,
     pub _pad0: u32,
-    pub _pad1: u32,
-    pub _pad2: u32,
 }
-shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, _pad0, _pad1, _pad2 });
+shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, min_support, gate, _pad0 });
 
 /// Uniform of `mask_warp` (keep in sync with `shaders/mask_warp.wgsl`).
 #[repr(C)]
@@ -143,10 +147,12 @@ pub struct SpearModelParams {
     /// tan of the largest lean a base line may have before the base drops
     /// straight down from q0.
     pub max_lean_tan: f32,
-    pub _pad0: u32,
+    /// The base line's ridge at 1 m and one point per band, m²
+    /// (`SpearModelConfig::lean_lambda_1m`); × z³ / n̄ per cluster.
+    pub lean_lambda_1m: f32,
 }
 shader_struct!(SpearModelParams in "spear_model" {
-    plane, n_points, n_clusters, n_bands, surface_correction, max_base_height, base_fit_bands, max_lean_tan, _pad0
+    plane, n_points, n_clusters, n_bands, surface_correction, max_base_height, base_fit_bands, max_lean_tan, lean_lambda_1m
 });
 
 /// One cluster's model as the GPU writes it (keep in sync with `shaders/spear_model.wgsl`).

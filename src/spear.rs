@@ -38,6 +38,21 @@ pub struct CpFilterConfig {
     /// both settings with `--config`; growth as z^0.5 and z^1.5 measured
     /// worse than z on `eval spears`.
     pub range_scaled: bool,
+    /// A band whose nearest point keeps less than this fraction of the band
+    /// is suspect (default 0.5; 0 never suspects, the thesis' filter). Low
+    /// bands often hold a stray in front of the spear — a weed blade, a soil
+    /// crumb above the soil band, a mixed pixel — and the thesis' pilot, the
+    /// nearest point, then keeps the stray and removes the spear's own
+    /// points, pulling its base towards the camera (`eval spears`: most base
+    /// errors over 15 mm at 1-2 m were that).
+    pub min_support: f32,
+    /// In a suspect band the pilot is the nearest point lying within `gate`
+    /// x the threshold (in the band plane) of the pilot of the nearest band
+    /// that is not suspect (above first); with none there the nearest point
+    /// stays the pilot (default 0.5). A spear is a vertical column, so the
+    /// column's point is taken over a stray beside it; a band whose nearest
+    /// point is the spear, with flying pixels behind it, keeps its pilot.
+    pub gate: f32,
 }
 
 impl Default for CpFilterConfig {
@@ -46,6 +61,8 @@ impl Default for CpFilterConfig {
             bands: 10,
             threshold: 0.02,
             range_scaled: true,
+            min_support: 0.5,
+            gate: 0.5,
         }
     }
 }
@@ -61,6 +78,8 @@ impl CpFilterConfig {
             n_bands: self.bands.clamp(1, 256) as u32,
             threshold: self.threshold,
             range_scaled: self.range_scaled as u32,
+            min_support: self.min_support,
+            gate: self.gate,
             ..Default::default()
         }
     }
@@ -107,6 +126,21 @@ pub struct SpearModelConfig {
     /// base is then dropped straight down from the lowest centroid, degrees
     /// (default 30; 90 never drops, as the thesis).
     pub max_lean_deg: f32,
+    /// Prior spread of a spear's lean from the soil normal, degrees (default
+    /// 7; 90 or more, or 0: no prior, the plain least-squares line). Spears grow
+    /// nearly upright, and a far spear's few noisy centroids fitted alone give
+    /// a lean that is mostly noise, extrapolated to the soil: the base line's
+    /// slope is the posterior mean under a zero-mean lean prior of this
+    /// spread (ridge regression), slope = Σ(c - c̄)(h - h̄) / (Σ(h - h̄)² + λ)
+    /// with λ = σ_c² / tan²(prior), σ_c² = (`range_sigma_1m` · z^1.5)² / n̄
+    /// the centroid variance (n̄ points per band at depth z). Near, well-seen
+    /// spears keep their measured lean; `eval spears` measures it with
+    /// `--max-tilt 35` too.
+    pub lean_prior_deg: f32,
+    /// Range σ of one point at 1 m, metres, growing as z^1.5 (default 0.004:
+    /// the simulated sensor's 3 mm at normal incidence, more on a spear's
+    /// oblique flanks; `sim::TofConfig`).
+    pub range_sigma_1m: f32,
 }
 
 impl Default for SpearModelConfig {
@@ -117,6 +151,8 @@ impl Default for SpearModelConfig {
             surface_correction: true,
             base_fit_bands: 5,
             max_lean_deg: 30.0,
+            lean_prior_deg: 7.0,
+            range_sigma_1m: 0.004,
         }
     }
 }
@@ -134,8 +170,20 @@ impl SpearModelConfig {
             max_base_height: self.max_base_height,
             base_fit_bands: self.base_fit_bands.min(16) as u32,
             max_lean_tan: (self.max_lean_deg.clamp(0.0, 90.0) as f64).to_radians().tan().min(1e30) as f32,
-            _pad0: 0,
+            lean_lambda_1m: self.lean_lambda_1m() as f32,
         }
+    }
+
+    /// σ² / tan²(prior) at 1 m and one point per band, m² (0: no prior). The
+    /// base line's ridge is this x z³ / n̄.
+    pub fn lean_lambda_1m(&self) -> f64 {
+        let prior = self.lean_prior_deg as f64;
+        let on = prior > 0.0 && prior < 90.0 && self.range_sigma_1m > 0.0;
+        if !on {
+            return 0.0;
+        }
+        let s = self.range_sigma_1m as f64;
+        s * s / prior.to_radians().tan().powi(2)
     }
 }
 
@@ -354,6 +402,11 @@ pub fn cp_filter_with(
         return;
     }
     let n = DVec3::new(plane[0], plane[1], plane[2]);
+    // Eq. 3.35 in the band plane: the distance without its part along the soil normal.
+    let apart = |a: DVec3, b: DVec3| {
+        let d = a - b;
+        (d - n * d.dot(n)).length()
+    };
     // Pilot point per band: the smallest camera z.
     let mut pilot = [None::<DVec3>; 256];
     for (k, &i) in cluster.iter().enumerate() {
@@ -363,14 +416,45 @@ pub fn cp_filter_with(
             *slot = Some(p);
         }
     }
+    // Support: how many of its band the nearest point keeps.
+    let (mut total, mut support) = ([0u32; 256], [0u32; 256]);
+    for (k, &i) in cluster.iter().enumerate() {
+        let b = scratch.band[k] as usize;
+        let (p, pp) = (v3(points[i as usize]), pilot[b].unwrap_or_default());
+        total[b] += 1;
+        support[b] += (apart(p, pp) <= cfg.threshold_at(pp.z)) as u32;
+    }
+    let trusted = |b: usize| total[b] > 0 && support[b] as f32 >= cfg.min_support * total[b] as f32;
+    // A suspect band's pilot: the nearest point near the nearest trusted band's pilot.
+    let mut gated = [None::<DVec3>; 256];
+    for (k, &i) in cluster.iter().enumerate() {
+        let b = scratch.band[k] as usize;
+        if trusted(b) {
+            continue;
+        }
+        let Some(r) = (1..bands).find_map(|d| {
+            if b + d < bands && trusted(b + d) {
+                Some(b + d)
+            } else if b >= d && trusted(b - d) {
+                Some(b - d)
+            } else {
+                None
+            }
+        }) else {
+            continue;
+        };
+        let (p, rp) = (v3(points[i as usize]), pilot[r].unwrap_or_default());
+        let slot = &mut gated[b];
+        if apart(p, rp) <= cfg.gate as f64 * cfg.threshold_at(rp.z) && slot.is_none_or(|q| p.z < q.z) {
+            *slot = Some(p);
+        }
+    }
     kept.extend(cluster.iter().enumerate().filter_map(|(k, &i)| {
-        let Some(pp) = pilot[scratch.band[k] as usize] else {
+        let b = scratch.band[k] as usize;
+        let Some(pp) = gated[b].or(pilot[b]) else {
             return Some(i);
         };
-        let t = cfg.threshold_at(pp.z);
-        let d = v3(points[i as usize]) - pp;
-        // Eq. 3.35 in the band plane: remove the component along the soil normal.
-        ((d - n * d.dot(n)).length() <= t).then_some(i)
+        (apart(v3(points[i as usize]), pp) <= cfg.threshold_at(pp.z)).then_some(i)
     }));
 }
 
@@ -471,7 +555,10 @@ pub fn spear_model_with(
             num += (*c - cm) * (h - hm);
             den += (h - hm) * (h - hm);
         }
-        let slope = num / den.max(1e-300);
+        // The lean prior's ridge (see `SpearModelConfig::lean_prior_deg`).
+        let z = q0.z.max(0.0);
+        let ridge = cfg.lean_lambda_1m() * z * z * z * nq as f64 / cluster.len().max(1) as f64;
+        let slope = num / (den + ridge).max(1e-300);
         // The slope's part across the normal: tan of the lean.
         let lean = (slope - n * slope.dot(n)).length() / slope.dot(n).abs().max(1e-12);
         if den > 1e-12 && lean <= (cfg.max_lean_deg as f64).to_radians().tan() {
@@ -530,6 +617,80 @@ mod tests {
             let w: Vec<f64> = w32.iter().map(|&x| x as f64).collect();
             assert_eq!(median_width(&w), crate::cpu::spear_model::median(&w32) as f64, "{w:?}");
         }
+    }
+
+    /// The lean prior's ridge, in the f64 model and the kernel's CPU twin
+    /// alike. A far upright spear (2.5 m, 4 points a band) whose two lowest
+    /// centroids read 15 and 8 mm nearer the camera (range noise): the plain
+    /// least-squares line leans towards the camera and puts the base more
+    /// than 10 mm off (14 mm); the prior takes a quarter or more off that
+    /// (9 mm: the ridge halves the slope here). A near,
+    /// well-seen spear (0.8 m, 40 points a band) leaning 20° keeps its lean:
+    /// the prior moves its base by less than 0.5 mm.
+    #[test]
+    fn the_lean_prior_steadies_a_far_spear_and_leaves_a_near_lean_alone() {
+        let plane = [0.0, -1.0, 0.0, 0.3];
+        let column = |z0: f64, per_band: usize, lean: f64, nearer: &[f64]| {
+            let mut pts = Vec::new();
+            for k in 0..7 {
+                let h = 0.01 + 0.02 * k as f64;
+                let dz = nearer.get(k).copied().unwrap_or(0.0);
+                for a in 0..per_band {
+                    let x = 0.004 * (a as f64 - (per_band - 1) as f64 / 2.0) / per_band as f64 * 4.0;
+                    pts.push(Vec4::new(
+                        (x + h * lean.tan()) as f32,
+                        (0.3 - h) as f32,
+                        (z0 - dz) as f32,
+                        1.0,
+                    ));
+                }
+            }
+            pts
+        };
+        let free = SpearModelConfig {
+            surface_correction: false,
+            lean_prior_deg: 90.0,
+            ..Default::default()
+        };
+        let prior = SpearModelConfig {
+            lean_prior_deg: 7.0,
+            ..free.clone()
+        };
+        let want = 0.004f64.powi(2) / 7f64.to_radians().tan().powi(2);
+        assert!(
+            (prior.lean_lambda_1m() / want - 1.0).abs() < 1e-6,
+            "{}",
+            prior.lean_lambda_1m()
+        );
+        assert_eq!(free.lean_lambda_1m(), 0.0);
+        let base_of = |cfg: &SpearModelConfig, pts: &[Vec4]| {
+            let idx: Vec<u32> = (0..pts.len() as u32).collect();
+            let m = spear_model(cfg, plane, pts, &idx, 0).unwrap();
+            // The kernel's CPU twin on the same points.
+            let labels = vec![0u32; pts.len()];
+            let mut out = [crate::layout::SpearOut::default()];
+            crate::cpu::spear_model::spear_model(&cfg.params(plane, pts.len(), 1), pts, &labels, &mut out);
+            for i in 0..3 {
+                assert!(
+                    (out[0].base[i] as f64 - m.base[i]).abs() < 1e-4,
+                    "twin {:?} / {:?}",
+                    out[0].base,
+                    m.base
+                );
+            }
+            DVec3::from_array(m.base)
+        };
+        let far = column(2.5, 4, 0.0, &[0.015, 0.008]);
+        let truth = DVec3::new(0.0, 0.3, 2.5);
+        let (e_free, e_prior) = (
+            (base_of(&free, &far) - truth).length(),
+            (base_of(&prior, &far) - truth).length(),
+        );
+        assert!(e_free > 0.010, "plain line: {e_free}");
+        assert!(e_prior < 0.75 * e_free, "prior {e_prior} / plain {e_free}");
+        let near = column(0.8, 40, 20f64.to_radians(), &[]);
+        let moved = (base_of(&free, &near) - base_of(&prior, &near)).length();
+        assert!(moved < 5e-4, "near leaning spear moved {moved}");
     }
 
     /// A top seen against the soil behind counts; a nearer return just above
@@ -596,8 +757,8 @@ mod tests {
     }
 
     /// A short noisy foot whose centroids lean 60° from the normal: with the
-    /// lean limit the base drops straight down from q0; without, the line is
-    /// extended (the thesis).
+    /// lean limit the base drops straight down from q0; without it and without
+    /// the lean prior, the line is extended (the thesis).
     #[test]
     fn implausible_lean_drops_the_base_straight_down() {
         let plane = [0.0, -1.0, 0.0, 0.3];
@@ -619,6 +780,7 @@ mod tests {
         assert!((m.base[0] - q0x).abs() < 0.003, "{m:?}");
         let free = SpearModelConfig {
             max_lean_deg: 90.0,
+            lean_prior_deg: 90.0,
             ..cfg
         };
         let e = spear_model(&free, plane, &pts, &idx, 0).unwrap();

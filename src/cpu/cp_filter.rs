@@ -58,6 +58,56 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
         }
     }
     let q = params.plane;
+    let apart2 = |p: Vec4, pp: Vec4| {
+        let d = [p.x - pp.x, p.y - pp.y, p.z - pp.z];
+        let dn = d[0] * q[0] + d[1] * q[1] + d[2] * q[2];
+        let v = [d[0] - q[0] * dn, d[1] - q[1] * dn, d[2] - q[2] * dn];
+        v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    };
+    let threshold_at = |z: f32| {
+        if params.range_scaled != 0 {
+            params.threshold * z.max(1.0)
+        } else {
+            params.threshold
+        }
+    };
+    // support: the band's points, and those its pilot keeps.
+    let mut count = vec![(0u32, 0u32); nc * nb];
+    for i in 0..n {
+        if let Some(k) = band_of(i) {
+            let pp = points[pilot[k].1 as usize];
+            let t = threshold_at(pp.z);
+            count[k].0 += 1;
+            count[k].1 += (apart2(points[i], pp) <= t * t) as u32;
+        }
+    }
+    let trusted = |k: usize| count[k].0 > 0 && count[k].1 as f32 >= params.min_support * count[k].0 as f32;
+    // regate, rechoose: a suspect band's pilot near the nearest trusted band's.
+    let mut gated = vec![(u32::MAX, u32::MAX); nc * nb];
+    for i in 0..n {
+        let Some(k) = band_of(i) else { continue };
+        if trusted(k) {
+            continue;
+        }
+        let (b, first) = (k % nb, k - k % nb);
+        let Some(r) = (1..nb).find_map(|d| {
+            if b + d < nb && trusted(first + b + d) {
+                Some(first + b + d)
+            } else if b >= d && trusted(first + b - d) {
+                Some(first + b - d)
+            } else {
+                None
+            }
+        }) else {
+            continue;
+        };
+        let rp = points[pilot[r].1 as usize];
+        let g = params.gate * threshold_at(rp.z);
+        let z = encode(points[i].z);
+        if apart2(points[i], rp) <= g * g && z < gated[k].0 {
+            gated[k] = (z, i as u32);
+        }
+    }
     for i in 0..n {
         keep[i] = if (labels[i] as usize) >= nc {
             0
@@ -65,16 +115,10 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
             match band_of(i) {
                 None => 1,
                 Some(k) => {
-                    let (p, pp) = (points[i], points[pilot[k].1 as usize]);
-                    let d = [p.x - pp.x, p.y - pp.y, p.z - pp.z];
-                    let dn = d[0] * q[0] + d[1] * q[1] + d[2] * q[2];
-                    let v = [d[0] - q[0] * dn, d[1] - q[1] * dn, d[2] - q[2] * dn];
-                    let t = if params.range_scaled != 0 {
-                        params.threshold * pp.z.max(1.0)
-                    } else {
-                        params.threshold
-                    };
-                    (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] <= t * t) as u32
+                    let pi = if gated[k].1 != u32::MAX { gated[k].1 } else { pilot[k].1 };
+                    let pp = points[pi as usize];
+                    let t = threshold_at(pp.z);
+                    (apart2(points[i], pp) <= t * t) as u32
                 }
             }
         };

@@ -175,7 +175,10 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
             den += dh * dh;
         }
         if den > 1e-12 {
-            let slope = num / den;
+            // The lean prior's ridge: lean_lambda_1m z³ / (points per band).
+            let z = q0.z.max(0.0);
+            let ridge = params.lean_lambda_1m * z * z * z * pts.len() as f32 / total.max(1.0);
+            let slope = num / (den + ridge);
             let sn = slope.dot(nrm);
             let lean = (slope - nrm * sn).length() / sn.abs().max(1e-12);
             if lean <= params.max_lean_tan {

@@ -8,6 +8,28 @@ use crate::gpu::context::GpuContext;
 use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, uniform, Bind, Kernel};
 use crate::layout::CpFilterParams;
 
+/// Words per (cluster, band) in the `pilots` buffer: encoded min z, pilot
+/// index, points, points the pilot keeps, gated encoded min z, gated index.
+pub const PILOT_WORDS: usize = 6;
+
+/// The passes after `reset`, in order.
+pub const PASSES: [&str; 7] = [
+    "extent_pass",
+    "pilot",
+    "choose",
+    "support",
+    "regate",
+    "rechoose",
+    "keep_pass",
+];
+
+/// The `pilots` buffer's initial words for `nk` bands (what `reset` writes).
+pub fn pilots_init(nk: usize) -> Vec<u32> {
+    (0..PILOT_WORDS * nk)
+        .map(|i| if matches!(i % PILOT_WORDS, 2 | 3) { 0 } else { u32::MAX })
+        .collect()
+}
+
 pub struct CpFilter {
     pub kernel: Kernel,
 }
@@ -20,7 +42,16 @@ impl CpFilter {
                 ctx,
                 "cp_filter",
                 &[Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite],
-                &["reset", "extent_pass", "pilot", "choose", "keep_pass"],
+                &[
+                    "reset",
+                    "extent_pass",
+                    "pilot",
+                    "choose",
+                    "support",
+                    "regate",
+                    "rechoose",
+                    "keep_pass",
+                ],
             )?,
         })
     }
@@ -39,13 +70,13 @@ impl CpFilter {
         let pts = storage_init(ctx, "cp points", points);
         let lab = storage_init(ctx, "cp labels", labels);
         let ext = storage_init(ctx, "cp extent", &ext_init);
-        let pil = storage_init(ctx, "cp pilots", &vec![u32::MAX; 2 * nk]);
+        let pil = storage_init(ctx, "cp pilots", &pilots_init(nk));
         let keep = storage(ctx, "cp keep", n as u64 * 4);
         let bg = self.kernel.bind_group(ctx, &[&pbuf, &pts, &lab, &ext, &pil, &keep]);
         let g = groups_1d(n as u32);
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         ctx.scoped("cp_filter", || -> Result<()> {
-            for e in ["extent_pass", "pilot", "choose", "keep_pass"] {
+            for e in PASSES {
                 self.kernel.dispatch(&mut enc, e, &bg, g)?;
             }
             Ok(())

@@ -275,7 +275,11 @@ impl GpuFramePipeline {
             let info = storage_indirect(c, "frame cluster info", cluster_select::INFO_WORDS * 4);
             let cp_params = uniform(c, "frame cp params", &cfg.cp_filter.params([0.0; 4], 0, 0));
             let extent = storage(c, "frame cp extent", 2 * max_clusters as u64 * 4);
-            let pilots = storage(c, "frame cp pilots", 2 * max_clusters as u64 * cp_bands as u64 * 4);
+            let pilots = storage(
+                c,
+                "frame cp pilots",
+                (cp_filter::PILOT_WORDS as u64) * max_clusters as u64 * cp_bands as u64 * 4,
+            );
             let model_params = uniform(c, "frame model params", &cfg.model.params([0.0; 4], 0, 0));
             let spear_bytes = max_clusters as u64 * std::mem::size_of::<SpearOut>() as u64;
             let spears = storage(c, "frame spears", spear_bytes);
@@ -543,8 +547,13 @@ impl GpuFramePipeline {
         if !self.cfg.no_cp_filter {
             let cp = &k.cp.kernel;
             let bands = self.cfg.cp_filter.bands.clamp(1, 256) as u32;
-            cp.dispatch(e, "reset", &b.bg_cp, groups_1d(2 * self.max_clusters * bands))?;
-            for entry in ["extent_pass", "pilot", "choose", "keep_pass"] {
+            cp.dispatch(
+                e,
+                "reset",
+                &b.bg_cp,
+                groups_1d(cp_filter::PILOT_WORDS as u32 * self.max_clusters * bands),
+            )?;
+            for entry in cp_filter::PASSES {
                 cp.dispatch_indirect(e, entry, &b.bg_cp, rest_grid.0, rest_grid.1)?;
             }
             sel.dispatch_indirect(e, "drop_flying", &b.bg_select, rest_grid.0, rest_grid.1)?;
