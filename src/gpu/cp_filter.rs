@@ -42,16 +42,7 @@ impl CpFilter {
                 ctx,
                 "cp_filter",
                 &[Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite],
-                &[
-                    "reset",
-                    "extent_pass",
-                    "pilot",
-                    "choose",
-                    "support",
-                    "regate",
-                    "rechoose",
-                    "keep_pass",
-                ],
+                &std::iter::once("reset").chain(PASSES).collect::<Vec<_>>(),
             )?,
         })
     }
