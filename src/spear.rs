@@ -425,22 +425,26 @@ pub fn cp_filter_with(
         support[b] += (apart(p, pp) <= cfg.threshold_at(pp.z)) as u32;
     }
     let trusted = |b: usize| total[b] > 0 && support[b] as f32 >= cfg.min_support * total[b] as f32;
-    // A suspect band's pilot: the nearest point near the nearest trusted band's pilot.
+    // Each suspect band's nearest trusted band (above first), found once per band.
+    let mut reference = [None::<usize>; 256];
+    for (b, r) in reference[..bands].iter_mut().enumerate() {
+        if !trusted(b) {
+            *r = (1..bands).find_map(|d| {
+                if b + d < bands && trusted(b + d) {
+                    Some(b + d)
+                } else if b >= d && trusted(b - d) {
+                    Some(b - d)
+                } else {
+                    None
+                }
+            });
+        }
+    }
+    // A suspect band's pilot: the nearest point near its reference band's pilot.
     let mut gated = [None::<DVec3>; 256];
     for (k, &i) in cluster.iter().enumerate() {
         let b = scratch.band[k] as usize;
-        if trusted(b) {
-            continue;
-        }
-        let Some(r) = (1..bands).find_map(|d| {
-            if b + d < bands && trusted(b + d) {
-                Some(b + d)
-            } else if b >= d && trusted(b - d) {
-                Some(b - d)
-            } else {
-                None
-            }
-        }) else {
+        let Some(r) = reference[b] else {
             continue;
         };
         let (p, rp) = (v3(points[i as usize]), pilot[r].unwrap_or_default());
