@@ -1,6 +1,6 @@
 //! cp_filter: GPU (lavapipe) keep flags against the CPU twin's, on the
 //! clusters of seeded simulated frames (flying pixels on; suspect bands'
-//! gated pilots among them) and edge cases.
+//! gated pilots and depth-trimmed points among them) and edge cases.
 //! Tolerance: identical flags (integer-atomic reductions of the same f32
 //! values); and the twin agrees with the f64 single-cluster reference
 //! `spear::cp_filter` except for points within 1e-6 m of a band edge or of
@@ -18,7 +18,7 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
     let ctx = gpu();
     let k = CpFilter::new(ctx).unwrap();
     let cfg = CpFilterConfig::default();
-    let (mut checked, mut regated) = (0, 0);
+    let (mut checked, mut regated, mut trimmed) = (0, 0, 0);
     for (f, cloud) in sim_clouds(20, 500).iter().enumerate() {
         let Some((plane, rest, clusters, labels)) = clustered(cloud, 10) else {
             continue;
@@ -41,6 +41,22 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
             &mut t,
         );
         regated += t.iter().zip(&c).filter(|(a, b)| a != b).count();
+        // Points the depth trim dropped.
+        let untrimmed = CpFilterConfig {
+            depth_trim: 0.0,
+            ..cfg.clone()
+        };
+        cpu::cp_filter::cp_filter(
+            &untrimmed.params(plane, rest.len(), clusters.len()),
+            &rest,
+            &labels,
+            &mut t,
+        );
+        trimmed += t.iter().zip(&c).filter(|&(a, b)| (*a, *b) == (1, 0)).count();
+        assert!(
+            t.iter().zip(&c).all(|(a, b)| a >= b),
+            "frame {f}: the depth trim kept a point the pilot dropped"
+        );
         // The f64 reference, cluster by cluster.
         let (mut diff, mut agree) = (0, 0);
         for idx in &clusters {
@@ -65,6 +81,7 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
         regated > 0,
         "no suspect band changed a flag: the gated passes went untested"
     );
+    assert!(trimmed > 0, "the depth trim dropped no point: its passes went untested");
 }
 
 #[test]
@@ -208,5 +225,57 @@ fn a_stray_in_front_of_a_low_band_does_not_become_its_pilot() {
         r.sort();
         let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
         assert_eq!(r, w, "f64 reference, min_support {min_support}");
+    }
+}
+
+/// `depth_trim`: two bands of a spear 1 m away (threshold 0.02 m). The low
+/// band's points lie 0-4 mm behind its pilot, and a flying pixel 18 mm
+/// behind and 6 mm beside it: 19 mm from the pilot in the band plane, so the
+/// pilot's window keeps it; the band's mean depth is 3.9 mm behind the pilot,
+/// and the flying pixel, 14 mm behind that, goes. The high band's pilot is a
+/// forward noise draw 13-16 mm in front of the band's other points: the mean
+/// lies 11.8 mm behind it, and it goes. Both farther than 0.5 x 0.02 m from
+/// their band's mean; `depth_trim` 0 (the thesis) keeps them. GPU, CPU twin
+/// and f64 reference agree.
+#[test]
+fn the_depth_trim_drops_a_flying_pixel_and_a_forward_pilot_inside_the_window() {
+    let ctx = gpu();
+    let k = CpFilter::new(ctx).unwrap();
+    let plane = [0.0, -1.0, 0.0, 0.3];
+    let v = |x: f32, h: f32, z: f32| glam::Vec4::new(x, 0.3 - h, z, 1.0);
+    let pts = [
+        v(0.0, 0.05, 1.0),
+        v(0.004, 0.05, 1.002),
+        v(-0.004, 0.05, 1.004),
+        v(0.006, 0.05, 1.002),
+        v(-0.006, 0.05, 1.0),
+        v(0.002, 0.05, 1.001),
+        v(0.006, 0.05, 1.018),
+        v(0.0, 0.25, 1.0),
+        v(0.004, 0.25, 1.013),
+        v(-0.004, 0.25, 1.015),
+        v(0.002, 0.25, 1.014),
+        v(-0.002, 0.25, 1.016),
+        v(0.0, 0.25, 1.013),
+    ];
+    let labels = vec![0u32; pts.len()];
+    let idx: Vec<u32> = (0..pts.len() as u32).collect();
+    let trimmed = vec![1, 1, 1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1];
+    for (depth_trim, want) in [(0.5, trimmed), (0.0, vec![1; 13])] {
+        let cfg = CpFilterConfig {
+            bands: 2,
+            depth_trim,
+            ..Default::default()
+        };
+        let params = cfg.params(plane, pts.len(), 1);
+        let g = k.keep(ctx, &params, &pts, &labels).unwrap();
+        let mut c = vec![9; pts.len()];
+        cpu::cp_filter::cp_filter(&params, &pts, &labels, &mut c);
+        assert_eq!(g, want, "GPU, depth_trim {depth_trim}");
+        assert_eq!(c, want, "CPU twin, depth_trim {depth_trim}");
+        let mut r = spear::cp_filter(&cfg, plane, &pts, &idx);
+        r.sort();
+        let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
+        assert_eq!(r, w, "f64 reference, depth_trim {depth_trim}");
     }
 }

@@ -15,6 +15,11 @@
 //!   keep   — per point, 1 when within `threshold` (× max(1, pilot z / 1 m)
 //!            when `range_scaled`) of its band's pilot point, measured in the
 //!            band plane; 0 for a flying pixel
+//!   depth  — per (cluster, band), the sum (fixed point) and count of the
+//!            kept points' depths behind the pilot along its view direction
+//!   trim   — per kept point, 0 when farther than `depth_trim` × the
+//!            threshold from its band's mean depth, in front or behind (a
+//!            flying pixel the pilot's window left in; 0: no trim)
 //! Floats are reduced with integer atomics on an order-preserving encoding,
 //! so the result does not depend on the order the GPU runs in.
 //! CPU twin: src/cpu/cp_filter.rs (same operations, same order).
@@ -24,8 +29,9 @@
 //!   @binding(1) points: array<vec4<f32>>
 //!   @binding(2) labels: array<u32> (cluster of each point, 0xffffffff = none)
 //!   @binding(3) extent: array<atomic<u32>> (2 per cluster: encoded min, max height)
-//!   @binding(4) pilots: array<atomic<u32>> (6 per band: encoded min z, pilot
-//!     index, points, points the pilot keeps, gated encoded min z, gated index)
+//!   @binding(4) pilots: array<atomic<u32>> (8 per band: encoded min z, pilot
+//!     index, points, points the pilot keeps, gated encoded min z, gated index,
+//!     kept points' depth sum (i32 bits), kept points)
 //!   @binding(5) keep: array<u32> (written)
 #import common
 
@@ -39,10 +45,13 @@ struct CpFilterParams {
     range_scaled: u32,
     min_support: f32,
     gate: f32,
-    _pad0: u32,
+    depth_trim: f32,
 }
 
-const PW: u32 = 6u; // words per band in `pilots`
+const PW: u32 = 8u; // words per band in `pilots`
+// Fixed-point units per threshold of a kept point's depth behind its pilot
+// (CPU twin: cpu::cp_filter::DEPTH_UNITS).
+const DEPTH_UNITS: f32 = 4096.0;
 
 @group(0) @binding(0) var<uniform> params: CpFilterParams;
 @group(0) @binding(1) var<storage, read> points: array<vec4<f32>>;
@@ -103,7 +112,7 @@ fn reset(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     if i < PW * params.n_clusters * params.n_bands {
         let w = i % PW;
-        atomicStore(&pilots[i], select(0xffffffffu, 0u, w == 2u || w == 3u));
+        atomicStore(&pilots[i], select(0xffffffffu, 0u, w == 2u || w == 3u || w == 6u || w == 7u));
     }
 }
 
@@ -225,8 +234,62 @@ fn keep_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
         keep[i] = 1u; // a flat cluster: nothing to filter
         return;
     }
-    let gated = atomicLoad(&pilots[PW * k + 5u]);
-    let pp = points[select(atomicLoad(&pilots[PW * k + 1u]), gated, gated != 0xffffffffu)];
+    let pp = pilot_of(k);
     let t = threshold_at(pp.z);
     keep[i] = select(0u, 1u, apart2(points[i], pp) <= t * t);
+}
+
+/// Band k's pilot point: the gated one of a suspect band, else the nearest.
+fn pilot_of(k: u32) -> vec4<f32> {
+    let gated = atomicLoad(&pilots[PW * k + 5u]);
+    return points[select(atomicLoad(&pilots[PW * k + 1u]), gated, gated != 0xffffffffu)];
+}
+
+/// Depth of p behind the pilot pp along the pilot's view direction in the
+/// band plane (0 when the pilot lies on the soil normal through the camera),
+/// in units of t / DEPTH_UNITS, rounded.
+fn quantised_depth(p: vec4<f32>, pp: vec4<f32>, t: f32) -> i32 {
+    let q = params.plane;
+    let pn = pp.x * q.x + pp.y * q.y + pp.z * q.z;
+    let v = vec3<f32>(pp.x - q.x * pn, pp.y - q.y * pn, pp.z - q.z * pn);
+    let len = sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    if !(len > 0.0) {
+        return 0;
+    }
+    let d = ((p.x - pp.x) * v.x + (p.y - pp.y) * v.y + (p.z - pp.z) * v.z) / len;
+    return i32(floor(d / t * DEPTH_UNITS + 0.5));
+}
+
+/// Band of kept point i, or 0xffffffff (not kept, or in a flat cluster).
+fn kept_band(i: u32) -> u32 {
+    if i >= params.n_points || params.depth_trim <= 0.0 || keep[i] == 0u {
+        return 0xffffffffu;
+    }
+    return band_of(i);
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn depth_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    let k = kept_band(i);
+    if k == 0xffffffffu {
+        return;
+    }
+    let pp = pilot_of(k);
+    atomicAdd(&pilots[PW * k + 6u], bitcast<u32>(quantised_depth(points[i], pp, threshold_at(pp.z))));
+    atomicAdd(&pilots[PW * k + 7u], 1u);
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn trim_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = linear_index(gid, nwg);
+    let k = kept_band(i);
+    if k == 0xffffffffu {
+        return;
+    }
+    let pp = pilot_of(k);
+    let mean = f32(bitcast<i32>(atomicLoad(&pilots[PW * k + 6u]))) / f32(atomicLoad(&pilots[PW * k + 7u]));
+    if abs(f32(quantised_depth(points[i], pp, threshold_at(pp.z))) - mean) > params.depth_trim * DEPTH_UNITS {
+        keep[i] = 0u;
+    }
 }

@@ -115,9 +115,11 @@ pub struct CpFilterParams {
     /// A suspect band's pilot lies within `gate` x the threshold of the
     /// nearest trusted band's pilot.
     pub gate: f32,
-    pub _pad0: u32,
+    /// A kept point farther than this x the threshold from its band's mean
+    /// depth is dropped (0: never).
+    pub depth_trim: f32,
 }
-shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, min_support, gate, _pad0 });
+shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, min_support, gate, depth_trim });
 
 /// Uniform of `mask_warp` (keep in sync with `shaders/mask_warp.wgsl`).
 #[repr(C)]

@@ -53,6 +53,22 @@ pub struct CpFilterConfig {
     /// column's point is taken over a stray beside it; a band whose nearest
     /// point is the spear, with flying pixels behind it, keeps its pilot.
     pub gate: f32,
+    /// After the pilot's pass, a kept point farther than this x the
+    /// threshold from its band's mean depth, in front or behind, is dropped
+    /// too (default 0.5; 0: no trim, the thesis' filter). Depth is measured
+    /// from the pilot along its view direction in the band plane. Flying
+    /// pixels lie behind a spear, mixed with the background; at its foot,
+    /// where the background is near, they fall inside the pilot's window.
+    /// The pilot, the band's nearest point, is its most forward noise draw,
+    /// so a window anchored on it moves from frame to frame and keeps the
+    /// band's whole front tail but only part of its back. A window about the
+    /// band's mean is steadier and even on both sides, so it does not pull
+    /// the centroid forward (a trim behind the mean alone pulled `eval
+    /// spears`' bases towards the camera). `eval cp-filter` and `eval
+    /// spears` measure it, and `--config` with `depth_trim = 0` the window
+    /// alone: the dowels' filtered base-point spread falls by 4-6 %, the
+    /// field spears' base error p95 by 0.4-1.3 mm.
+    pub depth_trim: f32,
 }
 
 impl Default for CpFilterConfig {
@@ -63,6 +79,7 @@ impl Default for CpFilterConfig {
             range_scaled: true,
             min_support: 0.5,
             gate: 0.5,
+            depth_trim: 0.5,
         }
     }
 }
@@ -80,7 +97,7 @@ impl CpFilterConfig {
             range_scaled: self.range_scaled as u32,
             min_support: self.min_support,
             gate: self.gate,
-            ..Default::default()
+            depth_trim: self.depth_trim,
         }
     }
 
@@ -453,12 +470,39 @@ pub fn cp_filter_with(
             *slot = Some(p);
         }
     }
+    let pilot_of = |b: usize| gated[b].or(pilot[b]);
+    let keeps = |k: usize, i: u32| {
+        pilot_of(scratch.band[k] as usize).is_none_or(|pp| apart(v3(points[i as usize]), pp) <= cfg.threshold_at(pp.z))
+    };
+    // The depth trim: each band's kept points' mean depth behind its pilot,
+    // along the pilot's view direction in the band plane.
+    let behind = |k: usize, i: u32| {
+        let pp = pilot_of(scratch.band[k] as usize).unwrap_or_default();
+        (v3(points[i as usize]) - pp).dot((pp - n * pp.dot(n)).normalize_or_zero())
+    };
+    let mut depth = [(0.0f64, 0u32); 256];
+    if cfg.depth_trim > 0.0 {
+        for (k, &i) in cluster.iter().enumerate() {
+            if keeps(k, i) {
+                let s = &mut depth[scratch.band[k] as usize];
+                s.0 += behind(k, i);
+                s.1 += 1;
+            }
+        }
+    }
     kept.extend(cluster.iter().enumerate().filter_map(|(k, &i)| {
-        let b = scratch.band[k] as usize;
-        let Some(pp) = gated[b].or(pilot[b]) else {
-            return Some(i);
-        };
-        (apart(v3(points[i as usize]), pp) <= cfg.threshold_at(pp.z)).then_some(i)
+        if !keeps(k, i) {
+            return None;
+        }
+        if cfg.depth_trim > 0.0 {
+            let b = scratch.band[k] as usize;
+            let (sum, count) = depth[b];
+            let t = cfg.threshold_at(pilot_of(b).unwrap_or_default().z);
+            if (behind(k, i) - sum / count.max(1) as f64).abs() > cfg.depth_trim as f64 * t {
+                return None;
+            }
+        }
+        Some(i)
     }));
 }
 

@@ -22,7 +22,9 @@ fn height(q: [f32; 4], p: Vec4) -> f32 {
     q[0] * p.x + q[1] * p.y + q[2] * p.z + q[3]
 }
 
-/// `keep[i]` = 1 for a point within the threshold of its band's pilot point, else 0.
+/// `keep[i]` = 1 for a point within the threshold of its band's pilot point
+/// and not farther than `depth_trim` x the threshold from its band's mean
+/// depth, else 0.
 pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep: &mut [u32]) {
     let (nc, nb) = (params.n_clusters as usize, params.n_bands.max(1) as usize);
     let n = (params.n_points as usize).min(points.len());
@@ -108,6 +110,7 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
             gated[k] = (z, i as u32);
         }
     }
+    let pilot_of = |k: usize| points[if gated[k].1 != u32::MAX { gated[k].1 } else { pilot[k].1 } as usize];
     for i in 0..n {
         keep[i] = if (labels[i] as usize) >= nc {
             0
@@ -115,12 +118,59 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
             match band_of(i) {
                 None => 1,
                 Some(k) => {
-                    let pi = if gated[k].1 != u32::MAX { gated[k].1 } else { pilot[k].1 };
-                    let pp = points[pi as usize];
+                    let pp = pilot_of(k);
                     let t = threshold_at(pp.z);
                     (apart2(points[i], pp) <= t * t) as u32
                 }
             }
         };
     }
+    if params.depth_trim <= 0.0 {
+        return;
+    }
+    // depth, trim: each band's mean depth behind its pilot, in fixed point.
+    let behind = |i: usize, k: usize| {
+        let pp = pilot_of(k);
+        quantised_depth(params.plane, points[i], pp, threshold_at(pp.z))
+    };
+    let mut depth = vec![(0i32, 0u32); nc * nb];
+    for i in 0..n {
+        if keep[i] == 1 {
+            if let Some(k) = band_of(i) {
+                depth[k].0 = depth[k].0.wrapping_add(behind(i, k));
+                depth[k].1 += 1;
+            }
+        }
+    }
+    for i in 0..n {
+        if keep[i] == 1 {
+            if let Some(k) = band_of(i) {
+                let mean = depth[k].0 as f32 / depth[k].1 as f32;
+                if (behind(i, k) as f32 - mean).abs() > params.depth_trim * DEPTH_UNITS {
+                    keep[i] = 0;
+                }
+            }
+        }
+    }
+}
+
+/// Fixed-point units per threshold of a kept point's depth behind its
+/// pilot (the shader's `DEPTH_UNITS`): a kept point lies within one
+/// threshold of the pilot, so a band's sum fits an i32 up to 2^31 / 4096 =
+/// 524,288 points.
+pub const DEPTH_UNITS: f32 = 4096.0;
+
+/// Depth of `p` behind the pilot `pp` along the pilot's view direction in
+/// the band plane (0 when the pilot lies on the soil normal through the
+/// camera), in units of `t` / [`DEPTH_UNITS`], rounded (the shader's
+/// `quantised_depth`).
+pub fn quantised_depth(q: [f32; 4], p: Vec4, pp: Vec4, t: f32) -> i32 {
+    let pn = pp.x * q[0] + pp.y * q[1] + pp.z * q[2];
+    let v = [pp.x - q[0] * pn, pp.y - q[1] * pn, pp.z - q[2] * pn];
+    let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if !(len > 0.0) {
+        return 0;
+    }
+    let d = ((p.x - pp.x) * v[0] + (p.y - pp.y) * v[1] + (p.z - pp.z) * v[2]) / len;
+    (d / t * DEPTH_UNITS + 0.5).floor() as i32
 }

@@ -9,11 +9,12 @@ use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, unif
 use crate::layout::CpFilterParams;
 
 /// Words per (cluster, band) in the `pilots` buffer: encoded min z, pilot
-/// index, points, points the pilot keeps, gated encoded min z, gated index.
-pub const PILOT_WORDS: usize = 6;
+/// index, points, points the pilot keeps, gated encoded min z, gated index,
+/// kept points' depth sum (i32 bits), kept points.
+pub const PILOT_WORDS: usize = 8;
 
 /// The passes after `reset`, in order.
-pub const PASSES: [&str; 7] = [
+pub const PASSES: [&str; 9] = [
     "extent_pass",
     "pilot",
     "choose",
@@ -21,12 +22,20 @@ pub const PASSES: [&str; 7] = [
     "regate",
     "rechoose",
     "keep_pass",
+    "depth_pass",
+    "trim_pass",
 ];
 
 /// The `pilots` buffer's initial words for `nk` bands (what `reset` writes).
 pub fn pilots_init(nk: usize) -> Vec<u32> {
     (0..PILOT_WORDS * nk)
-        .map(|i| if matches!(i % PILOT_WORDS, 2 | 3) { 0 } else { u32::MAX })
+        .map(|i| {
+            if matches!(i % PILOT_WORDS, 2 | 3 | 6 | 7) {
+                0
+            } else {
+                u32::MAX
+            }
+        })
         .collect()
 }
 
