@@ -84,6 +84,24 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
     assert!(trimmed > 0, "the depth trim dropped no point: its passes went untested");
 }
 
+/// One cluster of hand-built points on `plane`: the GPU kernel, its CPU twin
+/// and the f64 reference all give the keep flags `want` (`what` names the case).
+fn assert_flags(k: &CpFilter, cfg: &CpFilterConfig, plane: [f64; 4], pts: &[glam::Vec4], want: &[u32], what: &str) {
+    let ctx = gpu();
+    let labels = vec![0u32; pts.len()];
+    let params = cfg.params(plane, pts.len(), 1);
+    let g = k.keep(ctx, &params, pts, &labels).unwrap();
+    let mut c = vec![9; pts.len()];
+    cpu::cp_filter::cp_filter(&params, pts, &labels, &mut c);
+    assert_eq!(g, want, "GPU, {what}");
+    assert_eq!(c, want, "CPU twin, {what}");
+    let idx: Vec<u32> = (0..pts.len() as u32).collect();
+    let mut r = spear::cp_filter(cfg, plane, pts, &idx);
+    r.sort();
+    let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
+    assert_eq!(r, w, "f64 reference, {what}");
+}
+
 #[test]
 fn edge_cases() {
     let ctx = gpu();
@@ -146,24 +164,14 @@ fn the_threshold_grows_with_the_pilots_depth() {
         glam::Vec4::new(0.0, 0.25, 2.05, 1.0),
         glam::Vec4::new(0.0, 0.05, 2.0, 1.0),
     ];
-    let labels = [0u32; 4];
-    for (scaled, want) in [(true, vec![1, 1, 0, 1]), (false, vec![1, 0, 0, 1])] {
+    for (scaled, want) in [(true, [1, 1, 0, 1]), (false, [1, 0, 0, 1])] {
         let cfg = CpFilterConfig {
             bands: 2,
             threshold: 0.02,
             range_scaled: scaled,
             ..Default::default()
         };
-        let params = cfg.params(plane, pts.len(), 1);
-        let g = k.keep(ctx, &params, &pts, &labels).unwrap();
-        let mut c = vec![9; pts.len()];
-        cpu::cp_filter::cp_filter(&params, &pts, &labels, &mut c);
-        assert_eq!(g, want, "GPU, range_scaled {scaled}");
-        assert_eq!(c, want, "CPU twin, range_scaled {scaled}");
-        let mut r = spear::cp_filter(&cfg, plane, &pts, &[0, 1, 2, 3]);
-        r.sort();
-        let w: Vec<u32> = (0..4).filter(|&i| want[i as usize] == 1).collect();
-        assert_eq!(r, w, "f64 reference, range_scaled {scaled}");
+        assert_flags(&k, &cfg, plane, &pts, &want, &format!("range_scaled {scaled}"));
     }
 }
 
@@ -205,26 +213,15 @@ fn a_stray_in_front_of_a_low_band_does_not_become_its_pilot() {
         v(0.0, 0.22, 1.56),
         v(0.0, 0.30, 1.5),
     ];
-    let labels = vec![0u32; pts.len()];
-    let idx: Vec<u32> = (0..pts.len() as u32).collect();
-    let gated = vec![1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1];
-    let thesis = vec![0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1];
+    let gated = [1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1];
+    let thesis = [0, 0, 0, 0, 1, 1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 1];
     for (min_support, want) in [(0.5, gated), (0.0, thesis)] {
         let cfg = CpFilterConfig {
             bands: 3,
             min_support,
             ..Default::default()
         };
-        let params = cfg.params(plane, pts.len(), 1);
-        let g = k.keep(ctx, &params, &pts, &labels).unwrap();
-        let mut c = vec![9; pts.len()];
-        cpu::cp_filter::cp_filter(&params, &pts, &labels, &mut c);
-        assert_eq!(g, want, "GPU, min_support {min_support}");
-        assert_eq!(c, want, "CPU twin, min_support {min_support}");
-        let mut r = spear::cp_filter(&cfg, plane, &pts, &idx);
-        r.sort();
-        let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
-        assert_eq!(r, w, "f64 reference, min_support {min_support}");
+        assert_flags(&k, &cfg, plane, &pts, &want, &format!("min_support {min_support}"));
     }
 }
 
@@ -258,24 +255,13 @@ fn the_depth_trim_drops_a_flying_pixel_and_a_forward_pilot_inside_the_window() {
         v(-0.002, 0.25, 1.016),
         v(0.0, 0.25, 1.013),
     ];
-    let labels = vec![0u32; pts.len()];
-    let idx: Vec<u32> = (0..pts.len() as u32).collect();
-    let trimmed = vec![1, 1, 1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1];
-    for (depth_trim, want) in [(0.5, trimmed), (0.0, vec![1; 13])] {
+    let trimmed = [1, 1, 1, 1, 1, 1, 0, 0, 1, 1, 1, 1, 1];
+    for (depth_trim, want) in [(0.5, trimmed), (0.0, [1; 13])] {
         let cfg = CpFilterConfig {
             bands: 2,
             depth_trim,
             ..Default::default()
         };
-        let params = cfg.params(plane, pts.len(), 1);
-        let g = k.keep(ctx, &params, &pts, &labels).unwrap();
-        let mut c = vec![9; pts.len()];
-        cpu::cp_filter::cp_filter(&params, &pts, &labels, &mut c);
-        assert_eq!(g, want, "GPU, depth_trim {depth_trim}");
-        assert_eq!(c, want, "CPU twin, depth_trim {depth_trim}");
-        let mut r = spear::cp_filter(&cfg, plane, &pts, &idx);
-        r.sort();
-        let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
-        assert_eq!(r, w, "f64 reference, depth_trim {depth_trim}");
+        assert_flags(&k, &cfg, plane, &pts, &want, &format!("depth_trim {depth_trim}"));
     }
 }
