@@ -476,9 +476,17 @@ pub fn cp_filter_with(
     };
     // The depth trim: each band's kept points' mean depth behind its pilot,
     // along the pilot's view direction in the band plane.
+    let mut view = [(DVec3::ZERO, DVec3::ZERO); 256];
+    if cfg.depth_trim > 0.0 {
+        for (b, v) in view[..bands].iter_mut().enumerate() {
+            if let Some(pp) = pilot_of(b) {
+                *v = (pp, (pp - n * pp.dot(n)).normalize_or_zero());
+            }
+        }
+    }
     let behind = |k: usize, i: u32| {
-        let pp = pilot_of(scratch.band[k] as usize).unwrap_or_default();
-        (v3(points[i as usize]) - pp).dot((pp - n * pp.dot(n)).normalize_or_zero())
+        let (pp, v) = view[scratch.band[k] as usize];
+        (v3(points[i as usize]) - pp).dot(v)
     };
     let mut depth = [(0.0f64, 0u32); 256];
     if cfg.depth_trim > 0.0 {
