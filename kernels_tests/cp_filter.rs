@@ -84,19 +84,29 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
     assert!(trimmed > 0, "the depth trim dropped no point: its passes went untested");
 }
 
-/// One cluster of hand-built points on `plane`: the GPU kernel, its CPU twin
-/// and the f64 reference all give the keep flags `want` (`what` names the case).
-fn assert_flags(k: &CpFilter, cfg: &CpFilterConfig, plane: [f64; 4], pts: &[glam::Vec4], want: &[u32], what: &str) {
+/// The hand-built cases' soil plane: y = 0.3 below the camera, normal towards it.
+const PLANE: [f64; 4] = [0.0, -1.0, 0.0, 0.3];
+
+/// A point `h` above [`PLANE`], `x` across and `z` along the optical axis.
+fn v(x: f32, h: f32, z: f32) -> glam::Vec4 {
+    glam::Vec4::new(x, 0.3 - h, z, 1.0)
+}
+
+/// One cluster of hand-built points on [`PLANE`]: the GPU kernel, its CPU
+/// twin and the f64 reference all give the keep flags `want` (`what` names
+/// the case).
+fn assert_flags(cfg: &CpFilterConfig, pts: &[glam::Vec4], want: &[u32], what: &str) {
     let ctx = gpu();
+    let k = CpFilter::new(ctx).unwrap();
     let labels = vec![0u32; pts.len()];
-    let params = cfg.params(plane, pts.len(), 1);
+    let params = cfg.params(PLANE, pts.len(), 1);
     let g = k.keep(ctx, &params, pts, &labels).unwrap();
     let mut c = vec![9; pts.len()];
     cpu::cp_filter::cp_filter(&params, pts, &labels, &mut c);
     assert_eq!(g, want, "GPU, {what}");
     assert_eq!(c, want, "CPU twin, {what}");
     let idx: Vec<u32> = (0..pts.len() as u32).collect();
-    let mut r = spear::cp_filter(cfg, plane, pts, &idx);
+    let mut r = spear::cp_filter(cfg, PLANE, pts, &idx);
     r.sort();
     let w: Vec<u32> = idx.iter().copied().filter(|&i| want[i as usize] == 1).collect();
     assert_eq!(r, w, "f64 reference, {what}");
@@ -153,9 +163,6 @@ fn edge_cases() {
 /// way. GPU, CPU twin and f64 reference agree.
 #[test]
 fn the_threshold_grows_with_the_pilots_depth() {
-    let ctx = gpu();
-    let k = CpFilter::new(ctx).unwrap();
-    let plane = [0.0, -1.0, 0.0, 0.3];
     // Three points in the low band (h = 0.05 m) and one in the high band
     // (h = 0.25 m), so that the cluster has a height extent to band.
     let pts = [
@@ -171,7 +178,7 @@ fn the_threshold_grows_with_the_pilots_depth() {
             range_scaled: scaled,
             ..Default::default()
         };
-        assert_flags(&k, &cfg, plane, &pts, &want, &format!("range_scaled {scaled}"));
+        assert_flags(&cfg, &pts, &want, &format!("range_scaled {scaled}"));
     }
 }
 
@@ -188,10 +195,6 @@ fn the_threshold_grows_with_the_pilots_depth() {
 /// reference agree.
 #[test]
 fn a_stray_in_front_of_a_low_band_does_not_become_its_pilot() {
-    let ctx = gpu();
-    let k = CpFilter::new(ctx).unwrap();
-    let plane = [0.0, -1.0, 0.0, 0.3];
-    let v = |x: f32, h: f32, z: f32| glam::Vec4::new(x, 0.3 - h, z, 1.0);
     let pts = [
         // Low band (h = 0.02): the spear, then two strays.
         v(0.0, 0.02, 1.5),
@@ -221,7 +224,7 @@ fn a_stray_in_front_of_a_low_band_does_not_become_its_pilot() {
             min_support,
             ..Default::default()
         };
-        assert_flags(&k, &cfg, plane, &pts, &want, &format!("min_support {min_support}"));
+        assert_flags(&cfg, &pts, &want, &format!("min_support {min_support}"));
     }
 }
 
@@ -236,10 +239,6 @@ fn a_stray_in_front_of_a_low_band_does_not_become_its_pilot() {
 /// and f64 reference agree.
 #[test]
 fn the_depth_trim_drops_a_flying_pixel_and_a_forward_pilot_inside_the_window() {
-    let ctx = gpu();
-    let k = CpFilter::new(ctx).unwrap();
-    let plane = [0.0, -1.0, 0.0, 0.3];
-    let v = |x: f32, h: f32, z: f32| glam::Vec4::new(x, 0.3 - h, z, 1.0);
     let pts = [
         v(0.0, 0.05, 1.0),
         v(0.004, 0.05, 1.002),
@@ -262,6 +261,6 @@ fn the_depth_trim_drops_a_flying_pixel_and_a_forward_pilot_inside_the_window() {
             depth_trim,
             ..Default::default()
         };
-        assert_flags(&k, &cfg, plane, &pts, &want, &format!("depth_trim {depth_trim}"));
+        assert_flags(&cfg, &pts, &want, &format!("depth_trim {depth_trim}"));
     }
 }
