@@ -2,7 +2,7 @@
 //! backend (whatever adapter exists; lavapipe figures are never performance
 //! claims). `cargo bench --bench kernels`.
 
-use asparagus_vision::{bench, config::CloudConfig, Backend, BackendChoice, CloudStage};
+use asparagus_vision::{bench, cloud::CloudConfig, Backend, BackendChoice, CloudStage};
 use criterion::{criterion_group, criterion_main, Criterion};
 
 fn depth_to_points(c: &mut Criterion) {

@@ -11,7 +11,7 @@
 
 use std::path::Path;
 
-use asparagus_vision::{config::CloudConfig, io, Backend, BackendChoice, CameraCalibration, CloudStage};
+use asparagus_vision::{cloud::CloudConfig, io, Backend, BackendChoice, CameraCalibration, CloudStage};
 
 fn main() -> anyhow::Result<()> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));

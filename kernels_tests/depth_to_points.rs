@@ -7,7 +7,7 @@
 //! with distortion (1e-6 m) is checked explicitly as well.
 
 use asparagus_vision::calib::{CameraCalibration, Distortion, RayTable};
-use asparagus_vision::config::{CloudConfig, CropBox};
+use asparagus_vision::cloud::{CloudConfig, CropBox};
 use asparagus_vision::cpu;
 use asparagus_vision::gpu::depth_to_points::DepthToPoints;
 use asparagus_vision::layout::DepthToPointsParams;
@@ -127,7 +127,7 @@ fn gpu_matches_cpu_bit_for_bit() {
     let mut checked_big = false;
     for c in &cases {
         let rays = c.calib.ray_table();
-        let params = DepthToPointsParams::new(&rays, &c.cfg);
+        let params = c.cfg.params(&rays);
         let bufs = kernel.buffers(ctx, c.calib.width, c.calib.height).unwrap();
         bufs.write_rays(ctx, &rays).unwrap();
         let g = kernel.run(ctx, &bufs, &params, &c.depth).unwrap();
@@ -182,7 +182,7 @@ fn cpu_twin_follows_eq_3_1_and_the_valid_range() {
         z_max: 2.0,
         crop: None,
     };
-    let p = DepthToPointsParams::new(&rays, &cfg);
+    let p = cfg.params(&rays);
     let depth = [1000, 0, 499, 2000, 2001, 1500, 1000, 65535];
     let pts = cpu_points(&p, &depth, &rays);
     // (u, v) = (0, 0), z = 1: x = (0 - 1) * 1 / 2, y = (0 - 0.5) * 1 / 4.
@@ -209,7 +209,7 @@ fn crop_box_keeps_only_points_inside_the_bed_box() {
         z_max: 8.0,
         crop: Some(crop.clone()),
     };
-    let p = DepthToPointsParams::new(&rays, &cfg);
+    let p = cfg.params(&rays);
     // Render the soil plane exactly: range along each ray to bed z = 0.
     let r = crop.bed_from_camera[2];
     let soil: Vec<u16> = rays
@@ -248,7 +248,7 @@ fn mismatched_sizes_are_errors_not_panics() {
     let kernel = DepthToPoints::new(ctx).unwrap();
     let calib = asparagus_vision::bench::synthetic_camera(8, 8);
     let rays = calib.ray_table();
-    let p = DepthToPointsParams::new(&rays, &CloudConfig::default());
+    let p = CloudConfig::default().params(&rays);
     let bufs = kernel.buffers(ctx, 8, 8).unwrap();
     assert!(kernel.run(ctx, &bufs, &p, &[0u16; 63]).is_err());
     let other = asparagus_vision::bench::synthetic_camera(4, 4).ray_table();

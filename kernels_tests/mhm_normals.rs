@@ -4,7 +4,7 @@
 //! a multiply-add.
 
 use asparagus_vision::cpu;
-use asparagus_vision::gpu::soil::SoilKernels;
+use asparagus_vision::soil::gpu::SoilKernels;
 use asparagus_vision::soil::{self, MhmConfig};
 
 use crate::common::{gpu, sim_clouds};

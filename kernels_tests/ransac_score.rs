@@ -6,8 +6,8 @@
 //! normal and 1e-5 m in offset; repeated runs identical.
 
 use asparagus_vision::cpu;
-use asparagus_vision::gpu::soil::SoilKernels;
 use asparagus_vision::layout::Hypothesis;
+use asparagus_vision::soil::gpu::SoilKernels;
 use asparagus_vision::soil::{self, RansacConfig};
 use glam::Vec4;
 

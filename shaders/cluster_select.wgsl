@@ -5,16 +5,16 @@
 //!   reset     — one invocation: clears `info` (bounds to +inf)
 //!   bounds    — the residual points' lowest corner (order-preserving u32
 //!               atomics), the voxel grid's origin for `cluster`
-//!   origin    — one invocation: decodes it (info[12..15] as f32) and sizes
-//!               cluster's hash table for this frame's points (info[15])
+//!   origin    — one invocation: decodes it (info.origin as f32 bits) and sizes
+//!               cluster's hash table for this frame's points (info.table_slots)
 //!   link_args — one invocation: cluster's `link` grid as indirect-dispatch
 //!               arguments, from the largest voxel (cluster's stats, copied
-//!               into info[16..18] by the host's recorded copy)
+//!               into info.largest_voxel and info.out_of_grid by the host's recorded copy)
 //!   count, scan, assign — dense cluster ids for the roots whose cluster
 //!               size is within [min, max], in root-index order (a
 //!               deterministic compaction like plane_filter's); `clusters`
 //!               gets (root, size) of each; ids at or past `max_clusters`
-//!               are not kept (info[0] still counts them)
+//!               are not kept (info.clusters still counts them)
 //!   relabel   — labels[i] = the dense id of i's cluster, or 0xffffffff
 //!   drop_flying — after cp_filter: labels of flying pixels (keep = 0) → none
 //! CPU twin: src/cpu/cluster_select.rs.
@@ -28,12 +28,10 @@
 //!   @binding(4) clusters: array<u32> (written: root, size per kept cluster)
 //!   @binding(5) labels: array<u32> (written: dense cluster id per point)
 //!   @binding(6) keep: array<u32> (cp_filter's flags; drop_flying only)
-//!   @binding(7) info: array<atomic<u32>> (the frame's cluster counters, below)
-//! info: 0 clusters within the size limits, 1 kept (≤ max_clusters),
-//!   2..5 link grid, 5..8 spear_model grid, 8..11 encoded lowest corner,
-//!   12..15 origin (f32 bits), 15 hash-table slots, 16..18 cluster stats (largest voxel, keys out of range).
+//!   @binding(7) info: ClusterInfo (the frame's cluster counters, below)
 #import common
 #import compact
+#import cluster_info
 
 // Keep in sync with src/layout.rs::ClusterSelectParams.
 struct ClusterSelectParams {
@@ -55,19 +53,27 @@ struct ClusterSelectParams {
 @group(0) @binding(4) var<storage, read_write> clusters: array<u32>;
 @group(0) @binding(5) var<storage, read_write> labels: array<u32>;
 @group(0) @binding(6) var<storage, read> keep: array<u32>;
-@group(0) @binding(7) var<storage, read_write> info: array<atomic<u32>>;
+@group(0) @binding(7) var<storage, read_write> info: ClusterInfo;
 
 /// Members each `link` invocation of `cluster` scans (src/gpu/cluster.rs::CHUNK).
 const CHUNK: u32 = 2048u;
 
 @compute @workgroup_size(1)
 fn reset() {
-    for (var k = 0u; k < 20u; k = k + 1u) {
-        atomicStore(&info[k], 0u);
+    atomicStore(&info.clusters, 0u);
+    atomicStore(&info.kept, 0u);
+    for (var k = 0u; k < 3u; k = k + 1u) {
+        atomicStore(&info.link_args[k], 0u);
+        atomicStore(&info.model_args[k], 0u);
+        atomicStore(&info.lowest[k], 0xffffffffu);
+        atomicStore(&info.origin[k], 0u);
     }
-    atomicStore(&info[8], 0xffffffffu);
-    atomicStore(&info[9], 0xffffffffu);
-    atomicStore(&info[10], 0xffffffffu);
+    atomicStore(&info._pad0, 0u);
+    atomicStore(&info.table_slots, 0u);
+    atomicStore(&info.largest_voxel, 0u);
+    atomicStore(&info.out_of_grid, 0u);
+    atomicStore(&info._pad1, 0u);
+    atomicStore(&info._pad2, 0u);
 }
 
 @compute @workgroup_size(WG_SIZE)
@@ -77,9 +83,9 @@ fn bounds(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
         return;
     }
     let p = points[i];
-    atomicMin(&info[8], encode(p.x));
-    atomicMin(&info[9], encode(p.y));
-    atomicMin(&info[10], encode(p.z));
+    atomicMin(&info.lowest[0], encode(p.x));
+    atomicMin(&info.lowest[1], encode(p.y));
+    atomicMin(&info.lowest[2], encode(p.z));
 }
 
 @compute @workgroup_size(1)
@@ -87,9 +93,9 @@ fn origin() {
     for (var k = 0u; k < 3u; k = k + 1u) {
         var o = 0.0;
         if params.n_points > 0u {
-            o = decode(atomicLoad(&info[8u + k]));
+            o = decode(atomicLoad(&info.lowest[k]));
         }
-        atomicStore(&info[12u + k], bitcast<u32>(o));
+        atomicStore(&info.origin[k], bitcast<u32>(o));
     }
     // The hash table this frame uses: twice the points, a power of two, at
     // least 1024 and at most the allocation (cluster's scan walks all of it).
@@ -97,14 +103,14 @@ fn origin() {
     for (var k = 0u; k < 32u && t < 2u * params.n_points && t < params.table_capacity; k = k + 1u) {
         t = t * 2u;
     }
-    atomicStore(&info[15], min(t, params.table_capacity));
+    atomicStore(&info.table_slots, min(t, params.table_capacity));
 }
 
 @compute @workgroup_size(1)
 fn link_args() {
-    atomicStore(&info[2], (params.n_points + WG_SIZE - 1u) / WG_SIZE);
-    atomicStore(&info[3], 27u);
-    atomicStore(&info[4], max((atomicLoad(&info[16]) + CHUNK - 1u) / CHUNK, 1u));
+    atomicStore(&info.link_args[0], (params.n_points + WG_SIZE - 1u) / WG_SIZE);
+    atomicStore(&info.link_args[1], 27u);
+    atomicStore(&info.link_args[2], max((atomicLoad(&info.largest_voxel) + CHUNK - 1u) / CHUNK, 1u));
 }
 
 fn is_root(i: u32) -> bool {
@@ -126,7 +132,7 @@ fn count(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocatio
     }
 }
 
-/// One workgroup: group_counts becomes exclusive offsets; info[0] the sum.
+/// One workgroup: group_counts becomes exclusive offsets; info.clusters the sum.
 @compute @workgroup_size(WG_SIZE)
 fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     let n_groups = (params.n_points + WG_SIZE - 1u) / WG_SIZE;
@@ -147,11 +153,11 @@ fn scan(@builtin(local_invocation_id) lid: vec3<u32>) {
     let total = r.y;
     if lid.x == WG_SIZE - 1u {
         let kept = min(total, params.max_clusters);
-        atomicStore(&info[0], total);
-        atomicStore(&info[1], kept);
-        atomicStore(&info[5], kept);
-        atomicStore(&info[6], 1u);
-        atomicStore(&info[7], 1u);
+        atomicStore(&info.clusters, total);
+        atomicStore(&info.kept, kept);
+        atomicStore(&info.model_args[0], kept);
+        atomicStore(&info.model_args[1], 1u);
+        atomicStore(&info.model_args[2], 1u);
     }
 }
 

@@ -26,8 +26,9 @@
 //!   @binding(5) args: array<u32> (written: ransac_score's x, y, z groups)
 #import common
 #import ransac_common
+#import plane_state
 
-// Keep in sync with src/layout.rs::PlaneSolveParams and PlaneState (Moments: ransac_common).
+// Keep in sync with src/layout.rs::PlaneSolveParams (PlaneState: plane_state, Moments: ransac_common).
 struct PlaneSolveParams {
     n_points: u32,
     n_samples: u32,
@@ -40,13 +41,6 @@ struct PlaneSolveParams {
 }
 
 
-struct PlaneState {
-    plane: vec4<f32>,
-    has_plane: u32,
-    running: u32,
-    inliers: u32,
-    hypothesis_inliers: u32,
-}
 
 @group(0) @binding(0) var<uniform> params: PlaneSolveParams;
 @group(0) @binding(1) var<storage, read> best: array<u32>;

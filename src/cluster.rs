@@ -2,14 +2,18 @@
 //! plane is removed (thesis section 3.6), on either backend.
 
 use glam::Vec4;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::backend::Backend;
+use crate::check;
 use crate::cpu;
 use crate::error::Result;
-use crate::pipeline::Backend;
 
-/// Euclidean cluster extraction settings (PCL's names).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The `[cluster]` section: Euclidean cluster extraction (PCL's names). The
+/// engine, `eval harvest` and `eval spears` keep clusters of 15 points and
+/// more on field frames, where far spears show few points.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ClusterConfig {
     /// κr: points closer than this are in one cluster, metres (default 0.02).
@@ -27,6 +31,15 @@ impl Default for ClusterConfig {
             min_size: 100,
             max_size: 25_000,
         }
+    }
+}
+
+impl ClusterConfig {
+    /// Every field in range (section `[cluster]`).
+    pub fn validate(&self) -> Result<()> {
+        check::positive("cluster", "tolerance", self.tolerance as f64)?;
+        check::range("cluster", "min_size", self.min_size, 1, usize::MAX)?;
+        check::ordered("cluster", "min_size", self.min_size, "max_size", self.max_size)
     }
 }
 

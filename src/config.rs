@@ -1,36 +1,83 @@
-//! Every tunable of the engine in one typed tree (serde + TOML), grouped by
-//! stage; each stage receives only its own section. Defaults are documented
-//! on each field.
+//! The one configuration tree, read from one TOML file: it gathers the
+//! stages' sections (each stage defines its own and receives only it),
+//! validates every one at load, and prints itself as documented TOML
+//! (`asparagus-vision config --defaults`), each field's doc comment above it.
 
 use std::path::Path;
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
+use serde_json::Value;
 
+use crate::backend::GpuConfig;
+use crate::cloud::CloudConfig;
+use crate::cluster::ClusterConfig;
+use crate::engine::{EngineConfig, EngineSettings};
 use crate::error::{Error, Result};
+use crate::perceive::PerceiveConfig;
+use crate::soil::SoilConfig;
+use crate::spear::{CpFilterConfig, SpearModelConfig, TopViewConfig};
+use crate::track::arm::ArmConfig;
+use crate::track::register::RegisterConfig;
 
-/// The whole configuration.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// The whole configuration; every field has a default.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
+    /// Depth image to organised cloud: which returns become points.
     pub cloud: CloudConfig,
-    pub soil: crate::soil::SoilConfig,
-    /// Euclidean clustering (PCL's defaults of the thesis: 0.02 m, 100..25000).
-    pub cluster: crate::cluster::ClusterConfig,
-    /// The closest-point filter.
-    pub cp_filter: crate::spear::CpFilterConfig,
+    /// The soil plane and the soil band removed with it.
+    pub soil: SoilConfig,
+    /// Euclidean clusters.
+    pub cluster: ClusterConfig,
+    /// The band-wise closest-point filter (flying pixels).
+    pub cp_filter: CpFilterConfig,
     /// Spear models.
-    pub model: crate::spear::SpearModelConfig,
+    pub model: SpearModelConfig,
+    /// Lengths of detections whose top may be hidden left out of the register's mean.
+    pub top_view: TopViewConfig,
+    /// The asparagus register: tracking and confirmation.
+    pub register: RegisterConfig,
+    /// The harvesting arm, its target strategy and the rails it drives.
+    pub arm: ArmConfig,
+    /// The engine's run loop.
+    pub engine: EngineSettings,
+    /// The GPU backend's adapter.
     pub gpu: GpuConfig,
-    /// Lengths of detections whose top may be hidden left out of the
-    /// register's mean (off by default, as in the thesis).
-    pub top_view: crate::spear::TopViewConfig,
 }
 
 impl Config {
-    /// The per-frame geometry's sections, as the engine, the evals and the
-    /// bench take them (CP filter on).
-    pub fn spear_pipeline(&self) -> crate::spear::SpearPipelineConfig {
-        crate::spear::SpearPipelineConfig {
+    /// Read a TOML configuration file; absent fields take their defaults.
+    /// Every section is validated: an error names the file, the section, the
+    /// field and the allowed range.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        Self::parse(&text).map_err(|e| Error::format(path, e.to_string()))
+    }
+
+    /// [`Config::load`] from text.
+    pub fn parse(text: &str) -> Result<Self> {
+        let cfg: Config = toml::from_str(text).map_err(|e| Error::Config(format!("TOML: {e}")))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Every section in range.
+    pub fn validate(&self) -> Result<()> {
+        self.cloud.validate()?;
+        self.soil.validate()?;
+        self.cluster.validate()?;
+        self.cp_filter.validate()?;
+        self.model.validate()?;
+        self.top_view.validate()?;
+        self.register.validate()?;
+        self.arm.validate()?;
+        self.engine.validate()
+    }
+
+    /// The per-frame geometry's sections, as the perceivers take them (CP filter on).
+    pub fn perceive(&self) -> PerceiveConfig {
+        PerceiveConfig {
             soil: self.soil.clone(),
             cluster: self.cluster.clone(),
             cp_filter: self.cp_filter.clone(),
@@ -39,111 +86,133 @@ impl Config {
         }
     }
 
-    /// Read a TOML configuration file; absent fields take their defaults.
-    pub fn load(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let cfg: Config = toml::from_str(&text).map_err(|e| Error::format(path, format!("config TOML: {e}")))?;
-        cfg.cloud
-            .validate()
-            .map_err(|w| Error::format(path, format!("[cloud]: {w}")))?;
-        Ok(cfg)
-    }
-}
-
-/// `depth_to_points`: which returns become points.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct CloudConfig {
-    /// Nearest valid depth along the optical axis, metres (default 0.1).
-    pub z_min: f32,
-    /// Farthest valid depth along the optical axis, metres (default 8.0).
-    pub z_max: f32,
-    /// Optional crop box in the bed frame (thesis line ~3270: the cloud is
-    /// cropped to the asparagus bed before the plane is fitted). Off by default.
-    pub crop: Option<CropBox>,
-}
-
-impl Default for CloudConfig {
-    fn default() -> Self {
-        CloudConfig {
-            z_min: 0.1,
-            z_max: 8.0,
-            crop: None,
-        }
-    }
-}
-
-impl CloudConfig {
-    /// Check ranges.
-    pub fn validate(&self) -> std::result::Result<(), String> {
-        if !(self.z_min.is_finite() && self.z_max.is_finite() && self.z_min >= 0.0 && self.z_min <= self.z_max) {
-            return Err(format!(
-                "valid range [z_min, z_max] = [{}, {}] must be finite with 0 <= z_min <= z_max",
-                self.z_min, self.z_max
-            ));
-        }
-        if let Some(c) = &self.crop {
-            c.validate()?;
-        }
-        Ok(())
-    }
-}
-
-/// An axis-aligned box in the bed frame. `bed_from_camera` is the rigid
-/// transform taking a camera-frame point into the bed frame, as the top three
-/// rows of a 4x4 matrix (rotation | translation), metres.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct CropBox {
-    pub bed_from_camera: [[f32; 4]; 3],
-    pub min: [f32; 3],
-    pub max: [f32; 3],
-}
-
-impl CropBox {
-    /// The bed frame of a camera mounted `height` metres above a flat bed and
-    /// pitched down by `tilt_deg` from horizontal, looking along the row
-    /// (AHR-1: 0.95 m, 45°). Bed frame: x along the row, y across it, z up
-    /// from the soil; camera frame: x right, y down, z forward.
-    pub fn from_mount(height: f32, tilt_deg: f32, min: [f32; 3], max: [f32; 3]) -> Self {
-        let t = tilt_deg.to_radians();
-        let (s, c) = (t.sin(), t.cos());
-        // Camera axes expressed in the bed frame:
-        //   x_cam -> -y_bed; y_cam -> (-s, 0, -c) in (x, ., z); z_cam -> (c, 0, -s).
-        CropBox {
-            bed_from_camera: [[0.0, -s, c, 0.0], [-1.0, 0.0, 0.0, 0.0], [0.0, -c, -s, height]],
-            min,
-            max,
+    /// The engine's sections, as `run` and `eval harvest` build it (field frames).
+    pub fn engine(&self) -> EngineConfig {
+        EngineConfig {
+            cloud: self.cloud.clone(),
+            perceive: self.perceive().for_field(),
+            register: self.register.clone(),
+            arm: self.arm.clone(),
+            top_view: self.top_view.clone(),
+            engine: self.engine.clone(),
         }
     }
 
-    fn validate(&self) -> std::result::Result<(), String> {
-        let finite = self
-            .bed_from_camera
-            .iter()
-            .flatten()
-            .chain(&self.min)
-            .chain(&self.max)
-            .all(|v| v.is_finite());
-        if !finite {
-            return Err("crop box values must be finite".into());
-        }
-        if (0..3).any(|i| self.min[i] > self.max[i]) {
-            return Err(format!("crop box min {:?} exceeds max {:?}", self.min, self.max));
-        }
-        Ok(())
+    /// This configuration as TOML with each field's documentation above it
+    /// (unset optional fields as comments); it reads back to the same tree.
+    pub fn to_documented_toml(&self) -> Result<String> {
+        let text = toml::to_string(self).map_err(|e| Error::Config(format!("TOML: {e}")))?;
+        let schema = serde_json::to_value(schemars::schema_for!(Config))
+            .map_err(|e| Error::Config(format!("configuration schema: {e}")))?;
+        Ok(document(&text, &schema))
     }
 }
 
-/// GPU backend settings.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GpuConfig {
-    /// Pick the adapter whose name contains this substring (case-insensitive);
-    /// the `ASPARAGUS_ADAPTER` environment variable overrides it.
-    pub adapter: Option<String>,
-    /// Clusters one GPU frame keeps: the size of its one readback (0 = 256).
-    pub max_clusters: u32,
+/// Interleave `text` (TOML as `toml` writes a struct: keys, then `[a.b]`
+/// tables in field order) with the descriptions in `schema`.
+fn document(text: &str, schema: &Value) -> String {
+    let mut out = String::from(
+        "# asparagus-vision configuration: every field, at its default unless set.\n\
+         # Read back with `asparagus-vision --config FILE ...`.\n",
+    );
+    let mut path: Vec<String> = Vec::new();
+    let mut written: Vec<String> = Vec::new();
+    let flush_unset = |out: &mut String, path: &[String], written: &[String]| {
+        for (key, prop) in properties(schema, path) {
+            if !written.contains(&key) && !is_table(schema, prop) {
+                comment(out, prop);
+                out.push_str(&format!("# {key} = (unset)\n"));
+            }
+        }
+    };
+    for line in text.lines() {
+        let trimmed = line.trim();
+        if let Some(header) = trimmed.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            flush_unset(&mut out, &path, &written);
+            written.clear();
+            path = header.split('.').map(str::to_string).collect();
+            let (parent, key) = path.split_at(path.len() - 1);
+            out.push('\n');
+            if let Some(prop) = properties(schema, parent)
+                .into_iter()
+                .find(|(k, _)| *k == key[0])
+                .map(|(_, p)| p)
+            {
+                comment(&mut out, prop);
+            }
+            out.push_str(line);
+            out.push('\n');
+        } else if let Some((key, _)) = trimmed.split_once(" = ") {
+            let key = key.trim().to_string();
+            if let Some(prop) = properties(schema, &path)
+                .into_iter()
+                .find(|(k, _)| *k == key)
+                .map(|(_, p)| p)
+            {
+                comment(&mut out, prop);
+            }
+            written.push(key);
+            out.push_str(line);
+            out.push('\n');
+        } else if !trimmed.is_empty() {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    flush_unset(&mut out, &path, &written);
+    out
+}
+
+/// The object schema a property refers to (through `$ref`, or an optional's `anyOf`).
+fn resolve<'a>(schema: &'a Value, prop: &'a Value) -> &'a Value {
+    if let Some(r) = prop.get("$ref").and_then(Value::as_str) {
+        let name = r.rsplit('/').next().unwrap_or("");
+        return schema.get("$defs").and_then(|d| d.get(name)).unwrap_or(prop);
+    }
+    if let Some(alts) = prop.get("anyOf").and_then(Value::as_array) {
+        if let Some(r) = alts.iter().find(|a| a.get("$ref").is_some()) {
+            return resolve(schema, r);
+        }
+    }
+    prop
+}
+
+fn is_table(schema: &Value, prop: &Value) -> bool {
+    resolve(schema, prop).get("properties").is_some()
+}
+
+/// The properties (name, schema) of the table at `path`, in schema order.
+fn properties<'a>(schema: &'a Value, path: &[String]) -> Vec<(String, &'a Value)> {
+    let mut node = schema;
+    for key in path {
+        match node.get("properties").and_then(|p| p.get(key)) {
+            Some(p) => node = resolve(schema, p),
+            None => return Vec::new(),
+        }
+    }
+    match node.get("properties").and_then(Value::as_object) {
+        Some(m) => m.iter().map(|(k, v)| (k.clone(), v)).collect(),
+        None => Vec::new(),
+    }
+}
+
+/// A property's description as `#` lines of at most about 78 columns.
+fn comment(out: &mut String, prop: &Value) {
+    let Some(text) = prop.get("description").and_then(Value::as_str) else {
+        return;
+    };
+    let mut line = String::from("#");
+    for word in text.split_whitespace() {
+        if line.len() + word.len() > 78 && line.len() > 1 {
+            out.push_str(&line);
+            out.push('\n');
+            line = String::from("#");
+        }
+        line.push(' ');
+        line.push_str(word);
+    }
+    out.push_str(&line);
+    out.push('\n');
 }
 
 #[cfg(test)]
@@ -151,21 +220,67 @@ mod tests {
     use super::*;
 
     #[test]
-    fn mount_transform_puts_the_optical_axis_hit_on_the_soil() {
-        // A camera 0.95 m up at 45°: the optical axis meets the soil at range 0.95 * sqrt(2).
-        let b = CropBox::from_mount(0.95, 45.0, [0.0; 3], [0.0; 3]);
-        let p = [0.0f32, 0.0, 0.95 * 2f32.sqrt()];
-        let z = b.bed_from_camera[2][0] * p[0]
-            + b.bed_from_camera[2][1] * p[1]
-            + b.bed_from_camera[2][2] * p[2]
-            + b.bed_from_camera[2][3];
-        assert!(z.abs() < 1e-6, "{z}");
+    fn defaults_round_trip_through_documented_toml() {
+        let c = Config::default();
+        let text = c.to_documented_toml().unwrap();
+        assert_eq!(Config::parse(&text).unwrap(), c, "{text}");
+        // Every section has its header and its doc; fields carry theirs.
+        for s in [
+            "[cloud]",
+            "[soil.ransac]",
+            "[arm.rails.workspace]",
+            "[engine]",
+            "[register]",
+            "[gpu]",
+        ] {
+            assert!(text.contains(s), "{s} missing:\n{text}");
+        }
+        assert!(
+            text.contains("# Inlier distance ψ5, metres (default 0.01).\nthreshold = 0.01"),
+            "{text}"
+        );
+        assert!(
+            text.contains("# crop = (unset)") && text.contains("# adapter = (unset)"),
+            "{text}"
+        );
+        // A changed value reads back changed.
+        let mut d = c.clone();
+        d.cloud.z_max = 2.5;
+        d.arm.strategy = crate::track::schedule::Strategy::Lookahead;
+        assert_eq!(Config::parse(&d.to_documented_toml().unwrap()).unwrap(), d);
     }
 
     #[test]
-    fn defaults_round_trip_through_toml() {
-        let c = Config::default();
-        let s = toml::to_string(&c).unwrap();
-        assert_eq!(toml::from_str::<Config>(&s).unwrap(), c);
+    fn bad_values_are_refused_naming_section_and_field() {
+        for (toml, want) in [
+            ("[soil.ransac]\nthreshold = nan\n", "[soil.ransac] threshold"),
+            ("[soil.ransac]\nhypotheses = 0\n", "[soil.ransac] hypotheses = 0"),
+            (
+                "[soil.ransac]\nrefine_rounds = 4294967295\n",
+                "[soil.ransac] refine_rounds = 4294967295",
+            ),
+            ("[soil.mhm]\nrefine_rounds = 101\n", "[soil.mhm] refine_rounds"),
+            ("[cluster]\ntolerance = -0.02\n", "[cluster] tolerance = -0.02"),
+            (
+                "[cluster]\nmin_size = 30\nmax_size = 20\n",
+                "[cluster] min_size = 30 exceeds max_size = 20",
+            ),
+            ("[cp_filter]\nbands = 0\n", "[cp_filter] bands = 0"),
+            ("[cp_filter]\nthreshold = -1.0\n", "[cp_filter] threshold = -1"),
+            ("[model]\nmax_lean_deg = nan\n", "[model] max_lean_deg"),
+            ("[cloud]\nz_max = inf\n", "[cloud] z_max"),
+            ("[engine]\narm_rate_hz = 0.0\n", "[engine] arm_rate_hz = 0"),
+            ("[register]\nd_t = -1.0\n", "[register] d_t"),
+            ("[arm.rails]\nspeed = [1.0, 0.0, 1.0]\n", "[arm.rails] speed[1] = 0"),
+            (
+                "[arm.rails.workspace]\nmin = [0.0, 1.0, 0.0]\nmax = [1.0, 0.5, 1.0]\n",
+                "[arm.rails.workspace] min[1]",
+            ),
+        ] {
+            let e = Config::parse(toml).unwrap_err().to_string();
+            assert!(e.contains(want), "{toml:?}: {e}");
+        }
+        let e = Config::parse("[cluster]\ntolerence = 0.02\n").unwrap_err().to_string();
+        assert!(e.contains("tolerence"), "{e}");
     }
 }

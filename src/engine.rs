@@ -1,44 +1,65 @@
-//! The engine end to end, per frame (on the CPU backend the allocation-free
-//! [`crate::pipeline::FramePipeline`]; on the GPU backend cloud, mask, plane
-//! and clusters as kernels, CP filter and models on the CPU): odometry from the wheel encoder →
-//! depth frame → cloud → box mask → soil plane → clusters → CP filter →
-//! spear models ([`crate::spear::observe`]) → world base points into the
+//! The engine, per frame (thesis Figure 4.1): odometry from the wheel
+//! encoder → the frame perceived ([`Perceiver`]: cloud → box mask → soil
+//! plane → clusters → CP filter → spear models) → world base points into the
 //! asparagus register → the arm coordinator, ticked between frames.
-//!
-//! The mask comes from a [`BoxMask`]: a detector's boxes warped through the
-//! homography (the `mask_warp` kernel), or on simulated frames the truth's
-//! spear boxes in depth space directly, or none.
-
-use std::collections::HashSet;
 
 use glam::DVec3;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::backend::Backend;
 use crate::calib::CameraCalibration;
+use crate::check;
+use crate::cloud::CloudConfig;
 use crate::error::Result;
-use crate::frame::{DepthFrame, OrganisedCloud};
-use crate::io::galil::MotionController;
+use crate::frame::DepthFrame;
 use crate::io::qsb::Odometer;
-use crate::pipeline::{Backend, CloudStage};
+use crate::mask::BoxMask;
+use crate::perceive::{PerceiveConfig, Perceiver};
 use crate::sim::render::mount_rotation;
-use crate::spear::{observe, SpearPipelineConfig};
+use crate::spear::{SpearObservation, TopView, TopViewConfig};
 use crate::track::arm::{Arm, ArmConfig};
-use crate::track::register::{Entry, Register, RegisterConfig};
+use crate::track::motion::MotionController;
+use crate::track::register::{Detection, Entry, Register, RegisterConfig};
 
-/// Everything the engine is configured with.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// The `[engine]` section: the run loop's own settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
+pub struct EngineSettings {
+    /// Arm ticks per second between frames, 1 to 10000 (default 100).
+    pub arm_rate_hz: f64,
+    /// Clusters one GPU frame keeps: the size of its one readback; a frame
+    /// with more is dropped with an error saying so, 1 to 65535 (default 256).
+    pub gpu_max_clusters: u32,
+}
+
+impl Default for EngineSettings {
+    fn default() -> Self {
+        EngineSettings {
+            arm_rate_hz: 100.0,
+            gpu_max_clusters: 256,
+        }
+    }
+}
+
+impl EngineSettings {
+    /// Every field in range (section `[engine]`).
+    pub fn validate(&self) -> Result<()> {
+        check::range("engine", "arm_rate_hz", self.arm_rate_hz, 1.0, 10_000.0)?;
+        check::range("engine", "gpu_max_clusters", self.gpu_max_clusters, 1, 65_535)
+    }
+}
+
+/// The sections an engine is built from (`Config::engine` gathers them).
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct EngineConfig {
-    pub pipeline: SpearPipelineConfig,
+    pub cloud: CloudConfig,
+    pub perceive: PerceiveConfig,
     pub register: RegisterConfig,
     pub arm: ArmConfig,
-    /// Arm ticks per second between frames (default 100).
-    pub arm_rate_hz: f64,
-    /// Clusters one GPU frame keeps (the readback's size; a frame with more
-    /// is dropped with an error saying so); 0 = 256.
-    pub gpu_max_clusters: u32,
     /// When a detection's top may be hidden, its length is not averaged.
-    pub top_view: crate::spear::TopViewConfig,
+    pub top_view: TopViewConfig,
+    pub engine: EngineSettings,
 }
 
 /// Where the depth camera sits on the robot (the AHR-1 mount).
@@ -49,8 +70,6 @@ pub struct Mount {
     /// World x of the camera when the encoder reads its first count.
     pub start_x: f64,
 }
-
-pub use crate::pipeline::BoxMask;
 
 /// Running counts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
@@ -86,10 +105,8 @@ impl EngineStats {
 pub struct Engine<M: MotionController> {
     pub cfg: EngineConfig,
     mount: Mount,
-    backend: Backend,
-    /// The stage-by-stage path's cloud (MHM on the GPU backend); `None`
-    /// when a whole-frame pipeline runs the frame.
-    stage: Option<CloudStage>,
+    /// How a frame is perceived (CPU frame, GPU frame, or stage by stage).
+    perceiver: Perceiver,
     pub register: Register,
     /// Entries cropped from the register (behind the arm), for the record.
     pub archive: Vec<Entry>,
@@ -101,16 +118,8 @@ pub struct Engine<M: MotionController> {
     pub speed: f64,
     pub robot_x: f64,
     t_arm: f64,
-    mask_kernel: Option<crate::gpu::mask_warp::MaskWarp>,
-    /// The depth camera, for boxes made at an earlier pose.
-    mask_params: crate::layout::ResidualParams,
     /// Is a spear's top seen (else its length does not count)?
-    top_view: crate::spear::TopView,
-    /// The CPU backend's whole frame (allocation-free); `None` on the GPU backend.
-    frame_pipe: Option<Box<crate::pipeline::FramePipeline>>,
-    /// The GPU backend's whole frame, one submission (RANSAC); `None` on the
-    /// CPU backend and with MHM (which runs stage by stage).
-    gpu_pipe: Option<Box<crate::gpu::frame::GpuFramePipeline>>,
+    top_view: TopView,
     pub stats: EngineStats,
 }
 
@@ -128,52 +137,34 @@ impl<M: MotionController> Engine<M> {
         rails: M,
     ) -> Result<Self> {
         cfg.arm.rails.validate()?;
-        let frame_pipe = match backend {
-            Backend::Cpu => Some(Box::new(crate::pipeline::FramePipeline::new(
-                &calib,
-                &Default::default(),
-                cfg.pipeline.clone(),
-            )?)),
-            Backend::Gpu(_) => None,
-        };
-        let gpu_pipe = match &backend {
-            Backend::Gpu(ctx) if cfg.pipeline.soil.method == crate::soil::PlaneMethod::Ransac => {
-                Some(Box::new(crate::gpu::frame::GpuFramePipeline::new(
-                    ctx.clone(),
-                    &calib,
-                    &Default::default(),
-                    cfg.pipeline.clone(),
-                    cfg.gpu_max_clusters,
-                )?))
-            }
-            _ => None,
-        };
-        let stage = match (&frame_pipe, &gpu_pipe) {
-            (None, None) => Some(CloudStage::new(&backend, &calib, &Default::default())?),
-            _ => None,
-        };
-        let top_view = cfg.top_view.clone();
+        let perceiver = Perceiver::new(
+            &backend,
+            &calib,
+            &cfg.cloud,
+            cfg.perceive.clone(),
+            cfg.engine.gpu_max_clusters,
+        )?;
         Ok(Engine {
             register: Register::new(cfg.register.clone()),
             arm: Arm::new(cfg.arm.clone()),
+            top_view: TopView::new(&calib, cfg.top_view.clone()),
             cfg,
             robot_x: mount.start_x,
             mount,
-            backend,
-            stage,
+            perceiver,
             archive: Vec::new(),
             rails,
             odometer: Odometer::new(lambda, modulus),
             last: None,
             speed: 0.0,
             t_arm: f64::NEG_INFINITY,
-            mask_kernel: None,
-            mask_params: crate::layout::ResidualParams::default().with_camera(&calib),
-            top_view: crate::spear::TopView::new(&calib, top_view),
-            frame_pipe,
-            gpu_pipe,
             stats: EngineStats::default(),
         })
+    }
+
+    /// How this engine perceives a frame, for logs.
+    pub fn perceiver(&self) -> &'static str {
+        self.perceiver.describe()
     }
 
     /// The depth camera's pose in the World frame with the robot at `robot_x`
@@ -188,7 +179,7 @@ impl<M: MotionController> Engine<M> {
     /// odometry at the estimated speed; `set_clock` sets a simulated
     /// controller's clock (a real one runs on its own).
     pub fn tick_arm(&mut self, t: f64, set_clock: &mut dyn FnMut(&mut M, f64)) -> Result<()> {
-        let dt = 1.0 / self.cfg.arm_rate_hz.max(1.0);
+        let dt = 1.0 / self.cfg.engine.arm_rate_hz.max(1.0);
         if !self.t_arm.is_finite() {
             self.t_arm = t;
         }
@@ -211,7 +202,7 @@ impl<M: MotionController> Engine<M> {
     }
 
     /// One frame masked with the newest boxes of the detector's own thread
-    /// ([`crate::detect::worker`]), made `frame - boxes.frame` frames ago at
+    /// (`detect::worker`), made `frame - boxes.frame` frames ago at
     /// odometry x `boxes.robot_x`: each point is tested where it was then
     /// (the shift the odometry gives, [`Engine::shift_since`]); the age is
     /// counted in [`EngineStats`]. Without boxes yet nothing passes the mask.
@@ -222,18 +213,18 @@ impl<M: MotionController> Engine<M> {
         depth: &DepthFrame,
         count: u32,
         frame: u64,
-        boxes: Option<&crate::detect::worker::LatestBoxes>,
+        boxes: Option<(u64, &[glam::Vec4], f64)>,
         rgb_of: &[glam::Vec2],
         margin: f32,
     ) -> Result<()> {
         let x = self.advance(t, count);
         let (b, shift): (&[glam::Vec4], [f32; 3]) = match boxes {
-            Some(l) => {
-                let age = frame.saturating_sub(l.frame);
+            Some((made, boxes, robot_x)) => {
+                let age = frame.saturating_sub(made);
                 self.stats.box_frames += 1;
                 self.stats.box_age_sum += age;
                 self.stats.box_age_max = self.stats.box_age_max.max(age);
-                (&l.boxes, self.shift_since(l.robot_x, x))
+                (boxes, self.shift_since(robot_x, x))
             }
             None => {
                 self.stats.no_boxes += 1;
@@ -290,17 +281,7 @@ impl<M: MotionController> Engine<M> {
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
         let to_world = self.camera_to_world(robot_x);
-        // Without a whole-frame pipeline (MHM on the GPU), stage by stage.
-        let staged = if self.frame_pipe.is_none() && self.gpu_pipe.is_none() {
-            self.observe_in_stages(depth, &mask)?
-        } else {
-            Vec::new()
-        };
-        let spears = match (self.frame_pipe.as_mut(), self.gpu_pipe.as_mut()) {
-            (Some(pipe), _) => &pipe.run(depth, &mask)?.spears,
-            (None, Some(pipe)) => &pipe.run(depth, &mask)?.spears,
-            (None, None) => &staged,
-        };
+        let spears = &self.perceiver.run(depth, &mask)?.spears;
         let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
         register_spears(
             &mut self.register,
@@ -311,83 +292,6 @@ impl<M: MotionController> Engine<M> {
             spears,
         );
         Ok(())
-    }
-
-    /// The stage-by-stage reference path's spears of one frame (`spear::observe`).
-    fn observe_in_stages(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<Vec<crate::spear::SpearObservation>> {
-        let stage = self
-            .stage
-            .as_mut()
-            .ok_or_else(|| crate::Error::Config("the engine has no cloud stage".into()))?;
-        let cloud = stage.run(depth)?;
-        mask.check(cloud.points.len())?;
-        let masked = match mask {
-            BoxMask::Boxes {
-                boxes,
-                rgb_of,
-                margin,
-                shift,
-            } if *shift != [0.0; 3] => {
-                // Boxes of an earlier pose: the residual kernel's reprojection, on the CPU.
-                let mut mp = self.mask_params;
-                mp.set_shift(*shift);
-                let points = cloud
-                    .points
-                    .iter()
-                    .enumerate()
-                    .map(|(i, &p)| {
-                        // Kept points carry their box tag in w, as mask_warp writes them.
-                        let t = if p.w != 0.0 {
-                            crate::cpu::residual::box_tag(&mp, p, i, rgb_of, boxes, *margin)
-                        } else {
-                            0
-                        };
-                        if t != 0 {
-                            p.truncate().extend(t as f32)
-                        } else {
-                            glam::Vec4::ZERO
-                        }
-                    })
-                    .collect();
-                OrganisedCloud {
-                    width: cloud.width,
-                    height: cloud.height,
-                    points,
-                }
-            }
-            BoxMask::Boxes {
-                boxes, rgb_of, margin, ..
-            } => {
-                let n = cloud.points.len();
-                let params = crate::layout::MaskWarpParams {
-                    n_pixels: n as u32,
-                    n_boxes: boxes.len() as u32,
-                    margin: *margin,
-                    _pad: 0,
-                };
-                let points = match &self.backend {
-                    Backend::Gpu(ctx) => {
-                        let k = match &self.mask_kernel {
-                            Some(k) => k,
-                            None => self.mask_kernel.insert(crate::gpu::mask_warp::MaskWarp::new(ctx)?),
-                        };
-                        k.run(ctx, &params, rgb_of, boxes, &cloud.points)?
-                    }
-                    Backend::Cpu => {
-                        let mut out = vec![glam::Vec4::ZERO; n];
-                        crate::cpu::mask_warp::mask_warp(&params, rgb_of, boxes, &cloud.points, &mut out)?;
-                        out
-                    }
-                };
-                OrganisedCloud {
-                    width: cloud.width,
-                    height: cloud.height,
-                    points,
-                }
-            }
-            _ => apply_mask(&cloud, mask),
-        };
-        Ok(observe(&self.cfg.pipeline, &self.backend, &cloud, &masked)?.1)
     }
 
     /// Every entry seen so far: archived and current.
@@ -403,15 +307,6 @@ pub fn camera_shift(tilt_deg: f64, travel: f64) -> [f32; 3] {
     [d.x as f32, d.y as f32, d.z as f32]
 }
 
-/// The cloud with pixels outside the mask invalidated.
-fn apply_mask(cloud: &OrganisedCloud, mask: &BoxMask) -> OrganisedCloud {
-    let mut out = cloud.clone();
-    if let BoxMask::Labels { labels, spears } = mask {
-        truth_label_mask(labels, spears, &mut out);
-    }
-    out
-}
-
 /// One frame's spears (camera frame) into the register at ground speed
 /// `speed`, their bases through `to_world`; counted in `stats`.
 fn register_spears(
@@ -420,7 +315,7 @@ fn register_spears(
     speed: f64,
     to_world: &dyn Fn(DVec3) -> DVec3,
     top_hidden: &dyn Fn([f64; 3]) -> bool,
-    spears: &[crate::spear::SpearObservation],
+    spears: &[SpearObservation],
 ) {
     let dets: Vec<_> = spears
         .iter()
@@ -435,55 +330,7 @@ fn register_spears(
     let primaries = register
         .detect_frame(&dets)
         .iter()
-        .filter(|d| matches!(d, crate::track::register::Detection::Primary(_)))
+        .filter(|d| matches!(d, Detection::Primary(_)))
         .count();
     stats.primaries += primaries as u64;
-}
-
-/// Invalidate every point outside the depth-image boxes (grown by 4 px) of
-/// the pixels labelled with one of `spears` (flying pixels included): the
-/// simulator's truth standing in for a detector.
-pub fn truth_label_mask(labels: &[u16], spears: &HashSet<u16>, cloud: &mut OrganisedCloud) {
-    let keep = truth_label_keep(labels, spears, cloud.width as usize, cloud.height as usize);
-    for (p, k) in cloud.points.iter_mut().zip(keep) {
-        if !k {
-            *p = glam::Vec4::ZERO;
-        }
-    }
-}
-
-/// Per pixel of a `w x h` image: inside the box (grown by 4 px) of a pixel
-/// labelled with one of `spears` ([`truth_label_mask`]'s test).
-pub fn truth_label_keep(labels: &[u16], spears: &HashSet<u16>, w: usize, h: usize) -> Vec<bool> {
-    let mut boxes: std::collections::HashMap<u16, [usize; 4]> = Default::default();
-    for (i, &l) in labels.iter().enumerate().take(w * h) {
-        let l = l & !crate::sim::tof::FLYING_BIT;
-        if spears.contains(&l) {
-            let (u, v) = (i % w, i / w);
-            let b = boxes.entry(l).or_insert([u, v, u, v]);
-            *b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
-        }
-    }
-    let mut keep = vec![false; w * h];
-    for b in boxes.values() {
-        for v in b[1].saturating_sub(4)..(b[3] + 5).min(h) {
-            keep[v * w + b[0].saturating_sub(4)..v * w + (b[2] + 5).min(w)].fill(true);
-        }
-    }
-    keep
-}
-
-/// A detector's boxes on a simulated frame, above C_t `confidence`, as the
-/// inclusive pixel boxes [`BoxMask::Boxes`] takes.
-pub fn detector_boxes(
-    det: &mut dyn crate::detect::BoxSource,
-    frame: &crate::sim::SimFrame,
-    seed: u64,
-    confidence: f32,
-) -> Result<Vec<glam::Vec4>> {
-    let truth = crate::detect::sim::truth_boxes(frame, seed);
-    Ok(crate::detect::mask_boxes(
-        det.detect(&frame.rgb, Some(&truth))?,
-        confidence,
-    ))
 }

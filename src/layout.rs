@@ -200,7 +200,7 @@ shader_struct!(PlaneSolveParams in "plane_solve" {
     n_points, n_samples, n_hypotheses, threshold, min_inlier_fraction, _pad0, _pad1, _pad2
 });
 
-/// The soil plane as `plane_solve` leaves it on the GPU (keep in sync with its shader).
+/// The soil plane as `plane_solve` leaves it on the GPU (keep in sync with `shaders/plane_state.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct PlaneState {
@@ -214,7 +214,59 @@ pub struct PlaneState {
     /// Inliers of RANSAC's winning hypothesis.
     pub hypothesis_inliers: u32,
 }
-shader_struct!(PlaneState in "plane_solve" { plane, has_plane, running, inliers, hypothesis_inliers });
+shader_struct!(PlaneState in "plane_state" { plane, has_plane, running, inliers, hypothesis_inliers });
+
+/// The GPU frame's cluster counters, `cluster_select`'s `info` (keep in sync
+/// with `shaders/cluster_info.wgsl`). Two triples are indirect-dispatch
+/// arguments: `cluster`'s link grid and `spear_model`'s.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct ClusterInfo {
+    /// Clusters within the size limits.
+    pub clusters: u32,
+    /// Clusters kept (at most `max_clusters`).
+    pub kept: u32,
+    pub link_args: [u32; 3],
+    pub model_args: [u32; 3],
+    /// The residual points' lowest corner, order-preserving encoded.
+    pub lowest: [u32; 3],
+    pub _pad0: u32,
+    /// The voxel grid's origin, metres.
+    pub origin: [f32; 3],
+    /// Slots of the hash table this frame uses.
+    pub table_slots: u32,
+    /// Points in the largest voxel, and residual points outside the grid.
+    pub largest_voxel: u32,
+    pub out_of_grid: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
+}
+shader_struct!(ClusterInfo in "cluster_info" {
+    clusters, kept, link_args, model_args, lowest, _pad0, origin, table_slots, largest_voxel, out_of_grid, _pad1, _pad2
+});
+
+/// A compaction's total and the indirect-dispatch arguments over it
+/// (`plane_filter`'s and `residual`'s `total`; keep in sync with `shaders/readback.wgsl`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct CompactTotal {
+    pub count: u32,
+    pub args: [u32; 3],
+}
+shader_struct!(CompactTotal in "readback" { count, args });
+
+/// The head of the GPU frame's one readback, as the recorded copies lay it
+/// out (keep in sync with `shaders/readback.wgsl`); the kept clusters
+/// (root, size) and the spear models follow it.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct FrameReadback {
+    pub valid: CompactTotal,
+    pub state: PlaneState,
+    pub residual: CompactTotal,
+    pub info: ClusterInfo,
+}
+shader_struct!(FrameReadback in "readback" { valid, state, residual, info });
 
 /// The plane `plane_solve` writes when a frame has none: every point lies below it.
 pub const NO_PLANE: [f32; 4] = [0.0, 0.0, 0.0, -1.0];
@@ -310,31 +362,10 @@ pub fn all() -> Vec<StructLayout> {
         PlaneState::layout(),
         ResidualParams::layout(),
         ClusterSelectParams::layout(),
+        ClusterInfo::layout(),
+        CompactTotal::layout(),
+        FrameReadback::layout(),
     ]
-}
-
-impl DepthToPointsParams {
-    /// The uniform for a camera's ray table and the cloud settings.
-    pub fn new(rays: &crate::calib::RayTable, cfg: &crate::config::CloudConfig) -> Self {
-        let (crop_enabled, rows, lo, hi) = match &cfg.crop {
-            Some(c) => (1, c.bed_from_camera, c.min, c.max),
-            None => (0, [[0.0; 4]; 3], [0.0; 3], [0.0; 3]),
-        };
-        DepthToPointsParams {
-            width: rays.width,
-            height: rays.height,
-            crop_enabled,
-            depth_scale: rays.depth_scale,
-            z_min: cfg.z_min,
-            z_max: cfg.z_max,
-            bed_row0: rows[0],
-            bed_row1: rows[1],
-            bed_row2: rows[2],
-            crop_min: [lo[0], lo[1], lo[2], 0.0],
-            crop_max: [hi[0], hi[1], hi[2], 0.0],
-            ..Default::default()
-        }
-    }
 }
 
 /// A plane in point-normal form: `n` of any length, `p0` on the plane and

@@ -34,7 +34,8 @@ static A: Counting = Counting;
 
 #[test]
 fn frame_pipeline_allocates_nothing_per_frame() {
-    use asparagus_vision::pipeline::{BoxMask, FramePipeline};
+    use asparagus_vision::mask::BoxMask;
+    use asparagus_vision::perceive::cpu::FramePipeline;
     // This thread joins the rayon pool as its worker 0 (as `main` makes the
     // binary's thread): a parallel section it starts is then a local job, not
     // one injected from outside (rayon's injector allocates a block of 63
@@ -48,7 +49,7 @@ fn frame_pipeline_allocates_nothing_per_frame() {
     let (calib, frames, boxes) = asparagus_vision::bench::pipeline_frames(512, 424, 8).unwrap();
     let (boxes, rgb_of) = boxes.unwrap();
     // The engine's configuration (`run`, `eval harvest`).
-    let cfg = asparagus_vision::config::Config::default().spear_pipeline().for_field();
+    let cfg = asparagus_vision::config::Config::default().perceive().for_field();
     let mut pipe = FramePipeline::new(&calib, &Default::default(), cfg).unwrap();
     let mut spears = 0;
     let run = |pipe: &mut FramePipeline, i: usize| {

@@ -9,11 +9,13 @@ use std::collections::HashSet;
 use std::sync::Arc;
 
 use asparagus_vision::gpu::context::LAVAPIPE_HINT;
-use asparagus_vision::gpu::frame::{GpuFramePipeline, DEFAULT_MAX_CLUSTERS};
 use asparagus_vision::gpu::{GpuContext, GpuOptions};
-use asparagus_vision::pipeline::{BoxMask, FramePipeline};
+use asparagus_vision::mask::BoxMask;
+use asparagus_vision::perceive::cpu::FramePipeline;
+use asparagus_vision::perceive::gpu::{GpuFramePipeline, DEFAULT_MAX_CLUSTERS};
+use asparagus_vision::perceive::PerceiveConfig;
 use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
-use asparagus_vision::spear::{SpearObservation, SpearPipelineConfig};
+use asparagus_vision::spear::SpearObservation;
 
 fn gpu() -> Arc<GpuContext> {
     match GpuContext::new(&GpuOptions {
@@ -61,7 +63,7 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
     let spears: HashSet<u16> = simu.spear_labels();
     let (mut compared, mut exact, mut matched, mut total) = (0, 0, 0, 0);
     for no_cp_filter in [false, true] {
-        let cfg = SpearPipelineConfig {
+        let cfg = PerceiveConfig {
             no_cp_filter,
             ..Default::default()
         }
@@ -71,7 +73,7 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
             GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
         for k in 0..6 {
             let frame = simu.frame(k * 11);
-            let boxes = asparagus_vision::engine::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
+            let boxes = asparagus_vision::detect::sim::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
             let masks = [
                 BoxMask::None,
                 BoxMask::Labels {
@@ -162,7 +164,7 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
 fn gpu_frame_agrees_with_the_cpu_frame_on_the_openni_frames() {
     let ctx = gpu();
     let (calib, frames, _) = asparagus_vision::bench::pipeline_frames(640, 480, 3).unwrap();
-    let mut cfg = SpearPipelineConfig::default();
+    let mut cfg = PerceiveConfig::default();
     cfg.cluster.min_size = 100;
     let mut cpu = FramePipeline::new(&calib, &Default::default(), cfg.clone()).unwrap();
     let mut gpu = GpuFramePipeline::new(ctx, &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
@@ -200,12 +202,12 @@ fn one_submission_and_one_readback_per_frame() {
     let calib = sim::kinect_v2();
     let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
     let mut det = asparagus_vision::detect::sim::SimDetector::new("thesis").unwrap();
-    let cfg = SpearPipelineConfig::default().for_field();
+    let cfg = PerceiveConfig::default().for_field();
     let mut pipe = GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
     let frames: Vec<_> = (0..4).map(|k| simu.frame(k * 5)).collect();
     let boxes: Vec<_> = frames
         .iter()
-        .map(|f| asparagus_vision::engine::detector_boxes(&mut det, f, 5, 0.94).unwrap())
+        .map(|f| asparagus_vision::detect::sim::detector_boxes(&mut det, f, 5, 0.94).unwrap())
         .collect();
     let mask = |i: usize| BoxMask::Boxes {
         boxes: &boxes[i],
@@ -269,7 +271,7 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
     let e = tiny.run(&frame.depth, &BoxMask::None).unwrap_err().to_string();
     assert!(e.contains("clusters in one frame") && e.contains("at most 2"), "{e}");
     // MHM is refused with the reason.
-    let mut mhm = SpearPipelineConfig::default();
+    let mut mhm = PerceiveConfig::default();
     mhm.soil.method = asparagus_vision::soil::PlaneMethod::Mhm;
     let e = GpuFramePipeline::new(gpu(), &calib, &Default::default(), mhm, 8)
         .err()

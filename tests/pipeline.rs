@@ -5,14 +5,17 @@
 
 use std::collections::HashSet;
 
-use asparagus_vision::engine::truth_label_mask;
 use asparagus_vision::frame::OrganisedCloud;
-use asparagus_vision::pipeline::{Backend, BoxMask, CloudStage, FramePipeline};
+use asparagus_vision::mask::truth_label_mask;
+use asparagus_vision::mask::BoxMask;
+use asparagus_vision::perceive::cpu::FramePipeline;
+use asparagus_vision::perceive::staged::observe;
+use asparagus_vision::perceive::PerceiveConfig;
 use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
-use asparagus_vision::spear::{observe, SpearPipelineConfig};
+use asparagus_vision::{Backend, CloudStage};
 
 fn reference(
-    cfg: &SpearPipelineConfig,
+    cfg: &PerceiveConfig,
     cloud: &OrganisedCloud,
     mask: &BoxMask,
 ) -> (Option<[f64; 4]>, Vec<asparagus_vision::spear::SpearObservation>) {
@@ -44,7 +47,7 @@ fn frame_pipeline_equals_the_stage_by_stage_reference() {
     let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
     let spears: HashSet<u16> = simu.spear_labels();
     for no_cp_filter in [false, true] {
-        let cfg = SpearPipelineConfig {
+        let cfg = PerceiveConfig {
             no_cp_filter,
             ..Default::default()
         };
@@ -54,7 +57,7 @@ fn frame_pipeline_equals_the_stage_by_stage_reference() {
         for k in 0..12 {
             let frame = simu.frame(k * 7);
             let cloud = stage.run(&frame.depth).unwrap();
-            let boxes = asparagus_vision::engine::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
+            let boxes = asparagus_vision::detect::sim::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
             let masks = [
                 BoxMask::None,
                 BoxMask::Labels {
@@ -135,7 +138,7 @@ fn boxes_of_an_earlier_pose_follow_the_odometry() {
     let calib = sim::kinect_v2();
     let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
     let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
-    let cfg = SpearPipelineConfig::default().for_field();
+    let cfg = PerceiveConfig::default().for_field();
     let mut pipe = FramePipeline::new(&calib, &Default::default(), cfg).unwrap();
     let tilt = simu.profile.tilt_deg;
     let (mut found_now, mut found_shifted, mut found_stale) = (0, 0, 0);
@@ -148,8 +151,8 @@ fn boxes_of_an_earlier_pose_follow_the_odometry() {
         let formula = glam::DVec3::new(shift[0] as f64, shift[1] as f64, shift[2] as f64);
         assert!((posed - formula).length() < 1e-6, "{posed} / {formula}");
         assert!(dx > 0.05, "the robot moved {dx} m");
-        let old = asparagus_vision::engine::detector_boxes(&mut det, &then, 4, 0.5).unwrap();
-        let cur = asparagus_vision::engine::detector_boxes(&mut det, &now, 4, 0.5).unwrap();
+        let old = asparagus_vision::detect::sim::detector_boxes(&mut det, &then, 4, 0.5).unwrap();
+        let cur = asparagus_vision::detect::sim::detector_boxes(&mut det, &now, 4, 0.5).unwrap();
         let mut run = |boxes: &[glam::Vec4], shift: [f32; 3]| {
             let mask = BoxMask::Boxes {
                 boxes,

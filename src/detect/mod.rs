@@ -249,7 +249,7 @@ pub fn pr_curve(images: &[(Vec<DetBox>, Vec<DetBox>)], cts: &[f32], min_iou: f64
         .collect()
 }
 
-/// The boxes the depth mask takes ([`crate::pipeline::BoxMask::Boxes`]):
+/// The boxes the depth mask takes ([`crate::mask::BoxMask::Boxes`]):
 /// those scoring above C_t `confidence`, as inclusive pixel boxes (x0, y0,
 /// x1, y1). A box that lies mostly (≥ [`NESTED`] of its area) inside another
 /// is one object seen twice, say a spear's top and the whole spear, which

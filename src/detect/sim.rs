@@ -92,6 +92,18 @@ impl SimDetector {
     }
 }
 
+/// A detector's boxes on a simulated frame, above C_t `confidence`, as the
+/// inclusive pixel boxes `mask::BoxMask::Boxes` takes.
+pub fn detector_boxes(
+    det: &mut dyn BoxSource,
+    frame: &crate::sim::SimFrame,
+    seed: u64,
+    confidence: f32,
+) -> Result<Vec<glam::Vec4>> {
+    let truth = truth_boxes(frame, seed);
+    Ok(super::mask_boxes(det.detect(&frame.rgb, Some(&truth))?, confidence))
+}
+
 /// The truth a simulated frame offers: spear boxes as the VOC files have them
 /// (seen by at least [`MIN_BOX_PIXELS`] RGB pixels) and the distractors' boxes.
 pub fn truth_boxes(frame: &crate::sim::SimFrame, seed: u64) -> TruthBoxes {

@@ -6,7 +6,7 @@
 //! leaves its newest boxes in a slot with the frame number and the robot's
 //! odometry x at capture. The engine masks later frames with them, each
 //! point looked up where it was when the boxes were made
-//! ([`crate::engine::Engine::frame_with_boxes`]), and counts how old they were.
+//! (the engine's `frame_with_boxes`), and counts how old they were.
 //! A detector error (or panic) is counted and logged; the previous boxes stay.
 
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -31,7 +31,7 @@ pub struct DetectorJob {
 }
 
 /// The newest boxes: inclusive pixel boxes (x0, y0, x1, y1), as
-/// [`crate::pipeline::BoxMask::Boxes`] takes them, above the confidence threshold.
+/// `mask::BoxMask::Boxes` takes them, above the confidence threshold.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct LatestBoxes {
     pub frame: u64,

@@ -30,8 +30,9 @@
 
 use serde::Serialize;
 
+use crate::backend::Backend;
+use crate::cloud::CloudStage;
 use crate::error::Result;
-use crate::pipeline::{Backend, CloudStage};
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::spear::{cp_filter, spear_model, CpFilterConfig, SpearModelConfig};
 
@@ -62,6 +63,7 @@ pub fn run(
     cp: &CpFilterConfig,
     model: &SpearModelConfig,
     soil: &crate::soil::SoilConfig,
+    mut progress: impl FnMut(usize, usize),
 ) -> Result<Vec<CpFilterRow>> {
     if frames == 0 {
         return Err(crate::Error::Config(
@@ -76,8 +78,8 @@ pub fn run(
     // Crop to the plate around the grid (bed frame from the camera's foot), as
     // the thesis cropped its scenes; remove a soil band of 3 cm above the plate
     // (the range noise at 1.3 m is over a centimetre) and everything below it.
-    let crop = crate::config::CropBox::from_mount(0.9, 45.0, [0.35, -0.3, -0.1], [1.45, 0.3, 0.4]);
-    let cloud_cfg = crate::config::CloudConfig {
+    let crop = crate::cloud::CropBox::from_mount(0.9, 45.0, [0.35, -0.3, -0.1], [1.45, 0.3, 0.4]);
+    let cloud_cfg = crate::cloud::CloudConfig {
         crop: Some(crop),
         ..Default::default()
     };
@@ -93,6 +95,7 @@ pub fn run(
     let model_cfg = model;
     let mut axes = Vec::new();
     for pos in 0..45 {
+        progress(pos, 45);
         let sim = Simulator::new(
             Profile::parse(&format!("dowel-grid:pos={pos}"))?,
             tof.clone(),

@@ -54,7 +54,13 @@ fn finish(detector: String, images: Vec<(Vec<DetBox>, Vec<DetBox>)>, min_iou: f6
 
 /// Simulated frames, 0.3 m apart along a `field-nz` row, through the
 /// simulated detector with `profile` (every box kept: C_t is swept here).
-pub fn run_sim(profile: &str, frames: usize, seed: u64, min_iou: f64) -> Result<DetectorEval> {
+pub fn run_sim(
+    profile: &str,
+    frames: usize,
+    seed: u64,
+    min_iou: f64,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<DetectorEval> {
     if frames == 0 {
         return Err(Error::Config("eval detector needs at least one frame".into()));
     }
@@ -68,6 +74,7 @@ pub fn run_sim(profile: &str, frames: usize, seed: u64, min_iou: f64) -> Result<
     )?;
     let mut images = Vec::with_capacity(frames);
     for f in 0..frames {
+        progress(f, frames);
         let frame = sim.frame(f * 30);
         let t = truth_boxes(&frame, seed);
         let labels = t.spears.iter().map(|&b| DetBox::from_voc(b, 1.0, 1)).collect();

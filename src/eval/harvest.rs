@@ -34,8 +34,9 @@ use std::collections::HashSet;
 
 use serde::Serialize;
 
-use crate::engine::{BoxMask, Engine, EngineConfig, Mount};
+use crate::engine::{Engine, EngineConfig, Mount};
 use crate::error::{Error, Result};
+use crate::mask::BoxMask;
 use crate::sim::scene::ObjectClass;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::track::arm::SimRails;
@@ -222,7 +223,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     let rails = SimRails::new(cfg.arm.rails.clone());
     let mut engine = Engine::new(
         cfg.clone(),
-        crate::pipeline::Backend::Cpu,
+        crate::backend::Backend::Cpu,
         crate::sim::kinect_v2(),
         mount,
         1.0 / p.counts_per_metre,
@@ -258,7 +259,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
             }
             Some(d) => {
                 let frame = sim.frame(k);
-                let boxes = crate::engine::detector_boxes(d, &frame, seed, e.confidence)?;
+                let boxes = crate::detect::sim::detector_boxes(d, &frame, seed, e.confidence)?;
                 let mask = BoxMask::Boxes {
                     boxes: &boxes,
                     rgb_of: &rgb_of,

@@ -16,9 +16,10 @@ use std::time::Instant;
 use glam::{DMat3, DVec3};
 use serde::Serialize;
 
-use crate::config::{CloudConfig, CropBox};
+use crate::backend::Backend;
+use crate::cloud::CloudStage;
+use crate::cloud::{CloudConfig, CropBox};
 use crate::error::Result;
-use crate::pipeline::{Backend, CloudStage};
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::soil::{self, PlaneMethod, SoilConfig};
 

@@ -13,10 +13,12 @@
 
 use serde::Serialize;
 
+use crate::backend::Backend;
+use crate::cloud::CloudStage;
 use crate::error::Result;
-use crate::pipeline::{Backend, CloudStage};
+use crate::perceive::staged::observe;
+use crate::perceive::PerceiveConfig;
 use crate::sim::{Profile, Simulator, TofConfig};
-use crate::spear::{observe, SpearPipelineConfig};
 
 /// The figures.
 #[derive(Clone, Debug, Serialize)]
@@ -56,7 +58,7 @@ pub struct SpearRecord {
 /// Invalidate every point outside the truth spears' depth boxes (grown by 4 px).
 pub fn truth_box_mask(frame: &crate::sim::SimFrame, cloud: &mut crate::frame::OrganisedCloud) {
     let spears: std::collections::HashSet<u16> = frame.truth.spears.iter().map(|s| s.label).collect();
-    crate::engine::truth_label_mask(&frame.depth_labels, &spears, cloud);
+    crate::mask::truth_label_mask(&frame.depth_labels, &spears, cloud);
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {
@@ -69,12 +71,13 @@ fn pct(v: &mut [f64], q: f64) -> f64 {
 
 /// Run on `frames` frames, 90 frames (0.9 m at 0.3 m/s) apart.
 pub fn run(
-    cfg: &SpearPipelineConfig,
+    cfg: &PerceiveConfig,
     tof: &TofConfig,
     frames: usize,
     seed: u64,
     max_tilt_deg: f64,
     max_range: f64,
+    mut progress: impl FnMut(usize, usize),
 ) -> Result<SpearEval> {
     if frames == 0 {
         return Err(crate::Error::Config("eval spears needs at least one frame".into()));
@@ -91,6 +94,7 @@ pub fn run(
     let (mut base_err, mut z_err, mut missed) = (Vec::new(), Vec::new(), 0);
     let mut per_spear = Vec::new();
     for f in 0..frames {
+        progress(f, frames);
         let frame = sim.frame(f * 90);
         let cloud = stage.run(&frame.depth)?;
         let mut masked = cloud.clone();

@@ -7,7 +7,7 @@ use crate::gpu::context::GpuContext;
 use crate::gpu::kernel::{Bind, Kernel};
 
 /// Words of the `info` buffer (see the shader).
-pub const INFO_WORDS: u64 = 20;
+pub const INFO_WORDS: u64 = (std::mem::size_of::<crate::layout::ClusterInfo>() / 4) as u64;
 
 pub struct ClusterSelect {
     pub kernel: Kernel,

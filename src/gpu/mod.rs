@@ -6,7 +6,6 @@ pub mod cluster_select;
 pub mod context;
 pub mod cp_filter;
 pub mod depth_to_points;
-pub mod frame;
 pub mod kernel;
 pub mod mask_warp;
 pub mod mhm_group;
@@ -18,7 +17,6 @@ pub mod ransac_hypotheses;
 pub mod ransac_score;
 pub mod residual;
 pub mod shaders;
-pub mod soil;
 pub mod spear_model;
 
 pub use context::{GpuContext, GpuOptions};

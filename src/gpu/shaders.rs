@@ -10,6 +10,7 @@ use crate::error::{Error, Result};
 /// this list against the `shaders/` folder and validates each with naga.
 pub const SOURCES: &[(&str, &str)] = &[
     ("cluster", include_str!("../../shaders/cluster.wgsl")),
+    ("cluster_info", include_str!("../../shaders/cluster_info.wgsl")),
     ("cluster_select", include_str!("../../shaders/cluster_select.wgsl")),
     ("common", include_str!("../../shaders/common.wgsl")),
     ("compact", include_str!("../../shaders/compact.wgsl")),
@@ -22,12 +23,14 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("plane_filter", include_str!("../../shaders/plane_filter.wgsl")),
     ("plane_fit", include_str!("../../shaders/plane_fit.wgsl")),
     ("plane_solve", include_str!("../../shaders/plane_solve.wgsl")),
+    ("plane_state", include_str!("../../shaders/plane_state.wgsl")),
     ("ransac_common", include_str!("../../shaders/ransac_common.wgsl")),
     (
         "ransac_hypotheses",
         include_str!("../../shaders/ransac_hypotheses.wgsl"),
     ),
     ("ransac_score", include_str!("../../shaders/ransac_score.wgsl")),
+    ("readback", include_str!("../../shaders/readback.wgsl")),
     ("residual", include_str!("../../shaders/residual.wgsl")),
     ("spear_model", include_str!("../../shaders/spear_model.wgsl")),
 ];

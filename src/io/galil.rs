@@ -16,114 +16,14 @@ use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use serde::{Deserialize, Serialize};
-
 use crate::error::{Error, Result};
-
-/// What the arm coordinator needs of a motion controller (metres, rail frame).
-pub trait MotionController {
-    /// Start an absolute move of the three axes to `target`.
-    fn move_to(&mut self, target: [f64; 3]) -> Result<()>;
-    /// Where the axes are now.
-    fn position(&mut self) -> Result<[f64; 3]>;
-    /// Whether any axis is still moving.
-    fn in_motion(&mut self) -> Result<bool>;
-    /// Set or clear a digital output (the end-effector's grip and cut valves).
-    fn set_output(&mut self, bit: u8, on: bool) -> Result<()>;
-    /// Decelerate every axis to a stop.
-    fn stop(&mut self) -> Result<()>;
-}
-
-/// The reachable box of the rails, metres.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Workspace {
-    pub min: [f64; 3],
-    pub max: [f64; 3],
-}
-
-impl Workspace {
-    /// `Ok` when `p` lies inside (boundary included) and is finite.
-    pub fn check(&self, p: [f64; 3]) -> Result<()> {
-        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
-            if !(p[i].is_finite() && p[i] >= self.min[i] && p[i] <= self.max[i]) {
-                return Err(Error::Workspace(format!(
-                    "target {axis} = {} m is outside [{}, {}] m; nothing was sent",
-                    p[i], self.min[i], self.max[i]
-                )));
-            }
-        }
-        Ok(())
-    }
-}
-
-/// Client settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GalilConfig {
-    /// Encoder counts per metre of the A, B, C axes.
-    pub counts_per_m: [f64; 3],
-    /// Axis speeds, m/s. RHS-2: the x axis "a little over 1 m/s" (thesis line
-    /// ~7083); y and z have "much higher acceleration and maximum speed"
-    /// (same place), assumed 1.5 m/s.
-    pub speed: [f64; 3],
-    /// Accelerations and decelerations, m/s² (assumed: x 4, y and z 10).
-    pub accel: [f64; 3],
-    /// Per-command reply timeout, milliseconds (default 500).
-    pub timeout_ms: u64,
-    pub workspace: Workspace,
-}
-
-impl Default for GalilConfig {
-    fn default() -> Self {
-        GalilConfig {
-            counts_per_m: [40_000.0, 40_000.0, 40_000.0],
-            speed: [1.1, 1.5, 1.5],
-            accel: [4.0, 10.0, 10.0],
-            timeout_ms: 500,
-            workspace: Workspace {
-                min: [0.0, -0.35, 0.0],
-                max: [1.2, 0.35, 0.30],
-            },
-        }
-    }
-}
-
-impl GalilConfig {
-    /// Speeds, accelerations and counts per metre finite and positive; the
-    /// workspace a box (min <= max); a timeout.
-    pub fn validate(&self) -> Result<()> {
-        for i in 0..3 {
-            for (what, v) in [
-                ("speed", self.speed[i]),
-                ("accel", self.accel[i]),
-                ("counts_per_m", self.counts_per_m[i]),
-            ] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(Error::Config(format!(
-                        "rails: {what}[{i}] = {v} must be finite and positive"
-                    )));
-                }
-            }
-            let (lo, hi) = (self.workspace.min[i], self.workspace.max[i]);
-            if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
-                return Err(Error::Config(format!(
-                    "rails: workspace axis {i} [{lo}, {hi}] is not a range"
-                )));
-            }
-        }
-        if self.timeout_ms == 0 {
-            return Err(Error::Config("rails: timeout_ms must be at least 1".into()));
-        }
-        Ok(())
-    }
-}
+use crate::track::motion::{MotionController, RailsConfig};
 
 const AXES: [char; 3] = ['A', 'B', 'C'];
 
 /// A Galil client over a byte stream.
 pub struct GalilClient<T: Read + Write> {
-    cfg: GalilConfig,
+    cfg: RailsConfig,
     io: T,
     name: String,
     /// Reopens the stream after an I/O error (TCP: reconnects).
@@ -133,7 +33,7 @@ pub struct GalilClient<T: Read + Write> {
 
 impl GalilClient<TcpStream> {
     /// Connect over TCP and send the speeds and accelerations.
-    pub fn connect(addr: SocketAddr, cfg: GalilConfig) -> Result<Self> {
+    pub fn connect(addr: SocketAddr, cfg: RailsConfig) -> Result<Self> {
         cfg.validate()?;
         let timeout = Duration::from_millis(cfg.timeout_ms.max(1));
         let open = move || -> std::io::Result<TcpStream> {
@@ -158,7 +58,7 @@ impl GalilClient<TcpStream> {
 
 impl<T: Read + Write> GalilClient<T> {
     /// A client over an open stream (a serial port with its read timeout set).
-    pub fn over(io: T, name: &str, cfg: GalilConfig) -> Result<Self> {
+    pub fn over(io: T, name: &str, cfg: RailsConfig) -> Result<Self> {
         cfg.validate()?;
         let mut c = GalilClient {
             cfg,
@@ -558,7 +458,7 @@ mod tests {
     use super::*;
 
     fn client(sim: &GalilSim) -> GalilClient<TcpStream> {
-        GalilClient::connect(sim.addr, GalilConfig::default()).unwrap()
+        GalilClient::connect(sim.addr, RailsConfig::default()).unwrap()
     }
 
     #[test]
@@ -602,7 +502,7 @@ mod tests {
         let sim = GalilSim::start(0).unwrap();
         let mut c = GalilClient::connect(
             sim.addr,
-            GalilConfig {
+            RailsConfig {
                 timeout_ms: 100,
                 ..Default::default()
             },
@@ -641,11 +541,11 @@ mod tests {
     #[test]
     fn bad_rail_settings_are_refused() {
         let sim = GalilSim::start(0).unwrap();
-        let mut cfg = GalilConfig::default();
+        let mut cfg = RailsConfig::default();
         cfg.speed[1] = 0.0;
         let e = GalilClient::connect(sim.addr, cfg).err().unwrap().to_string();
         assert!(e.contains("speed[1]"), "{e}");
-        let mut cfg = GalilConfig::default();
+        let mut cfg = RailsConfig::default();
         cfg.workspace.min[2] = 1.0;
         assert!(GalilClient::connect(sim.addr, cfg).is_err());
     }
@@ -672,7 +572,7 @@ mod tests {
         let mut c = GalilClient::over(
             Fake(std::io::Cursor::new(replies), Vec::new()),
             "fake",
-            GalilConfig::default(),
+            RailsConfig::default(),
         )
         .unwrap();
         let e = c.position().unwrap_err().to_string();

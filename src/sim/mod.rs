@@ -14,7 +14,7 @@ pub mod scene;
 pub mod tof;
 pub mod truth;
 
-use glam::{DMat3, DVec3};
+use glam::DVec3;
 use rayon::prelude::*;
 
 use crate::calib::{CalibrationFile, CameraCalibration, Distortion};
@@ -290,68 +290,5 @@ pub fn plane_homography(from: &PosedCamera, to: &PosedCamera) -> [[f64; 3]; 3] {
             }
         }
     }
-    fit_homography(&pairs).unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
-}
-
-/// A correspondence ((x, y) in the source image, (u, v) in the target image).
-pub type PointPair = ((f64, f64), (f64, f64));
-
-/// Least-squares homography (h33 = 1) from point pairs (from, to), solved by
-/// normal equations on Hartley-normalised coordinates. `None` when degenerate.
-pub fn fit_homography(pairs: &[PointPair]) -> Option<[[f64; 3]; 3]> {
-    if pairs.len() < 4 {
-        return None;
-    }
-    let norm = |pts: &mut dyn Iterator<Item = (f64, f64)>| {
-        let v: Vec<(f64, f64)> = pts.collect();
-        let n = v.len() as f64;
-        let (mx, my) = (
-            v.iter().map(|p| p.0).sum::<f64>() / n,
-            v.iter().map(|p| p.1).sum::<f64>() / n,
-        );
-        let md = v
-            .iter()
-            .map(|p| ((p.0 - mx).powi(2) + (p.1 - my).powi(2)).sqrt())
-            .sum::<f64>()
-            / n;
-        let s = if md > 0.0 { std::f64::consts::SQRT_2 / md } else { 1.0 };
-        DMat3::from_cols(
-            DVec3::new(s, 0.0, 0.0),
-            DVec3::new(0.0, s, 0.0),
-            DVec3::new(-s * mx, -s * my, 1.0),
-        )
-    };
-    let ta = norm(&mut pairs.iter().map(|p| p.0));
-    let tb = norm(&mut pairs.iter().map(|p| p.1));
-    let mut ata = [[0f64; 8]; 8];
-    let mut atb = [0f64; 8];
-    for &((x, y), (u, v)) in pairs {
-        let a = ta * DVec3::new(x, y, 1.0);
-        let b = tb * DVec3::new(u, v, 1.0);
-        let rows = [
-            ([a.x, a.y, 1.0, 0.0, 0.0, 0.0, -b.x * a.x, -b.x * a.y], b.x),
-            ([0.0, 0.0, 0.0, a.x, a.y, 1.0, -b.y * a.x, -b.y * a.y], b.y),
-        ];
-        for (r, rhs) in rows {
-            for i in 0..8 {
-                atb[i] += r[i] * rhs;
-                for j in 0..8 {
-                    ata[i][j] += r[i] * r[j];
-                }
-            }
-        }
-    }
-    let h = crate::homography::solve8(ata, atb, 1e-12)?;
-    let hn = DMat3::from_cols(
-        DVec3::new(h[0], h[3], h[6]),
-        DVec3::new(h[1], h[4], h[7]),
-        DVec3::new(h[2], h[5], 1.0),
-    );
-    let m = tb.inverse() * hn * ta;
-    let m = m * (1.0 / m.z_axis.z);
-    Some([
-        [m.x_axis.x, m.y_axis.x, m.z_axis.x],
-        [m.x_axis.y, m.y_axis.y, m.z_axis.y],
-        [m.x_axis.z, m.y_axis.z, m.z_axis.z],
-    ])
+    crate::homography::fit_normalised(&pairs).unwrap_or([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
 }

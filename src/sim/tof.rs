@@ -12,7 +12,7 @@ use super::render::CleanDepth;
 use crate::rng;
 
 /// Bit set in a depth label pixel when the pixel is a flying pixel.
-pub const FLYING_BIT: u16 = 0x8000;
+pub use crate::mask::FLYING_BIT;
 
 /// ToF effect parameters.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

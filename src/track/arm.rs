@@ -13,17 +13,17 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::motion::{MotionController, RailsConfig};
 use super::register::Register;
 use super::schedule::{self, Strategy};
 use crate::error::Result;
-use crate::io::galil::{GalilConfig, MotionController};
 
-/// Arm settings (RHS-2; values the thesis does not give are assumptions).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The `[arm]` section (RHS-2; values the thesis does not give are assumptions).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmConfig {
     /// The rails: speeds, accelerations and the workspace (x 0..1.2 m, y ±0.35 m, z 0..0.3 m).
-    pub rails: GalilConfig,
+    pub rails: RailsConfig,
     /// Camera mount ahead of the arm's home along x, metres (assumed 1.2).
     pub camera_ahead: f64,
     /// d_d: margin by which the spear is still beyond the grip point when
@@ -37,15 +37,41 @@ pub struct ArmConfig {
     pub z_down: f64,
     /// Drop-off time after the lift, seconds (assumed 0.4).
     pub t_drop: f64,
-    /// Output bit of the gripper.
+    /// Output bit of the gripper (default 1).
     pub grip_bit: u8,
-    /// Cycle time T_cy and safety factor d_f of the exclusion zone (eq. 4.6).
+    /// Cycle time T_cy of the exclusion zone (eq. 4.6), seconds (assumed 1.5).
     pub t_cy: f64,
+    /// Safety factor d_f of the exclusion zone (eq. 4.6; assumed 1.2).
     pub d_f: f64,
+    /// Which target comes next: "thesis" (the lowest qualifying ID, with the
+    /// exclusion zone) or "lookahead" (default "thesis").
     pub strategy: Strategy,
 }
 
 impl ArmConfig {
+    /// Every field in range (section `[arm]` and `[arm.rails]`).
+    pub fn validate(&self) -> Result<()> {
+        use crate::check;
+        for (field, v) in [
+            ("camera_ahead", self.camera_ahead),
+            ("d_d", self.d_d),
+            ("d_g", self.d_g),
+            ("z_down", self.z_down),
+        ] {
+            check::finite("arm", field, v)?;
+        }
+        for (field, v) in [
+            ("t_g", self.t_g),
+            ("t_drop", self.t_drop),
+            ("t_cy", self.t_cy),
+            ("d_f", self.d_f),
+        ] {
+            check::non_negative("arm", field, v)?;
+        }
+        check::range("arm", "grip_bit", self.grip_bit, 0, 63)?;
+        self.rails.validate()
+    }
+
     /// The down threshold at ground speed `v`: the spear must still be d_d
     /// beyond the grip point d_g + V t_g (eq. 5.3) when the end-effector is
     /// down, so the down move starts the distance it travels during the
@@ -61,7 +87,7 @@ impl ArmConfig {
 impl Default for ArmConfig {
     fn default() -> Self {
         ArmConfig {
-            rails: GalilConfig::default(),
+            rails: RailsConfig::default(),
             camera_ahead: 1.2,
             d_d: 0.03,
             d_g: 0.02,
@@ -298,7 +324,7 @@ struct Move {
 /// accelerations, the workspace checked before a move is accepted.
 #[derive(Clone, Debug)]
 pub struct SimRails {
-    pub cfg: GalilConfig,
+    pub cfg: RailsConfig,
     pub now: f64,
     axes: [Move; 3],
     pub outputs: u64,
@@ -307,7 +333,7 @@ pub struct SimRails {
 }
 
 impl SimRails {
-    pub fn new(cfg: GalilConfig) -> Self {
+    pub fn new(cfg: RailsConfig) -> Self {
         SimRails {
             cfg,
             now: 0.0,
@@ -484,7 +510,7 @@ mod tests {
 
     #[test]
     fn rails_model_trapezoid() {
-        let mut r = SimRails::new(GalilConfig::default());
+        let mut r = SimRails::new(RailsConfig::default());
         r.move_to([1.0, 0.0, 0.0]).unwrap();
         // 1 m at 1.1 m/s, 4 m/s²: 1/1.1 + 1.1/4 = 1.184 s.
         r.now = 1.18;

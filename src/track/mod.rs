@@ -1,9 +1,11 @@
 //! Around the perception pipeline, on the CPU: software frame
-//! synchronisation (thesis section 4.3.1), the asparagus register (4.3.3)
-//! and target scheduling (4.3.5, 5.3).
+//! synchronisation (thesis section 4.3.1), coordinate frames (4.3.4), the
+//! asparagus register (4.3.3), target scheduling (4.3.5, 5.3), the arm and
+//! the motion controller it drives.
 
 pub mod arm;
-pub mod frames;
+pub mod coords;
+pub mod motion;
 pub mod register;
 pub mod schedule;
 pub mod sync;

@@ -15,8 +15,8 @@
 use glam::DVec3;
 use serde::{Deserialize, Serialize};
 
-/// Settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The `[register]` section (thesis section 4.3.3, eq. 4.5).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RegisterConfig {
     /// d_T of eq. 4.5, metres (default 0.03).
@@ -24,19 +24,28 @@ pub struct RegisterConfig {
     /// T_R: an entry is confirmed with more than this many detections
     /// (default 3), at ground speeds up to `t_r_speed`.
     pub t_r: usize,
-    /// Faster than this, T_R shrinks with the number of frames a spear stays
-    /// in view (N ∝ 1/V, thesis line ~8004): T_R(V) = max(1, round(t_r ·
-    /// t_r_speed / V)), so 3 at 0.3 m/s, 2 at 0.5 and 1 at 0.7. The thesis
-    /// lowered T_R by hand for 0.7 m/s "in order to achieve any detections at
-    /// all" (lines ~7705, ~7988). m/s (default 0.3; 0: T_R fixed).
+    /// Faster than this, T_R shrinks with the frames a spear stays in view:
+    /// T_R(V) = max(1, round(t_r x t_r_speed / V)), as the thesis lowered it
+    /// by hand for 0.7 m/s (lines ~7705, ~7988), m/s (default 0.3; 0: T_R fixed).
     pub t_r_speed: f64,
     /// h_t: harvestable when the mean length is at least this, metres (default 0.23, line ~1760).
     pub h_t: f64,
     /// One frame's detections are associated together and an entry takes at
     /// most one of them (default true; false: the thesis' one detection at a
     /// time, where two spears closer than d_T seen in one frame both join
-    /// the first one's entry). See [`Register::detect_frame`].
+    /// the first one's entry).
     pub one_per_frame: bool,
+}
+
+impl RegisterConfig {
+    /// Every field in range (section `[register]`).
+    pub fn validate(&self) -> crate::error::Result<()> {
+        use crate::check;
+        check::positive("register", "d_t", self.d_t)?;
+        check::range("register", "t_r", self.t_r, 0, 1000)?;
+        check::non_negative("register", "t_r_speed", self.t_r_speed)?;
+        check::non_negative("register", "h_t", self.h_t)
+    }
 }
 
 impl Default for RegisterConfig {

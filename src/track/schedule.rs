@@ -15,7 +15,7 @@ use super::arm::ArmConfig;
 use super::register::{Entry, Register};
 
 /// Which target comes next.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum Strategy {
     /// The thesis: the lowest qualifying ID, with the exclusion zone.

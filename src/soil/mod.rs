@@ -4,25 +4,33 @@
 //! Planes are [a, b, c, d] with a unit normal pointing towards the camera
 //! (the origin of the cloud's frame), so d ≥ 0 is the camera's height above
 //! the plane. Both methods run on either backend; the CPU path here is the
-//! reference, the GPU path (`gpu::soil`) runs the same kernels' twins.
+//! reference, the GPU path ([`gpu`]) runs the same kernels' twins.
+
+pub mod gpu;
 
 use glam::Vec4;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
+use crate::backend::Backend;
+use crate::check;
 use crate::cpu;
 use crate::error::{Error, Result};
+use crate::frame::OrganisedCloud;
 use crate::layout::{Hypothesis, MhmParams, PlaneFilterParams, RansacParams};
 
-/// Which plane finder.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+/// Which plane finder: RANSAC (section 3.3.5) or the modified Hyun's method (3.3.4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum PlaneMethod {
+    /// Batched seeded RANSAC with least-squares refinement.
     Ransac,
+    /// The modified Hyun's method: sample-grid normals, the largest parallel group.
     Mhm,
 }
 
 /// RANSAC settings (thesis ψ5, ψ6, n4).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct RansacConfig {
     /// Inlier distance ψ5, metres (default 0.01).
@@ -54,14 +62,16 @@ impl Default for RansacConfig {
 }
 
 /// Modified Hyun's method settings (thesis α, β, ψ1, ψ2).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct MhmConfig {
-    /// Sample spacing along rows (α) and columns (β), pixels (default 16, 16).
+    /// Sample spacing along rows (alpha), pixels (default 16).
     pub alpha: u32,
+    /// Sample spacing along columns (beta), pixels (default 16).
     pub beta: u32,
-    /// Line-fit window lengths down a column and along a row, pixels (default 32, 32).
+    /// Line-fit window length down a column (k1), pixels (default 32).
     pub window_rows: u32,
+    /// Line-fit window length along a row (k2), pixels (default 32).
     pub window_cols: u32,
     /// Fewest valid points per window (default 8).
     pub min_points: u32,
@@ -95,15 +105,19 @@ impl Default for MhmConfig {
     }
 }
 
-/// The soil stage's settings.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+/// The `[soil]` section.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct SoilConfig {
+    /// The plane finder: "ransac" or "mhm" (default "ransac").
     pub method: PlaneMethod,
+    /// RANSAC (thesis psi5, psi6, n4).
     pub ransac: RansacConfig,
+    /// The modified Hyun's method (thesis alpha, beta, psi1, psi2).
     pub mhm: MhmConfig,
-    /// Soil band removed by `plane_filter`: below and above the plane, metres (default 0.01, 0.01).
+    /// Soil band removed below the plane, metres (default 0.01).
     pub band_below: f32,
+    /// Soil band removed above the plane, metres (default 0.01).
     pub band_above: f32,
 }
 
@@ -116,6 +130,49 @@ impl Default for SoilConfig {
             band_below: 0.01,
             band_above: 0.01,
         }
+    }
+}
+
+/// Refinement rounds and RANSAC hypotheses beyond these are refused: more
+/// buy nothing, and the hypotheses' buffers are sized by the count.
+pub const MAX_REFINE_ROUNDS: u32 = 100;
+pub const MAX_HYPOTHESES: u32 = 1 << 20;
+
+impl RansacConfig {
+    /// Every field in range (section `[soil.ransac]`).
+    pub fn validate(&self) -> Result<()> {
+        const S: &str = "soil.ransac";
+        check::positive(S, "threshold", self.threshold as f64)?;
+        check::range(S, "hypotheses", self.hypotheses, 1, MAX_HYPOTHESES)?;
+        check::range(S, "refine_rounds", self.refine_rounds, 0, MAX_REFINE_ROUNDS)?;
+        check::range(S, "min_inlier_fraction", self.min_inlier_fraction, 0.0, 1.0)
+    }
+}
+
+impl MhmConfig {
+    /// Every field in range (section `[soil.mhm]`).
+    pub fn validate(&self) -> Result<()> {
+        const S: &str = "soil.mhm";
+        check::range(S, "alpha", self.alpha, 1, 4096)?;
+        check::range(S, "beta", self.beta, 1, 4096)?;
+        check::range(S, "window_rows", self.window_rows, 2, 4096)?;
+        check::range(S, "window_cols", self.window_cols, 2, 4096)?;
+        check::range(S, "min_points", self.min_points, 2, 1 << 16)?;
+        check::range(S, "psi1", self.psi1, 0.0, 1.0)?;
+        check::positive(S, "psi2", self.psi2 as f64)?;
+        check::positive(S, "threshold", self.threshold as f64)?;
+        check::range(S, "refine_rounds", self.refine_rounds, 0, MAX_REFINE_ROUNDS)?;
+        check::range(S, "refine_points", self.refine_points, 1, u32::MAX)
+    }
+}
+
+impl SoilConfig {
+    /// Every field in range (section `[soil]` and its subsections).
+    pub fn validate(&self) -> Result<()> {
+        check::non_negative("soil", "band_below", self.band_below as f64)?;
+        check::non_negative("soil", "band_above", self.band_above as f64)?;
+        self.ransac.validate()?;
+        self.mhm.validate()
     }
 }
 
@@ -400,22 +457,11 @@ pub fn remove_plane_cpu(plane: [f64; 4], below: f32, above: f32, points: &[Vec4]
 }
 
 /// Fit the dominant plane of a cloud on a backend.
-pub fn fit_plane(
-    backend: &crate::pipeline::Backend,
-    method: PlaneMethod,
-    cfg: &SoilConfig,
-    cloud: &crate::frame::OrganisedCloud,
-) -> Result<PlaneFit> {
+pub fn fit_plane(backend: &Backend, method: PlaneMethod, cfg: &SoilConfig, cloud: &OrganisedCloud) -> Result<PlaneFit> {
     match (backend, method) {
-        (crate::pipeline::Backend::Cpu, PlaneMethod::Ransac) => Ok(ransac_cpu(&cfg.ransac, &cloud.points)),
-        (crate::pipeline::Backend::Cpu, PlaneMethod::Mhm) => {
-            mhm_cpu(&cfg.mhm, cloud.width, cloud.height, &cloud.points)
-        }
-        (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Ransac) => {
-            crate::gpu::soil::ransac(ctx, &cfg.ransac, &cloud.points)
-        }
-        (crate::pipeline::Backend::Gpu(ctx), PlaneMethod::Mhm) => {
-            crate::gpu::soil::mhm(ctx, &cfg.mhm, cloud.width, cloud.height, &cloud.points)
-        }
+        (Backend::Cpu, PlaneMethod::Ransac) => Ok(ransac_cpu(&cfg.ransac, &cloud.points)),
+        (Backend::Cpu, PlaneMethod::Mhm) => mhm_cpu(&cfg.mhm, cloud.width, cloud.height, &cloud.points),
+        (Backend::Gpu(ctx), PlaneMethod::Ransac) => gpu::ransac(ctx, &cfg.ransac, &cloud.points),
+        (Backend::Gpu(ctx), PlaneMethod::Mhm) => gpu::mhm(ctx, &cfg.mhm, cloud.width, cloud.height, &cloud.points),
     }
 }

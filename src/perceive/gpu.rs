@@ -1,66 +1,64 @@
-//! The GPU backend's whole frame (thesis Figure 3.14) as one command encoder,
-//! one queue submission and one readback.
+//! The GPU backend's whole frame (thesis Figure 3.14) as one command
+//! encoder, one queue submission and one readback (RANSAC only; MHM runs
+//! [`super::staged`]).
 //!
-//! Stages, as recorded: depth_to_points → plane_filter (valid points,
-//! compacted) → ransac_hypotheses → ransac_score → plane_solve (consensus,
-//! then `refine_rounds` × [plane_fit → solve], then the final count) →
-//! residual (soil band, below the soil and outside the mask removed,
-//! compacted) → cluster (voxel hash, union-find) with its grid origin and
-//! link grid from cluster_select → cluster_select (size limits, dense ids) →
-//! cp_filter → spear_model. Counts known only on the GPU (valid points,
-//! residual points, clusters, the largest voxel) reach later kernels two
-//! ways: copied into their uniforms by `copy_buffer_to_buffer` inside the
-//! same encoder, and as indirect-dispatch arguments. Every buffer is made
-//! once, for the camera's frame size, in [`GpuFramePipeline::new`]; a frame
-//! writes the depth image (and the mask's boxes or bits) with
-//! `Queue::write_buffer`, submits once, and maps one staging buffer holding
-//! the counters, the plane and the spear models (`tests/gpu_frame.rs`
-//! counts submissions and readbacks). Where the adapter has timestamp
-//! queries inside encoders, the stage boundaries are stamped and resolved
-//! into the same readback: [`FrameOutput::ms`] then holds GPU milliseconds
-//! per stage (otherwise zeros).
-//!
-//! Against the CPU backend ([`crate::pipeline::FramePipeline`], f64 where
-//! the GPU is f32): the plane agrees to f32 rounding, and the clusters and
-//! spears follow from it (`tests/gpu_frame.rs` says how closely). RANSAC
-//! only: MHM's l_max choice still runs on the host (`gpu::soil`), so an MHM
-//! configuration is refused here.
+//! Stages as recorded: depth_to_points → plane_filter → ransac_hypotheses →
+//! ransac_score → plane_solve (consensus, `refine_rounds` × [plane_fit →
+//! solve], the final count) → residual → cluster_select + cluster →
+//! cp_filter → spear_model. Counts only the GPU knows reach later kernels as
+//! copies into their uniforms and as indirect-dispatch arguments; the frame
+//! maps one staging buffer: a [`FrameReadback`] header, the kept clusters
+//! and the spear models. `docs/stages.md` walks through it;
+//! `tests/gpu_frame.rs` counts submissions and readbacks and compares with
+//! the CPU frame.
 
 use std::sync::Arc;
 
 use glam::Vec2;
 
+use std::mem::{offset_of, size_of};
+
+use super::{FrameOutput, PerceiveConfig};
 use crate::calib::CameraCalibration;
-use crate::config::CloudConfig;
+use crate::cloud::CloudConfig;
 use crate::error::{Error, Result};
 use crate::frame::DepthFrame;
-use crate::gpu::context::GpuContext;
+use crate::gpu::context::{GpuContext, MAX_GROUPS_PER_DIM, WG_SIZE};
 use crate::gpu::kernel::{groups_1d, storage, storage_indirect, uniform};
-use crate::gpu::{cluster, cluster_select, cp_filter, depth_to_points, plane_solve, residual, soil, spear_model};
-use crate::layout::{
-    ClusterParams, ClusterSelectParams, DepthToPointsParams, Hypothesis, Moments, PlaneFilterParams, PlaneFitParams,
-    PlaneSolveParams, PlaneState, ResidualParams, SpearOut,
+use crate::gpu::{
+    cluster, cluster_select, cp_filter, depth_to_points, plane_filter, plane_solve, residual, spear_model,
 };
-use crate::pipeline::{BoxMask, FrameOutput};
-use crate::soil::PlaneMethod;
-use crate::spear::{SpearObservation, SpearPipelineConfig, Widths};
+use crate::layout::{
+    ClusterInfo, ClusterParams, ClusterSelectParams, CompactTotal, CpFilterParams, FrameReadback, Hypothesis, Moments,
+    PlaneFilterParams, PlaneFitParams, PlaneSolveParams, PlaneState, RansacParams, ResidualParams, SpearModelParams,
+    SpearOut,
+};
+use crate::mask::{truth_label_keep, BoxMask};
+use crate::soil::{self, PlaneMethod};
+use crate::spear::{SpearObservation, Widths};
 
 /// Clusters a frame may keep by default (the readback holds this many models).
 pub const DEFAULT_MAX_CLUSTERS: u32 = 256;
 /// Detector boxes a frame may carry.
 pub const MAX_BOXES: u32 = 1024;
 
-const OFF_VALID: u64 = 0;
-const OFF_STATE: u64 = 16;
-const OFF_REST: u64 = 48;
-const OFF_INFO: u64 = 64;
-const OFF_CLUSTERS: u64 = OFF_INFO + cluster_select::INFO_WORDS * 4;
+/// Where the readback's parts lie (bytes): the header's fields, then the clusters.
+const OFF_VALID: u64 = offset_of!(FrameReadback, valid) as u64;
+const OFF_STATE: u64 = offset_of!(FrameReadback, state) as u64;
+const OFF_REST: u64 = offset_of!(FrameReadback, residual) as u64;
+const OFF_INFO: u64 = offset_of!(FrameReadback, info) as u64;
+const OFF_CLUSTERS: u64 = size_of::<FrameReadback>() as u64;
+/// Bytes of a compaction's total, of the counters, and of one field of each.
+const TOTAL: u64 = size_of::<CompactTotal>() as u64;
+const INFO: u64 = size_of::<ClusterInfo>() as u64;
+const ARGS: u64 = offset_of!(CompactTotal, args) as u64;
+const WORD: u64 = 4;
 /// Timestamps: the frame's start and the end of each of its five stages.
 const STAMPS: u32 = 6;
 
 struct Kernels {
     cloud: depth_to_points::DepthToPoints,
-    soil: soil::SoilKernels,
+    soil: soil::gpu::SoilKernels,
     solve: plane_solve::PlaneSolve,
     residual: residual::Residual,
     cluster: cluster::Cluster,
@@ -71,7 +69,7 @@ struct Kernels {
 
 struct Buffers {
     cloud: depth_to_points::DepthToPointsBuffers,
-    valid: crate::gpu::plane_filter::PlaneFilterBuffers,
+    valid: plane_filter::PlaneFilterBuffers,
     ransac_params: wgpu::Buffer,
     fit_params: wgpu::Buffer,
     solve_params: wgpu::Buffer,
@@ -110,7 +108,7 @@ struct Buffers {
 
 /// The GPU frame pipeline for one camera.
 pub struct GpuFramePipeline {
-    pub cfg: SpearPipelineConfig,
+    pub cfg: PerceiveConfig,
     ctx: Arc<GpuContext>,
     width: u32,
     height: u32,
@@ -148,7 +146,7 @@ impl GpuFramePipeline {
         ctx: Arc<GpuContext>,
         calib: &CameraCalibration,
         cloud_cfg: &CloudConfig,
-        cfg: SpearPipelineConfig,
+        cfg: PerceiveConfig,
         max_clusters: u32,
     ) -> Result<Self> {
         if cfg.soil.method != PlaneMethod::Ransac {
@@ -159,7 +157,7 @@ impl GpuFramePipeline {
             ));
         }
         calib.validate().map_err(Error::Config)?;
-        cloud_cfg.validate().map_err(Error::Config)?;
+        cloud_cfg.validate()?;
         if !(cfg.cluster.tolerance > 0.0) {
             return Err(Error::Config(format!(
                 "cluster tolerance {} must be positive",
@@ -168,7 +166,7 @@ impl GpuFramePipeline {
         }
         let max_clusters = match max_clusters {
             0 => DEFAULT_MAX_CLUSTERS,
-            m => m.min(crate::gpu::context::MAX_GROUPS_PER_DIM),
+            m => m.min(MAX_GROUPS_PER_DIM),
         };
         let (w, h) = (calib.width, calib.height);
         let n = w * h;
@@ -176,7 +174,7 @@ impl GpuFramePipeline {
         let c = &*ctx2;
         let k = Kernels {
             cloud: depth_to_points::DepthToPoints::new(c)?,
-            soil: soil::SoilKernels::new(c)?,
+            soil: soil::gpu::SoilKernels::new(c)?,
             solve: plane_solve::PlaneSolve::new(c)?,
             residual: residual::Residual::new(c)?,
             cluster: cluster::Cluster::new(c)?,
@@ -187,7 +185,7 @@ impl GpuFramePipeline {
         let rays = calib.ray_table();
         let cloud = k.cloud.buffers(c, w, h)?;
         cloud.write_rays(c, &rays)?;
-        cloud.write_params(c, &DepthToPointsParams::new(&rays, cloud_cfg))?;
+        cloud.write_params(c, &cloud_cfg.params(&rays))?;
         let rc = &cfg.soil.ransac;
         let hyps = rc.hypotheses.max(1);
         let cp_bands = cfg.cp_filter.bands.clamp(1, 256) as u32;
@@ -208,7 +206,7 @@ impl GpuFramePipeline {
                 },
                 &cloud.points,
             );
-            let ransac_params = uniform(c, "frame ransac params", &crate::soil::ransac_params(rc, 0));
+            let ransac_params = uniform(c, "frame ransac params", &soil::ransac_params(rc, 0));
             let fit_params = uniform(c, "frame plane_fit params", &PlaneFitParams::default());
             let solve_params = uniform(
                 c,
@@ -225,21 +223,21 @@ impl GpuFramePipeline {
             let counts = storage(c, "frame counts", hyps as u64 * 4);
             let costs = storage(c, "frame costs", hyps as u64 * 4);
             let best = storage(c, "frame best", 16);
-            let plane = storage(c, "frame plane", std::mem::size_of::<Hypothesis>() as u64);
+            let plane = storage(c, "frame plane", size_of::<Hypothesis>() as u64);
             let partials = storage(
                 c,
                 "frame partials",
-                n.div_ceil(crate::gpu::context::WG_SIZE) as u64 * std::mem::size_of::<Moments>() as u64,
+                n.div_ceil(WG_SIZE) as u64 * size_of::<Moments>() as u64,
             );
-            let state = storage(c, "frame plane state", std::mem::size_of::<PlaneState>() as u64);
-            let score_args = storage_indirect(c, "frame score args", 16);
+            let state = storage(c, "frame plane state", size_of::<PlaneState>() as u64);
+            let score_args = storage_indirect(c, "frame score args", TOTAL);
             let residual_params = uniform(c, "frame residual params", &residual_p);
             let rgb_of = storage(c, "frame rgb_of", n as u64 * 8);
             let boxes = storage(c, "frame boxes", MAX_BOXES as u64 * 16);
             let bits = storage(c, "frame bits", n.div_ceil(32) as u64 * 4);
             let rest = storage(c, "frame residual points", n as u64 * 16);
             let rest_groups = storage(c, "frame residual groups", n.div_ceil(256) as u64 * 4);
-            let rest_total = storage_indirect(c, "frame residual total", 16);
+            let rest_total = storage_indirect(c, "frame residual total", TOTAL);
             let table = (2 * n).max(1024).next_power_of_two();
             let cluster_params = uniform(
                 c,
@@ -272,7 +270,7 @@ impl GpuFramePipeline {
             let clusters = storage(c, "frame clusters", max_clusters as u64 * 8);
             let labels = storage(c, "frame labels", n as u64 * 4);
             let keep = storage(c, "frame keep", n as u64 * 4);
-            let info = storage_indirect(c, "frame cluster info", cluster_select::INFO_WORDS * 4);
+            let info = storage_indirect(c, "frame cluster info", INFO);
             let cp_params = uniform(c, "frame cp params", &cfg.cp_filter.params([0.0; 4], 0, 0));
             let extent = storage(c, "frame cp extent", 2 * max_clusters as u64 * 4);
             let pilots = storage(
@@ -281,7 +279,7 @@ impl GpuFramePipeline {
                 (cp_filter::PILOT_WORDS as u64) * max_clusters as u64 * cp_bands as u64 * 4,
             );
             let model_params = uniform(c, "frame model params", &cfg.model.params([0.0; 4], 0, 0));
-            let spear_bytes = max_clusters as u64 * std::mem::size_of::<SpearOut>() as u64;
+            let spear_bytes = max_clusters as u64 * size_of::<SpearOut>() as u64;
             let spears = storage(c, "frame spears", spear_bytes);
             let staging = c.device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("frame readback"),
@@ -420,7 +418,7 @@ impl GpuFramePipeline {
         let (mode, n_boxes, margin) = match mask {
             BoxMask::None => (0, 0, 0.0),
             BoxMask::Labels { labels, spears } => {
-                let keep = crate::engine::truth_label_keep(labels, spears, self.width as usize, self.height as usize);
+                let keep = truth_label_keep(labels, spears, self.width as usize, self.height as usize);
                 crate::cpu::residual::pack_bits(keep, &mut self.bits);
                 ctx.queue
                     .write_buffer(&self.b.bits, 0, bytemuck::cast_slice(&self.bits));
@@ -476,8 +474,11 @@ impl GpuFramePipeline {
         b.stamp(e, 1);
         // Section 3.3.5: RANSAC on the valid points, refined, all on the GPU.
         k.soil.filter.dispatch(e, &b.valid)?;
+        // The valid count into each n_points (the first field of all three uniforms).
+        const _: () = assert!(offset_of!(RansacParams, n_points) == 0 && offset_of!(PlaneFitParams, n_points) == 0);
+        const _: () = assert!(offset_of!(PlaneSolveParams, n_points) == 0);
         for dst in [&b.ransac_params, &b.fit_params, &b.solve_params] {
-            patch(e, &b.valid.total, 0, dst, 0, 4);
+            patch(e, &b.valid.total, 0, dst, 0, WORD);
         }
         k.solve.kernel.dispatch(e, "args_main", &b.bg_solve, (1, 1, 1))?;
         k.soil.hypotheses.dispatch(e, &b.bg_hyp, rc.hypotheses.max(1))?;
@@ -493,37 +494,59 @@ impl GpuFramePipeline {
             k.soil
                 .fit
                 .kernel
-                .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, 4)?;
+                .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, ARGS)?;
             k.solve.kernel.dispatch(e, "solve", &b.bg_solve, (1, 1, 1))?;
         }
         k.soil
             .fit
             .kernel
-            .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, 4)?;
+            .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, ARGS)?;
         k.solve.kernel.dispatch(e, "finish", &b.bg_solve, (1, 1, 1))?;
-        for dst in [&b.residual_params, &b.cp_params, &b.model_params] {
-            patch(e, &b.state, 0, dst, 0, 16);
+        // The plane into the three uniforms that start with it.
+        let plane = (offset_of!(PlaneState, plane) as u64, size_of::<[f32; 4]>() as u64);
+        for (dst, at) in [
+            (&b.residual_params, offset_of!(ResidualParams, plane)),
+            (&b.cp_params, offset_of!(CpFilterParams, plane)),
+            (&b.model_params, offset_of!(SpearModelParams, plane)),
+        ] {
+            patch(e, &b.state, plane.0, dst, at as u64, plane.1);
         }
         b.stamp(e, 2);
         // Sections 3.3-3.4: soil band, below the soil and outside the boxes, in one pass.
         k.residual.dispatch(e, &b.bg_residual, n)?;
         b.stamp(e, 3);
         for (dst, at) in [
-            (&b.cluster_params, 0),
-            (&b.select_params, 0),
-            (&b.cp_params, 16),
-            (&b.model_params, 16),
+            (&b.cluster_params, offset_of!(ClusterParams, n_points)),
+            (&b.select_params, offset_of!(ClusterSelectParams, n_points)),
+            (&b.cp_params, offset_of!(CpFilterParams, n_points)),
+            (&b.model_params, offset_of!(SpearModelParams, n_points)),
         ] {
-            patch(e, &b.rest_total, 0, dst, at, 4);
+            patch(e, &b.rest_total, 0, dst, at as u64, WORD);
         }
         // Section 3.6: Euclidean clusters.
         let sel = &k.select.kernel;
-        let rest_grid = (&b.rest_total, 4u64);
+        let rest_grid = (&b.rest_total, ARGS);
         sel.dispatch(e, "reset", &b.bg_select, (1, 1, 1))?;
         sel.dispatch_indirect(e, "bounds", &b.bg_select, rest_grid.0, rest_grid.1)?;
         sel.dispatch(e, "origin", &b.bg_select, (1, 1, 1))?;
-        patch(e, &b.info, 48, &b.cluster_params, 16, 12);
-        patch(e, &b.info, 60, &b.cluster_params, 4, 4);
+        let origin = offset_of!(ClusterInfo, origin) as u64;
+        patch(
+            e,
+            &b.info,
+            origin,
+            &b.cluster_params,
+            offset_of!(ClusterParams, origin) as u64,
+            3 * WORD,
+        );
+        let slots = offset_of!(ClusterInfo, table_slots) as u64;
+        patch(
+            e,
+            &b.info,
+            slots,
+            &b.cluster_params,
+            offset_of!(ClusterParams, table_size) as u64,
+            WORD,
+        );
         e.clear_buffer(&b.keys, 0, None);
         e.clear_buffer(&b.slots, 0, None);
         e.clear_buffer(&b.stats, 0, None);
@@ -532,17 +555,45 @@ impl GpuFramePipeline {
         cl.dispatch_indirect(e, "insert", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
         cl.dispatch(e, "scan", &b.bg_cluster, (1, 1, 1))?;
         cl.dispatch_indirect(e, "scatter", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
-        patch(e, &b.stats, 0, &b.info, 64, 8);
+        patch(
+            e,
+            &b.stats,
+            0,
+            &b.info,
+            offset_of!(ClusterInfo, largest_voxel) as u64,
+            2 * WORD,
+        );
         sel.dispatch(e, "link_args", &b.bg_select, (1, 1, 1))?;
-        cl.dispatch_indirect(e, "link", &b.bg_cluster, &b.info, 8)?;
+        cl.dispatch_indirect(
+            e,
+            "link",
+            &b.bg_cluster,
+            &b.info,
+            offset_of!(ClusterInfo, link_args) as u64,
+        )?;
         cl.dispatch_indirect(e, "compress", &b.bg_cluster, rest_grid.0, rest_grid.1)?;
         sel.dispatch_indirect(e, "count", &b.bg_select, rest_grid.0, rest_grid.1)?;
         sel.dispatch(e, "scan", &b.bg_select, (1, 1, 1))?;
         sel.dispatch_indirect(e, "assign", &b.bg_select, rest_grid.0, rest_grid.1)?;
         sel.dispatch_indirect(e, "relabel", &b.bg_select, rest_grid.0, rest_grid.1)?;
         b.stamp(e, 4);
-        patch(e, &b.info, 4, &b.cp_params, 20, 4);
-        patch(e, &b.info, 4, &b.model_params, 20, 4);
+        let kept = offset_of!(ClusterInfo, kept) as u64;
+        patch(
+            e,
+            &b.info,
+            kept,
+            &b.cp_params,
+            offset_of!(CpFilterParams, n_clusters) as u64,
+            WORD,
+        );
+        patch(
+            e,
+            &b.info,
+            kept,
+            &b.model_params,
+            offset_of!(SpearModelParams, n_clusters) as u64,
+            WORD,
+        );
         // Section 3.5.3: the CP filter.
         if !self.cfg.no_cp_filter {
             let cp = &k.cp.kernel;
@@ -559,7 +610,10 @@ impl GpuFramePipeline {
             sel.dispatch_indirect(e, "drop_flying", &b.bg_select, rest_grid.0, rest_grid.1)?;
         }
         // Section 3.6.1: a spear model per cluster.
-        k.model.kernel.dispatch_indirect(e, "main", &b.bg_model, &b.info, 20)?;
+        let model_args = offset_of!(ClusterInfo, model_args) as u64;
+        k.model
+            .kernel
+            .dispatch_indirect(e, "main", &b.bg_model, &b.info, model_args)?;
         b.stamp(e, 5);
         if let Some((qs, resolve)) = &b.timestamps {
             e.resolve_query_set(qs, 0..STAMPS, resolve, 0);
@@ -567,17 +621,10 @@ impl GpuFramePipeline {
             patch(e, resolve, 0, &b.staging, at, STAMPS as u64 * 8);
         }
         // The frame's one readback.
-        patch(e, &b.valid.total, 0, &b.staging, OFF_VALID, 16);
-        patch(
-            e,
-            &b.state,
-            0,
-            &b.staging,
-            OFF_STATE,
-            std::mem::size_of::<PlaneState>() as u64,
-        );
-        patch(e, &b.rest_total, 0, &b.staging, OFF_REST, 16);
-        patch(e, &b.info, 0, &b.staging, OFF_INFO, cluster_select::INFO_WORDS * 4);
+        patch(e, &b.valid.total, 0, &b.staging, OFF_VALID, TOTAL);
+        patch(e, &b.state, 0, &b.staging, OFF_STATE, size_of::<PlaneState>() as u64);
+        patch(e, &b.rest_total, 0, &b.staging, OFF_REST, TOTAL);
+        patch(e, &b.info, 0, &b.staging, OFF_INFO, INFO);
         let cb = self.max_clusters as u64 * 8;
         patch(e, &b.clusters, 0, &b.staging, OFF_CLUSTERS, cb);
         patch(
@@ -586,7 +633,7 @@ impl GpuFramePipeline {
             0,
             &b.staging,
             OFF_CLUSTERS + cb,
-            self.max_clusters as u64 * std::mem::size_of::<SpearOut>() as u64,
+            self.max_clusters as u64 * size_of::<SpearOut>() as u64,
         );
         Ok(enc)
     }
@@ -629,31 +676,29 @@ impl GpuFramePipeline {
 
     fn decode(&mut self, words: &[u32]) -> Result<()> {
         let at = |off: u64| (off / 4) as usize;
-        let state: PlaneState = bytemuck::pod_read_unaligned(bytemuck::cast_slice(
-            &words[at(OFF_STATE)..at(OFF_STATE) + std::mem::size_of::<PlaneState>() / 4],
-        ));
-        let info = &words[at(OFF_INFO)..at(OFF_INFO) + cluster_select::INFO_WORDS as usize];
+        let head: FrameReadback = bytemuck::pod_read_unaligned(bytemuck::cast_slice(&words[..at(OFF_CLUSTERS)]));
+        let (state, info) = (head.state, head.info);
         self.out.spears.clear();
         self.out.plane = (state.has_plane != 0).then(|| state.plane.map(|v| v as f64));
-        self.out.residual = words[at(OFF_REST)] as usize;
-        self.out.clusters = info[0] as usize;
-        if info[17] > 0 {
+        self.out.residual = head.residual.count as usize;
+        self.out.clusters = info.clusters as usize;
+        if info.out_of_grid > 0 {
             return Err(Error::Frame(format!(
                 "{} residual points lie outside the GPU voxel grid ({} voxels of {} m a side)",
-                info[17],
+                info.out_of_grid,
                 cluster::MAX_CELL,
                 self.cfg.cluster.tolerance
             )));
         }
-        if info[0] > self.max_clusters {
+        if info.clusters > self.max_clusters {
             return Err(Error::Frame(format!(
-                "{} clusters in one frame; the GPU frame keeps at most {} (raise max_clusters)",
-                info[0], self.max_clusters
+                "{} clusters in one frame; the GPU frame keeps at most {} (raise [engine] gpu_max_clusters)",
+                info.clusters, self.max_clusters
             )));
         }
-        let kept = (info[1] as usize).min(self.max_clusters as usize);
+        let kept = (info.kept as usize).min(self.max_clusters as usize);
         let table = &words[at(OFF_CLUSTERS)..at(OFF_CLUSTERS) + 2 * kept];
-        let spear_words = std::mem::size_of::<SpearOut>() / 4;
+        let spear_words = size_of::<SpearOut>() / 4;
         let s0 = at(OFF_CLUSTERS) + 2 * self.max_clusters as usize;
         // The CPU backend's order: largest cluster first, ties by smallest root.
         let mut order = std::mem::take(&mut self.order);

@@ -5,7 +5,7 @@
 //! [`Transform<From, To>`]:
 //!
 //! ```compile_fail
-//! use asparagus_vision::track::frames::*;
+//! use asparagus_vision::track::coords::*;
 //! let a = Point::<World>::new(1.0, 0.0, 0.0);
 //! let b = Point::<DepthCamera>::new(0.0, 1.0, 0.0);
 //! let _ = a - b; // different frames: does not compile

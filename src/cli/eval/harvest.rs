@@ -1,0 +1,150 @@
+//! `eval harvest`: the field trial (thesis section 5.4.2), Table 5.4's three
+//! perspectives per ground speed.
+
+use std::path::PathBuf;
+
+use asparagus_vision::eval::harvest::{self, Block, HarvestEval, SpeedResult};
+use serde::Serialize;
+
+use crate::cli::{progress, Ctx, Report};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Ground speeds, m/s, comma-separated.
+    #[arg(long, default_value = "0.3,0.5,0.7", value_delimiter = ',')]
+    speeds: Vec<f64>,
+    /// Test sections per speed (the thesis: two).
+    #[arg(long, default_value_t = 6)]
+    sections: usize,
+    /// Section length, metres.
+    #[arg(long, default_value_t = 10.0)]
+    length: f64,
+    /// Spears are cleared from this many metres before each section (the
+    /// thesis' "small zone", line ~7691, so that the arm is idle when the
+    /// section begins). Default: the rails' workspace length along the row.
+    #[arg(long)]
+    cleared: Option<f64>,
+    /// More `field-nz` overrides for the rows, e.g. `eligible=0.37,density=10`.
+    #[arg(long, default_value = "")]
+    row: String,
+    /// Camera frame rate, frames/s (the thesis' pipeline delivered fewer than its Kinect's 30).
+    #[arg(long, default_value_t = 10.0)]
+    fps: f64,
+    /// Target strategy, thesis or lookahead (default: `[arm] strategy`, thesis).
+    #[arg(long)]
+    strategy: Option<String>,
+    /// Detector: thesis or perfect (simulated boxes through the homography), or truth.
+    #[arg(long, default_value = "thesis")]
+    detector: String,
+    /// C_t for the detector's boxes (where `eval detector --sim-profile thesis` measures its max F1).
+    #[arg(long, default_value_t = 0.94)]
+    confidence: f32,
+    /// Seed of the first section's row.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Write recall and precision against speed here (PNG).
+    #[arg(long)]
+    plot: Option<PathBuf>,
+}
+
+#[derive(Serialize)]
+struct HarvestReport {
+    strategy: String,
+    speeds: Vec<SpeedResult>,
+    #[serde(skip)]
+    detector: String,
+    #[serde(skip)]
+    confidence: f32,
+}
+
+impl Report for HarvestReport {
+    fn text(&self) -> String {
+        let rows = &self.speeds;
+        let mut s = format!(
+            "strategy {}; detector {} (C_t {})\n",
+            self.strategy, self.detector, self.confidence
+        );
+        type Pick = fn(&SpeedResult) -> &Block;
+        let blocks: [(&str, Pick); 3] = [
+            ("All Detections", |r| &r.all_detections),
+            ("Targets Only", |r| &r.targets_only),
+            ("Harvests", |r| &r.harvests),
+        ];
+        for (name, f) in blocks {
+            s += &format!(
+                "{name}\n{:>11} {:>8} {:>10} {:>8}\n",
+                "speed m/s", "entries", "precision", "recall"
+            );
+            for r in rows {
+                let b = f(r);
+                s += &format!(
+                    "{:>11.1} {:>8} {:>10.3} {:>8.3}\n",
+                    r.speed, b.entries, b.precision, b.recall
+                );
+            }
+        }
+        s += &format!(
+            "{:>11} {:>7} {:>9} {:>14} {:>16} {:>8} {:>6} {:>12}\n",
+            "speed m/s", "spears", "eligible", "base err mm", "frames/spear", "targets", "grips", "harvested/m"
+        );
+        for r in rows {
+            s += &format!(
+                "{:>11.1} {:>7} {:>9} {:>14.1} {:>16.1} {:>8} {:>6} {:>12.2}\n",
+                r.speed,
+                r.spears,
+                r.eligible,
+                r.base_error_median_mm,
+                r.frames_per_spear,
+                r.targets,
+                r.grips,
+                r.harvested_per_m
+            );
+        }
+        for r in rows {
+            let u = &r.undetected_eligible;
+            s += &format!(
+                "{:.1} m/s: eligible spears never detected: {} in pairs (CE2), {} hidden (CE1), {} malformed (CE3), {} other\n",
+                r.speed, u.pair, u.hidden, u.malformed, u.other
+            );
+        }
+        s
+    }
+}
+
+pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    let mut cfg = ctx.cfg.clone();
+    if let Some(s) = &a.strategy {
+        cfg.arm.strategy = s.parse().map_err(anyhow::Error::msg)?;
+    }
+    let strategy = serde_json::to_value(cfg.arm.strategy)?
+        .as_str()
+        .unwrap_or("?")
+        .to_string();
+    let e = HarvestEval {
+        speeds: a.speeds,
+        sections: a.sections,
+        section_length: a.length,
+        cleared: a.cleared,
+        row: a.row,
+        fps: a.fps,
+        seed: a.seed,
+        detector: a.detector.clone(),
+        confidence: a.confidence,
+    };
+    let pb = progress::bar(
+        ctx.progress,
+        (e.speeds.len() * e.sections) as u64,
+        "eval harvest: section",
+    );
+    let rows = harvest::run(&e, &cfg.engine(), progress::hook(&pb))?;
+    pb.finish_and_clear();
+    if let Some(p) = &a.plot {
+        harvest::plot(&rows, p)?;
+    }
+    ctx.emit(&HarvestReport {
+        strategy,
+        speeds: rows,
+        detector: a.detector,
+        confidence: a.confidence,
+    })
+}

@@ -1,0 +1,102 @@
+//! The subcommands, one file each: every one parses its own flags, calls
+//! the library and hands a report (text and JSON forms) to [`Ctx::emit`].
+
+pub mod adapters;
+pub mod bench;
+pub mod calibrate;
+pub mod cloud;
+pub mod cluster;
+pub mod config;
+pub mod eval;
+pub mod galil_sim;
+pub mod plane;
+pub mod progress;
+pub mod run;
+pub mod sim;
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use asparagus_vision::{config::Config, io::depth_image, io::pcd, Backend, CameraCalibration, CloudStage};
+use serde::Serialize;
+
+/// What every subcommand gets: the configuration tree and the output form.
+pub struct Ctx {
+    pub cfg: Config,
+    pub json: bool,
+    /// Progress bars and live lines on stderr (off with `--quiet`).
+    pub progress: bool,
+}
+
+/// A subcommand's result, printed as text or as one JSON object.
+pub trait Report: Serialize {
+    /// The human form (a table or a few lines), ending in a newline.
+    fn text(&self) -> String;
+}
+
+impl Ctx {
+    /// The configuration from `path`, or the defaults.
+    pub fn new(path: Option<&Path>, json: bool, quiet: bool) -> anyhow::Result<Ctx> {
+        let cfg = match path {
+            Some(p) => Config::load(p)?,
+            None => Config::default(),
+        };
+        Ok(Ctx {
+            cfg,
+            json,
+            progress: !quiet,
+        })
+    }
+
+    /// Print `report` on stdout in the form asked for.
+    pub fn emit<R: Report>(&self, report: &R) -> anyhow::Result<()> {
+        if self.json {
+            println!("{}", serde_json::to_string(report)?);
+        } else {
+            print!("{}", report.text());
+        }
+        Ok(())
+    }
+}
+
+/// A cloud from a PCD file, or from a depth image with its calibration.
+pub fn load_cloud(
+    input: &Path,
+    calib: Option<&Path>,
+    backend: &Backend,
+    cfg: &Config,
+) -> anyhow::Result<asparagus_vision::OrganisedCloud> {
+    if input.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd")) {
+        return Ok(pcd::read_pcd(input)?.into_cloud());
+    }
+    let calib = calib.with_context(|| format!("{}: a depth image needs --calib", input.display()))?;
+    let calib = CameraCalibration::load(calib)?;
+    let frame = depth_image::read_depth_for(input, &calib)?;
+    Ok(CloudStage::new(backend, &calib, &cfg.cloud)?.run(&frame)?)
+}
+
+/// Rows of `n` numbers from a CSV file; a first line that is not numbers is a header.
+pub fn read_csv(path: &PathBuf, n: usize) -> anyhow::Result<Vec<Vec<f64>>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("{}", path.display()))?;
+    let mut rows = Vec::new();
+    for (k, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let f: Option<Vec<f64>> = line
+            .split(',')
+            .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
+            .collect();
+        match f {
+            Some(f) if f.len() == n => rows.push(f),
+            _ if k == 0 => continue, // a header
+            _ => anyhow::bail!(
+                "{}:{}: expected {n} comma-separated numbers, got {line:?}",
+                path.display(),
+                k + 1
+            ),
+        }
+    }
+    Ok(rows)
+}

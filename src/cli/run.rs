@@ -1,0 +1,81 @@
+//! `run`: the whole engine on a source, a live line per second, a summary at the end.
+
+use asparagus_vision::run::{Progress, RunOptions, RunReport};
+use asparagus_vision::BackendChoice;
+
+use super::{Ctx, Report};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Frame source: `sim:PROFILE[:overrides]`, e.g. `sim:field-nz:speed=0.5`.
+    #[arg(long, default_value = "sim:field-nz")]
+    source: String,
+    /// Frames to process.
+    #[arg(long, default_value_t = 300)]
+    frames: usize,
+    /// Motion controller: `sim` (the Galil simulator on loopback, real time),
+    /// `model` (the rails' kinematic model on the frames' clock), or IP:PORT of a Galil DMC.
+    #[arg(long, default_value = "sim")]
+    galil: String,
+    /// Target strategy, thesis or lookahead (default: `[arm] strategy`, thesis).
+    #[arg(long)]
+    strategy: Option<String>,
+    /// auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any adapter, lavapipe included).
+    #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
+    backend: BackendChoice,
+    /// Detector: thesis or perfect (simulated boxes through the homography), or truth (the simulator's labels).
+    #[arg(long, default_value = "thesis")]
+    detector: String,
+    /// Seed of the simulated row.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl Report for RunReport {
+    fn text(&self) -> String {
+        let mut s = format!(
+            "ran {} frames ({} dropped, {} skipped to keep up) in {:.1} s: {} detections, {} spears confirmed, {} targets, {} harvested; backend {} ({})\n",
+            self.frames, self.dropped, self.skipped, self.seconds, self.detections, self.confirmed, self.targets,
+            self.harvested, self.backend, self.perceiver
+        );
+        let b = &self.boxes;
+        if b.frames > 0 {
+            s += &format!(
+                "detector boxes (own thread): {:.1} frames old on average, {} at most; {} frames before the first boxes\n",
+                b.age_mean_frames, b.age_max_frames, b.before_first
+            );
+        }
+        s
+    }
+}
+
+pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    let mut cfg = ctx.cfg.clone();
+    if let Some(s) = &a.strategy {
+        cfg.arm.strategy = s.parse().map_err(anyhow::Error::msg)?;
+    }
+    let opts = RunOptions {
+        source: a.source,
+        frames: a.frames,
+        galil: a.galil,
+        detector: a.detector,
+        seed: a.seed,
+        backend: a.backend,
+    };
+    let live = ctx.progress && !ctx.json;
+    let report = asparagus_vision::run::run(&cfg, &opts, &mut |p: &Progress| {
+        if live {
+            eprintln!(
+                "t {:6.1} s  {:5.1} fps  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}",
+                p.seconds,
+                p.frames as f64 / p.seconds,
+                p.dropped,
+                p.skipped,
+                p.confirmed,
+                p.targets,
+                p.harvested
+            );
+        }
+    })?;
+    ctx.emit(&report)
+}

@@ -1,0 +1,264 @@
+//! The CPU backend's whole frame (thesis Figure 3.14), one stage per line:
+//! depth → organised cloud → soil plane → soil band, points below it and
+//! points outside the CNN's boxes removed in one pass → Euclidean clusters →
+//! CP filter → spear models. Every buffer is allocated when the pipeline is
+//! built, for the camera's frame size, and reused: in the steady state a
+//! frame allocates nothing (`tests/alloc.rs` counts). Its results are the
+//! staged reference's ([`super::staged::observe`]) exactly (`tests/pipeline.rs`).
+
+use super::{FrameOutput, PerceiveConfig, StageTimes};
+use crate::backend::Backend;
+use crate::calib::CameraCalibration;
+use crate::cloud::{CloudConfig, CloudStage};
+use crate::cpu;
+use crate::error::Result;
+use crate::frame::{DepthFrame, OrganisedCloud};
+use crate::layout::{PlaneFilterParams, ResidualParams};
+use crate::mask::{truth_label_mask, BoxMask};
+use crate::soil::{PlaneMethod, RansacWork};
+use crate::spear::SpearScratch;
+
+/// The CPU backend's whole frame, allocation-free in the steady state.
+pub struct FramePipeline {
+    pub cfg: PerceiveConfig,
+    cloud: CloudStage,
+    ransac: RansacWork,
+    /// Per pixel: 0 when the point is removed by the residual pass, else the
+    /// `w` it keeps (its box tag with a detector's boxes, 1 otherwise).
+    flags: Vec<u32>,
+    rest: Vec<glam::Vec4>,
+    voxels: cpu::cluster::VoxelWork,
+    size: Vec<u32>,
+    slot: Vec<u32>,
+    roots: Vec<u32>,
+    offsets: Vec<u32>,
+    members: Vec<u32>,
+    kept: Vec<u32>,
+    scratch: SpearScratch,
+    truth_mask: Option<OrganisedCloud>,
+    /// The depth camera, for boxes made at an earlier pose (`cpu::residual::mask_pixel`).
+    mask_params: ResidualParams,
+    out: FrameOutput,
+}
+
+impl FramePipeline {
+    /// A pipeline for `calib`'s camera, every buffer sized for its frames.
+    pub fn new(calib: &CameraCalibration, cloud: &CloudConfig, cfg: PerceiveConfig) -> Result<Self> {
+        let n = calib.width as usize * calib.height as usize;
+        let c = cfg.cluster.max_size.min(n);
+        Ok(FramePipeline {
+            cloud: CloudStage::new(&Backend::Cpu, calib, cloud)?,
+            ransac: RansacWork::with_capacity(&cfg.soil.ransac, n),
+            flags: vec![0; n],
+            rest: Vec::with_capacity(n),
+            voxels: cpu::cluster::VoxelWork::with_capacity(n),
+            size: Vec::with_capacity(n),
+            slot: Vec::with_capacity(n),
+            roots: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
+            offsets: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 2),
+            members: Vec::with_capacity(n),
+            kept: Vec::with_capacity(c),
+            scratch: SpearScratch::with_capacity(c),
+            truth_mask: None,
+            mask_params: ResidualParams::default().with_camera(calib),
+            out: FrameOutput {
+                spears: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
+                ..Default::default()
+            },
+            cfg,
+        })
+    }
+
+    /// One frame, Figure 3.14 top to bottom.
+    pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
+        let t = std::time::Instant::now();
+        self.out.spears.clear();
+        (self.out.residual, self.out.clusters) = (0, 0);
+        self.out.ms = StageTimes::default();
+        // Section 3.2: depth image → organised cloud (camera frame, metres).
+        self.cloud.run_in_place(depth)?;
+        let t1 = lap(&mut self.out.ms.cloud, t);
+        // Sections 3.3.4-3.3.5: the soil plane.
+        self.out.plane = self.soil_plane()?;
+        let t2 = lap(&mut self.out.ms.plane, t1);
+        let Some(plane) = self.out.plane else {
+            return Ok(&self.out);
+        };
+        // Sections 3.3 and 3.4: the soil band and what lies below it removed,
+        // and everything outside the CNN's boxes (warped into depth space by
+        // the homography), in one pass: the thesis' early removal of points.
+        self.residual(plane, mask)?;
+        let t3 = lap(&mut self.out.ms.residual, t2);
+        // Section 3.6: Euclidean clusters.
+        self.clusters();
+        let t4 = lap(&mut self.out.ms.cluster, t3);
+        // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per cluster.
+        self.models(plane);
+        lap(&mut self.out.ms.models, t4);
+        Ok(&self.out)
+    }
+
+    fn points(&self) -> &[glam::Vec4] {
+        self.cloud.cpu_points().unwrap_or(&[])
+    }
+
+    fn soil_plane(&mut self) -> Result<Option<[f64; 4]>> {
+        let soil = &self.cfg.soil;
+        let points = self.cloud.cpu_points().unwrap_or(&[]);
+        Ok(match soil.method {
+            PlaneMethod::Ransac => crate::soil::ransac_with(&soil.ransac, points, &mut self.ransac).plane,
+            PlaneMethod::Mhm => {
+                crate::soil::mhm_cpu(&soil.mhm, self.cloud.size().0, self.cloud.size().1, points)?.plane
+            }
+        })
+    }
+
+    /// Keep a point when it is valid, outside the soil band and above the
+    /// soil (`plane_filter`'s test, then a positive f64 height: the reference's
+    /// two steps) and inside the mask (`mask_warp`'s test).
+    fn residual(&mut self, plane: [f64; 4], mask: &BoxMask) -> Result<()> {
+        use rayon::prelude::*;
+        if let BoxMask::Labels { labels, spears } = mask {
+            let mut m = self.truth_mask.take().unwrap_or_else(|| OrganisedCloud {
+                width: self.cloud.size().0,
+                height: self.cloud.size().1,
+                points: Vec::new(),
+            });
+            m.points.clear();
+            m.points.extend_from_slice(self.points());
+            truth_label_mask(labels, spears, &mut m);
+            self.truth_mask = Some(m);
+        }
+        let band = PlaneFilterParams {
+            plane: plane.map(|v| v as f32),
+            below: self.cfg.soil.band_below,
+            above: self.cfg.soil.band_above,
+            mode: 1,
+            n_points: 0,
+        };
+        let points = self.cloud.cpu_points().unwrap_or(&[]);
+        let n = points.len();
+        mask.check(n)?;
+        let boxes = match mask {
+            BoxMask::Boxes {
+                boxes,
+                rgb_of,
+                margin,
+                shift,
+            } => {
+                self.mask_params.set_shift(*shift);
+                Some((*boxes, *rgb_of, *margin))
+            }
+            _ => None,
+        };
+        let mask_params = &self.mask_params;
+        let truth = self
+            .truth_mask
+            .as_ref()
+            .filter(|_| matches!(mask, BoxMask::Labels { .. }));
+        const CHUNK: usize = 8192;
+        self.flags[..n].par_chunks_mut(CHUNK).enumerate().for_each(|(c, f)| {
+            for (k, flag) in f.iter_mut().enumerate() {
+                let i = c * CHUNK + k;
+                let p = points[i];
+                let mut tag = (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
+                if tag != 0 {
+                    if let Some((boxes, rgb_of, m)) = boxes {
+                        tag = cpu::residual::box_tag(mask_params, p, i, rgb_of, boxes, m);
+                    } else if let Some(t) = truth {
+                        tag = (t.points[i].w != 0.0) as u32;
+                    }
+                }
+                *flag = tag;
+            }
+        });
+        self.rest.clear();
+        self.rest.extend(
+            points
+                .iter()
+                .zip(&self.flags[..n])
+                .filter(|(_, &f)| f != 0)
+                .map(|(p, &f)| p.truncate().extend(f as f32)),
+        );
+        self.out.residual = self.rest.len();
+        Ok(())
+    }
+
+    /// Label the residual points, keep the clusters within the size limits
+    /// and lay their members out cluster by cluster (largest first, ties by
+    /// smallest index; members ascending: `clusters_from_labels`' order).
+    fn clusters(&mut self) {
+        let cfg = &self.cfg.cluster;
+        let n = self.rest.len();
+        let origin = cpu::cluster::min_corner(&self.rest);
+        self.voxels.run(&self.rest, cfg.tolerance, origin);
+        let labels = &self.voxels.labels;
+        self.size.clear();
+        self.size.resize(n, 0);
+        for &l in labels {
+            self.size[l as usize] += 1;
+        }
+        self.roots.clear();
+        self.roots.extend((0..n as u32).filter(|&i| {
+            labels[i as usize] == i && (cfg.min_size..=cfg.max_size).contains(&(self.size[i as usize] as usize))
+        }));
+        let size = &self.size;
+        self.roots
+            .sort_unstable_by_key(|&r| (std::cmp::Reverse(size[r as usize]), r));
+        self.slot.clear();
+        self.slot.resize(n, u32::MAX);
+        self.offsets.clear();
+        let mut acc = 0u32;
+        for (k, &r) in self.roots.iter().enumerate() {
+            self.slot[r as usize] = k as u32;
+            self.offsets.push(acc);
+            acc += size[r as usize];
+        }
+        self.offsets.push(acc);
+        self.members.clear();
+        self.members.resize(acc as usize, 0);
+        // Fill cursors start at each cluster's offset (reusing `size` for them).
+        for (k, &r) in self.roots.iter().enumerate() {
+            self.size[r as usize] = self.offsets[k];
+        }
+        for (i, &l) in labels.iter().enumerate() {
+            if self.slot[l as usize] != u32::MAX {
+                let c = &mut self.size[l as usize];
+                self.members[*c as usize] = i as u32;
+                *c += 1;
+            }
+        }
+        self.out.clusters = self.roots.len();
+    }
+
+    fn models(&mut self, plane: [f64; 4]) {
+        for k in 0..self.roots.len() {
+            let members = &self.members[self.offsets[k] as usize..self.offsets[k + 1] as usize];
+            let kept: &[u32] = if self.cfg.no_cp_filter {
+                members
+            } else {
+                crate::spear::cp_filter_with(
+                    &self.cfg.cp_filter,
+                    plane,
+                    &self.rest,
+                    members,
+                    &mut self.scratch,
+                    &mut self.kept,
+                );
+                &self.kept
+            };
+            if let Some(m) =
+                crate::spear::spear_model_with(&self.cfg.model, plane, &self.rest, kept, k, &mut self.scratch)
+            {
+                self.out.spears.push(m);
+            }
+        }
+    }
+}
+
+/// Store the milliseconds since `t` in `slot`; return now.
+fn lap(slot: &mut f64, t: std::time::Instant) -> std::time::Instant {
+    let now = std::time::Instant::now();
+    *slot = (now - t).as_secs_f64() * 1e3;
+    now
+}

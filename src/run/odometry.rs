@@ -1,0 +1,76 @@
+//! Where the run loop's encoder counts come from: the QSB-D client reading
+//! the encoder simulator on a pseudo-terminal (as a real QSB-D is read), or
+//! the frames' own counts.
+
+use std::sync::{Arc, Mutex};
+
+use crate::error::{Error, Result};
+use crate::io::qsb::{QsbClient, QsbSim};
+use crate::io::source::DataFrame;
+
+/// The wheel encoder's count for a frame.
+pub trait Odometry {
+    /// The count at the frame's capture (modulo the counter's N).
+    fn count(&mut self, frame: &DataFrame) -> Result<u32>;
+    /// Counted troubles, for the run's report.
+    fn report(&self) -> serde_json::Value;
+}
+
+/// The QSB-D simulator on a pseudo-terminal, read through the real client:
+/// the simulator holds the count the wheel has turned to (the frame's).
+pub struct SimulatedQsb {
+    client: QsbClient,
+    sims: Arc<Mutex<Vec<QsbSim>>>,
+}
+
+impl SimulatedQsb {
+    /// Start the simulator and open the client on it (reopened if it vanishes).
+    pub fn start() -> Result<Self> {
+        let sims = Arc::new(Mutex::new(Vec::new()));
+        let s2 = sims.clone();
+        let client = QsbClient::with_opener(
+            "sim",
+            Default::default(),
+            Box::new(move || {
+                let (s, port) = QsbSim::start(80.0)?;
+                s2.lock().unwrap_or_else(|e| e.into_inner()).push(s);
+                Ok(port)
+            }),
+        )?;
+        Ok(SimulatedQsb { client, sims })
+    }
+}
+
+impl Odometry for SimulatedQsb {
+    fn count(&mut self, frame: &DataFrame) -> Result<u32> {
+        let counts = frame
+            .encoder_counts
+            .ok_or_else(|| Error::Frame(format!("frame {}: no encoder count to simulate", frame.seq)))?;
+        if let Some(s) = self.sims.lock().unwrap_or_else(|e| e.into_inner()).last() {
+            s.state.lock().unwrap_or_else(|e| e.into_inner()).count = counts.rem_euclid(1i64 << 24) as u32;
+        }
+        Ok(self.client.read_count()?.count)
+    }
+
+    fn report(&self) -> serde_json::Value {
+        serde_json::to_value(&self.client.stats).unwrap_or_default()
+    }
+}
+
+/// The frame's own encoder count, modulo `modulus` (recordings that carry it).
+pub struct FrameCounts {
+    pub modulus: u32,
+}
+
+impl Odometry for FrameCounts {
+    fn count(&mut self, frame: &DataFrame) -> Result<u32> {
+        let c = frame
+            .encoder_counts
+            .ok_or_else(|| Error::Frame(format!("frame {}: no encoder count", frame.seq)))?;
+        Ok(c.rem_euclid(self.modulus.max(1) as i64) as u32)
+    }
+
+    fn report(&self) -> serde_json::Value {
+        serde_json::json!({})
+    }
+}

@@ -1,0 +1,109 @@
+//! What the arm needs of a motion controller ([`MotionController`], metres in
+//! the rail frame), the rails' settings and the workspace that every target
+//! is checked against before it leaves the process. The Galil client
+//! (`io::galil`) and the rails' kinematic model (`track::arm::SimRails`)
+//! implement it.
+
+use schemars::JsonSchema;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// What the arm coordinator needs of a motion controller (metres, rail frame).
+pub trait MotionController {
+    /// Start an absolute move of the three axes to `target`.
+    fn move_to(&mut self, target: [f64; 3]) -> Result<()>;
+    /// Where the axes are now.
+    fn position(&mut self) -> Result<[f64; 3]>;
+    /// Whether any axis is still moving.
+    fn in_motion(&mut self) -> Result<bool>;
+    /// Set or clear a digital output (the end-effector's grip and cut valves).
+    fn set_output(&mut self, bit: u8, on: bool) -> Result<()>;
+    /// Decelerate every axis to a stop.
+    fn stop(&mut self) -> Result<()>;
+}
+
+/// The reachable box of the rails, metres.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Workspace {
+    /// The lowest x, y, z the rails may be sent to, metres.
+    pub min: [f64; 3],
+    /// The highest x, y, z, metres.
+    pub max: [f64; 3],
+}
+
+impl Workspace {
+    /// `Ok` when `p` lies inside (boundary included) and is finite.
+    pub fn check(&self, p: [f64; 3]) -> Result<()> {
+        for (i, axis) in ["x", "y", "z"].iter().enumerate() {
+            if !(p[i].is_finite() && p[i] >= self.min[i] && p[i] <= self.max[i]) {
+                return Err(Error::Workspace(format!(
+                    "target {axis} = {} m is outside [{}, {}] m; nothing was sent",
+                    p[i], self.min[i], self.max[i]
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The rails: the controller's units, the axes' speeds and accelerations,
+/// the reply timeout and the workspace every target is checked against.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct RailsConfig {
+    /// Encoder counts per metre of the A, B, C axes.
+    pub counts_per_m: [f64; 3],
+    /// Axis speeds, m/s. RHS-2: the x axis "a little over 1 m/s" (thesis line
+    /// ~7083); y and z have "much higher acceleration and maximum speed"
+    /// (same place), assumed 1.5 m/s.
+    pub speed: [f64; 3],
+    /// Accelerations and decelerations, m/s² (assumed: x 4, y and z 10).
+    pub accel: [f64; 3],
+    /// Per-command reply timeout, milliseconds (default 500).
+    pub timeout_ms: u64,
+    /// The box every motion target is checked against before it is sent
+    /// (default x 0..1.2 m, y -0.35..0.35 m, z 0..0.3 m).
+    pub workspace: Workspace,
+}
+
+impl Default for RailsConfig {
+    fn default() -> Self {
+        RailsConfig {
+            counts_per_m: [40_000.0, 40_000.0, 40_000.0],
+            speed: [1.1, 1.5, 1.5],
+            accel: [4.0, 10.0, 10.0],
+            timeout_ms: 500,
+            workspace: Workspace {
+                min: [0.0, -0.35, 0.0],
+                max: [1.2, 0.35, 0.30],
+            },
+        }
+    }
+}
+
+impl RailsConfig {
+    /// Speeds, accelerations and counts per metre finite and positive; the
+    /// workspace a box (min <= max); a timeout.
+    pub fn validate(&self) -> Result<()> {
+        use crate::check;
+        const S: &str = "arm.rails";
+        for i in 0..3 {
+            check::positive(S, &format!("speed[{i}]"), self.speed[i])?;
+            check::positive(S, &format!("accel[{i}]"), self.accel[i])?;
+            check::positive(S, &format!("counts_per_m[{i}]"), self.counts_per_m[i])?;
+            let w = &self.workspace;
+            check::finite("arm.rails.workspace", &format!("min[{i}]"), w.min[i])?;
+            check::finite("arm.rails.workspace", &format!("max[{i}]"), w.max[i])?;
+            check::ordered(
+                "arm.rails.workspace",
+                &format!("min[{i}]"),
+                w.min[i],
+                &format!("max[{i}]"),
+                w.max[i],
+            )?;
+        }
+        check::range(S, "timeout_ms", self.timeout_ms, 1, 600_000)
+    }
+}
