@@ -107,3 +107,23 @@ fn a_drifted_struct_is_caught() {
     swapped.fields.swap(4, 5);
     assert!(check(&swapped).is_err());
 }
+
+/// The GPU frame's counters and readback header are covered: each is in
+/// `layout::all`, and a field drifted by one word is caught.
+#[test]
+fn the_frame_counters_and_readback_header_are_checked() {
+    let names: Vec<&str> = layout::all().iter().map(|s| s.name).collect();
+    for n in ["ClusterInfo", "CompactTotal", "FrameReadback", "PlaneState"] {
+        assert!(names.contains(&n), "{n} is not in layout::all()");
+    }
+    for (mut s, field) in [
+        (layout::ClusterInfo::layout(), "origin"),
+        (layout::FrameReadback::layout(), "info"),
+    ] {
+        check(&s).unwrap_or_else(|e| panic!("{e}"));
+        let f = s.fields.iter_mut().find(|f| f.name == field).unwrap();
+        f.offset += 4;
+        let e = check(&s).expect_err("a field one word off must be caught");
+        assert!(e.contains(field), "{e}");
+    }
+}

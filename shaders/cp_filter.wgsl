@@ -1,27 +1,10 @@
 //! cp_filter: the band-wise closest-point filter (thesis section 3.5.3,
 //! eq. 3.35) over every cluster at once, by segmented reductions keyed by
-//! (cluster, band). Entry points, in order (`reset` first when buffers are reused):
-//!   extent — per cluster, the lowest and highest height above the soil plane
-//!   pilot  — per (cluster, band), the smallest camera z (the pilot point's depth)
-//!   choose — per (cluster, band), the lowest index with that z (the pilot point)
-//!   support — per (cluster, band), the band's points and how many of them lie
-//!            within the threshold of the pilot; a band whose pilot keeps
-//!            less than `min_support` of it is suspect (a stray in front)
-//!   regate — per suspect band, the smallest z among its points within
-//!            `gate` × the threshold of the pilot of the nearest trusted band
-//!            of the cluster (above first)
-//!   rechoose — the lowest index with that z among those points (the suspect
-//!            band's pilot)
-//!   keep   — per point, 1 when within `threshold` (× max(1, pilot z / 1 m)
-//!            when `range_scaled`) of its band's pilot point, measured in the
-//!            band plane; 0 for a flying pixel
-//!   depth  — per (cluster, band), the sum (fixed point) and count of the
-//!            kept points' depths behind the pilot along its view direction
-//!   trim   — per kept point, 0 when farther than `depth_trim` × the
-//!            threshold from its band's mean depth, in front or behind (a
-//!            flying pixel the pilot's window left in; 0: no trim)
-//! Floats are reduced with integer atomics on an order-preserving encoding,
-//! so the result does not depend on the order the GPU runs in.
+//! (cluster, band); floats reduce through integer atomics on an
+//! order-preserving encoding, so the result does not depend on the GPU's
+//! order. Entry points, in order (`reset` first when buffers are reused):
+//! extent, pilot, choose, support, regate, rechoose, keep, depth, trim —
+//! each pass is described in docs/stages.md ("The CP filter kernel").
 //! CPU twin: src/cpu/cp_filter.rs (same operations, same order).
 //!
 //! Bindings (= host bind-group order = CPU argument order):

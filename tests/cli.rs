@@ -131,3 +131,50 @@ fn an_unmatched_adapter_name_lists_the_adapters() {
     );
     assert!(!err.contains("panicked"), "{err}");
 }
+
+/// Long work draws a progress bar when stderr is a terminal (here a
+/// pseudo-terminal), and nothing of it when stderr is a pipe.
+#[test]
+fn long_work_shows_a_progress_bar_on_a_terminal_only() {
+    use serialport::SerialPort;
+    use std::io::Read;
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["sim", "--frames", "6", "--out", dir.path().to_str().unwrap()];
+    let (master, slave) = serialport::TTYPort::pair().expect("a pseudo-terminal pair");
+    let tty = std::fs::OpenOptions::new()
+        .write(true)
+        .open(slave.name().expect("the terminal's name"))
+        .unwrap();
+    let reader = std::thread::spawn(move || {
+        let mut master = master;
+        let _ = master.set_timeout(std::time::Duration::from_millis(100));
+        let (mut seen, mut buf) = (Vec::new(), [0u8; 4096]);
+        let until = std::time::Instant::now() + std::time::Duration::from_secs(60);
+        while std::time::Instant::now() < until {
+            match master.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => seen.extend_from_slice(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    if String::from_utf8_lossy(&seen).contains("6/6") {
+                        break;
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        String::from_utf8_lossy(&seen).into_owned()
+    });
+    let status = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args(args)
+        .stderr(tty)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .status()
+        .unwrap();
+    assert!(status.success());
+    drop(slave);
+    let shown = reader.join().unwrap();
+    assert!(shown.contains("sim field-nz") && shown.contains("/6"), "{shown:?}");
+    // Through a pipe: not a byte of it.
+    let (ok, _, err) = run(&args);
+    assert!(ok && !err.contains('\r') && !err.contains("sim field-nz"), "{err:?}");
+}

@@ -1,11 +1,65 @@
-//! The engine end to end from the command line: `run` against the Galil
-//! simulator (real time) and the rails model, on the CPU and on lavapipe, `eval harvest` deterministic
-//! per seed, `calibrate encoder | hand-eye | homography`.
+//! The engine end to end: the run loop called as a library function, and
+//! from the command line `run` against the Galil simulator (real time) and
+//! the rails model, on the CPU and on lavapipe, with a configuration file;
+//! `eval harvest` deterministic per seed; `calibrate encoder | hand-eye | homography`.
 
 use std::process::Command;
 
+use asparagus_vision::run::{RunOptions, RunReport};
+use asparagus_vision::{BackendChoice, Config};
+
 mod common;
 use common::{json, run};
+
+/// The run loop in this process: `frames` frames on the rails model, CPU backend.
+fn run_in_process(cfg: &Config, frames: usize) -> RunReport {
+    let opts = RunOptions {
+        frames,
+        galil: "model".into(),
+        backend: BackendChoice::Cpu,
+        ..Default::default()
+    };
+    let mut seconds = 0;
+    let r = asparagus_vision::run::run(cfg, &opts, &mut |_| seconds += 1).unwrap();
+    assert!(seconds <= 1 + r.seconds as usize, "progress is heard once a second");
+    r
+}
+
+#[test]
+fn the_run_loop_is_a_library_function_and_takes_the_cloud_section() {
+    let cfg = Config::default();
+    let r = run_in_process(&cfg, 12);
+    assert_eq!((r.frames, r.dropped, r.skipped), (12, 0, 0), "{r:?}");
+    assert!(r.detections > 20 && r.confirmed > 0, "{r:?}");
+    assert_eq!(r.backend, "cpu");
+    assert_eq!(r.source, "sim:field-nz");
+    // The same run again: the same report but for the clock.
+    let again = run_in_process(&cfg, 12);
+    assert_eq!(
+        RunReport {
+            seconds: 0.0,
+            fps: 0.0,
+            ..again
+        },
+        RunReport {
+            seconds: 0.0,
+            fps: 0.0,
+            ..r.clone()
+        }
+    );
+    // `[cloud]` reaches the engine: points beyond 1.4 m are gone, and with
+    // them the far spears (the camera sees the row out to about 4 m).
+    let mut near = cfg.clone();
+    near.cloud.z_max = 1.4;
+    let n = run_in_process(&near, 12);
+    assert!(
+        n.detections < r.detections * 3 / 4,
+        "z_max 1.4 m: {} of {}",
+        n.detections,
+        r.detections
+    );
+    assert!(n.detections > 0, "{n:?}");
+}
 
 #[test]
 fn run_completes_against_the_galil_simulator_and_the_rails_model() {
@@ -56,6 +110,61 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
     assert!(!ok && err.contains("only sim:PROFILE"), "{err}");
 }
 
+/// Everything but the wall clock.
+fn untimed(mut v: serde_json::Value) -> serde_json::Value {
+    let o = v.as_object_mut().unwrap();
+    o.remove("seconds");
+    o.remove("fps");
+    v
+}
+
+#[test]
+fn the_printed_defaults_read_back_to_the_same_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().join("d.toml");
+    let (ok, text, err) = run(&["config", "--defaults"]);
+    assert!(ok, "{err}");
+    assert!(text.contains("[arm.rails.workspace]") && text.contains("# "), "{text}");
+    std::fs::write(&d, &text).unwrap();
+    let args = [
+        "run",
+        "--frames",
+        "30",
+        "--galil",
+        "model",
+        "--backend",
+        "cpu",
+        "--json",
+    ];
+    let plain = json(&args);
+    let mut with = vec!["--config", d.to_str().unwrap()];
+    with.extend(args);
+    let configured = json(&with);
+    assert_eq!(untimed(plain.clone()), untimed(configured), "{plain}");
+    // A value changed in the file changes the run.
+    std::fs::write(&d, text.replace("z_max = 8.0", "z_max = 1.4")).unwrap();
+    let near = json(&with);
+    assert!(near["detections"].as_u64() < plain["detections"].as_u64(), "{near}");
+    // A bad value is refused at load, naming the file, the section and the field.
+    for (bad, want) in [
+        ("[soil.ransac]\nhypotheses = 0\n", "[soil.ransac] hypotheses = 0"),
+        (
+            "[soil.ransac]\nrefine_rounds = 4294967295\n",
+            "[soil.ransac] refine_rounds",
+        ),
+        ("[soil.ransac]\nthreshold = nan\n", "[soil.ransac] threshold = NaN"),
+        ("[cluster]\ntolerance = -0.02\n", "[cluster] tolerance = -0.02"),
+        (
+            "[cluster]\nmin_size = 200\nmax_size = 100\n",
+            "[cluster] min_size = 200 exceeds max_size = 100",
+        ),
+    ] {
+        std::fs::write(&d, bad).unwrap();
+        let (ok, _, err) = run(&with);
+        assert!(!ok && err.contains(want) && err.contains("d.toml"), "{bad:?}: {err}");
+    }
+}
+
 #[test]
 fn eval_harvest_is_deterministic_per_seed() {
     let args = [
@@ -72,8 +181,11 @@ fn eval_harvest_is_deterministic_per_seed() {
         "--json",
     ];
     let a = json(&args);
-    let b = json(&args);
-    assert_eq!(a, b);
+    let (ok, out, err) = run(&args);
+    assert!(ok, "{err}");
+    assert_eq!(serde_json::from_str::<serde_json::Value>(&out).unwrap(), a);
+    // Stderr is a pipe here, not a terminal: no progress bar, no carriage return.
+    assert!(!err.contains('\r'), "{err:?}");
     let s = &a["speeds"][0];
     for block in ["all_detections", "targets_only", "harvests"] {
         let e = s[block]["entries"].as_u64().unwrap();

@@ -11,6 +11,11 @@
 //! and the spear models. `docs/stages.md` walks through it;
 //! `tests/gpu_frame.rs` counts submissions and readbacks and compares with
 //! the CPU frame.
+//!
+//! Over 600 lines, kept whole on purpose: the buffers, their bind groups and
+//! the recorded copies and dispatches are one contract (which copy patches
+//! which uniform at which offset, which buffer carries which dispatch
+//! arguments), and it reads in one place.
 
 use std::sync::Arc;
 

@@ -11,6 +11,7 @@ pub mod profile;
 pub mod render;
 pub mod rgb;
 pub mod scene;
+pub mod shapes;
 pub mod tof;
 pub mod truth;
 
