@@ -18,30 +18,33 @@ pub fn range<T: PartialOrd + Display>(section: &str, field: &str, v: T, lo: T, h
     }
 }
 
-/// A finite number greater than zero.
-pub fn positive(section: &str, field: &str, v: f64) -> Result<()> {
+/// A finite number greater than zero (shown as given: an f32 as an f32).
+pub fn positive<T: Copy + Into<f64> + Display>(section: &str, field: &str, value: T) -> Result<()> {
+    let v: f64 = value.into();
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(refuse(section, field, v, "must be finite and greater than 0"))
+        Err(refuse(section, field, value, "must be finite and greater than 0"))
     }
 }
 
 /// A finite number, zero or more.
-pub fn non_negative(section: &str, field: &str, v: f64) -> Result<()> {
+pub fn non_negative<T: Copy + Into<f64> + Display>(section: &str, field: &str, value: T) -> Result<()> {
+    let v: f64 = value.into();
     if v.is_finite() && v >= 0.0 {
         Ok(())
     } else {
-        Err(refuse(section, field, v, "must be finite and at least 0"))
+        Err(refuse(section, field, value, "must be finite and at least 0"))
     }
 }
 
 /// A finite number.
-pub fn finite(section: &str, field: &str, v: f64) -> Result<()> {
+pub fn finite<T: Copy + Into<f64> + Display>(section: &str, field: &str, value: T) -> Result<()> {
+    let v: f64 = value.into();
     if v.is_finite() {
         Ok(())
     } else {
-        Err(refuse(section, field, v, "must be finite"))
+        Err(refuse(section, field, value, "must be finite"))
     }
 }
 

@@ -42,8 +42,8 @@ impl Default for CloudConfig {
 impl CloudConfig {
     /// Finite, 0 <= z_min <= z_max, and a well-formed crop box.
     pub fn validate(&self) -> Result<()> {
-        check::non_negative("cloud", "z_min", self.z_min as f64)?;
-        check::positive("cloud", "z_max", self.z_max as f64)?;
+        check::non_negative("cloud", "z_min", self.z_min)?;
+        check::positive("cloud", "z_max", self.z_max)?;
         check::ordered("cloud", "z_min", self.z_min, "z_max", self.z_max)?;
         if let Some(c) = &self.crop {
             c.validate()?;
@@ -113,8 +113,8 @@ impl CropBox {
             )?;
         }
         for i in 0..3 {
-            check::finite("cloud.crop", &format!("min[{i}]"), self.min[i] as f64)?;
-            check::finite("cloud.crop", &format!("max[{i}]"), self.max[i] as f64)?;
+            check::finite("cloud.crop", &format!("min[{i}]"), self.min[i])?;
+            check::finite("cloud.crop", &format!("max[{i}]"), self.max[i])?;
             check::ordered(
                 "cloud.crop",
                 &format!("min[{i}]"),

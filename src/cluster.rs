@@ -37,7 +37,7 @@ impl Default for ClusterConfig {
 impl ClusterConfig {
     /// Every field in range (section `[cluster]`).
     pub fn validate(&self) -> Result<()> {
-        check::positive("cluster", "tolerance", self.tolerance as f64)?;
+        check::positive("cluster", "tolerance", self.tolerance)?;
         check::range("cluster", "min_size", self.min_size, 1, usize::MAX)?;
         check::ordered("cluster", "min_size", self.min_size, "max_size", self.max_size)
     }

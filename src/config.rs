@@ -117,9 +117,16 @@ fn document(text: &str, schema: &Value) -> String {
     );
     let mut path: Vec<String> = Vec::new();
     let mut written: Vec<String> = Vec::new();
+    // Tables that are there; a key of none of these, never written, is unset.
+    let headers: Vec<String> = text
+        .lines()
+        .filter_map(|l| l.trim().strip_prefix('[').and_then(|l| l.strip_suffix(']')))
+        .map(str::to_string)
+        .collect();
     let flush_unset = |out: &mut String, path: &[String], written: &[String]| {
         for (key, prop) in properties(schema, path) {
-            if !written.contains(&key) && !is_table(schema, prop) {
+            let table = path.iter().cloned().chain([key.clone()]).collect::<Vec<_>>().join(".");
+            if !written.contains(&key) && !headers.contains(&table) {
                 comment(out, prop);
                 out.push_str(&format!("# {key} = (unset)\n"));
             }
@@ -175,10 +182,6 @@ fn resolve<'a>(schema: &'a Value, prop: &'a Value) -> &'a Value {
         }
     }
     prop
-}
-
-fn is_table(schema: &Value, prop: &Value) -> bool {
-    resolve(schema, prop).get("properties").is_some()
 }
 
 /// The properties (name, schema) of the table at `path`, in schema order.

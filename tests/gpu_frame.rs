@@ -1,5 +1,5 @@
-//! The GPU frame pipeline (`gpu::frame::GpuFramePipeline`: one submission,
-//! one readback) against the CPU backend's (`pipeline::FramePipeline`) on
+//! The GPU frame pipeline (`perceive::gpu::GpuFramePipeline`: one submission,
+//! one readback) against the CPU backend's (`perceive::cpu::FramePipeline`) on
 //! simulated field frames with range noise and flying pixels, for each kind
 //! of mask (boxes of this frame and of a pose 5 cm back), CP filter on and off; and the count of submissions and readbacks
 //! per frame. Runs on whatever adapter wgpu finds (lavapipe in CI); a

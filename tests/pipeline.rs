@@ -1,5 +1,5 @@
-//! The CPU frame pipeline (`pipeline::FramePipeline`, allocation-free) gives
-//! exactly what the stage-by-stage reference (`spear::observe` after the
+//! The CPU frame pipeline (`perceive::cpu::FramePipeline`, allocation-free) gives
+//! exactly what the stage-by-stage reference (`perceive::staged::observe` after the
 //! mask) gives: the same plane, the same spears bit for bit, on simulated
 //! field frames with range noise and flying pixels, for each kind of mask.
 

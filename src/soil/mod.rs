@@ -142,7 +142,7 @@ impl RansacConfig {
     /// Every field in range (section `[soil.ransac]`).
     pub fn validate(&self) -> Result<()> {
         const S: &str = "soil.ransac";
-        check::positive(S, "threshold", self.threshold as f64)?;
+        check::positive(S, "threshold", self.threshold)?;
         check::range(S, "hypotheses", self.hypotheses, 1, MAX_HYPOTHESES)?;
         check::range(S, "refine_rounds", self.refine_rounds, 0, MAX_REFINE_ROUNDS)?;
         check::range(S, "min_inlier_fraction", self.min_inlier_fraction, 0.0, 1.0)
@@ -159,8 +159,8 @@ impl MhmConfig {
         check::range(S, "window_cols", self.window_cols, 2, 4096)?;
         check::range(S, "min_points", self.min_points, 2, 1 << 16)?;
         check::range(S, "psi1", self.psi1, 0.0, 1.0)?;
-        check::positive(S, "psi2", self.psi2 as f64)?;
-        check::positive(S, "threshold", self.threshold as f64)?;
+        check::positive(S, "psi2", self.psi2)?;
+        check::positive(S, "threshold", self.threshold)?;
         check::range(S, "refine_rounds", self.refine_rounds, 0, MAX_REFINE_ROUNDS)?;
         check::range(S, "refine_points", self.refine_points, 1, u32::MAX)
     }
@@ -169,8 +169,8 @@ impl MhmConfig {
 impl SoilConfig {
     /// Every field in range (section `[soil]` and its subsections).
     pub fn validate(&self) -> Result<()> {
-        check::non_negative("soil", "band_below", self.band_below as f64)?;
-        check::non_negative("soil", "band_above", self.band_above as f64)?;
+        check::non_negative("soil", "band_below", self.band_below)?;
+        check::non_negative("soil", "band_above", self.band_above)?;
         self.ransac.validate()?;
         self.mhm.validate()
     }

@@ -57,10 +57,10 @@ impl CpFilterConfig {
     pub fn validate(&self) -> Result<()> {
         const S: &str = "cp_filter";
         check::range(S, "bands", self.bands, 1, 256)?;
-        check::positive(S, "threshold", self.threshold as f64)?;
+        check::positive(S, "threshold", self.threshold)?;
         check::range(S, "min_support", self.min_support, 0.0, 1.0)?;
-        check::non_negative(S, "gate", self.gate as f64)?;
-        check::non_negative(S, "depth_trim", self.depth_trim as f64)
+        check::non_negative(S, "gate", self.gate)?;
+        check::non_negative(S, "depth_trim", self.depth_trim)
     }
 
     /// The `cp_filter` kernel's uniform for `n_clusters` clusters of

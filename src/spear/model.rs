@@ -60,11 +60,11 @@ impl SpearModelConfig {
     pub fn validate(&self) -> Result<()> {
         const S: &str = "model";
         check::range(S, "planes", self.planes, 2, MAX_BANDS + 1)?;
-        check::finite(S, "max_base_height", self.max_base_height as f64)?;
+        check::finite(S, "max_base_height", self.max_base_height)?;
         check::range(S, "base_fit_bands", self.base_fit_bands, 2, MAX_BANDS)?;
         check::range(S, "max_lean_deg", self.max_lean_deg, 0.0, 90.0)?;
         check::range(S, "lean_prior_deg", self.lean_prior_deg, 0.0, 180.0)?;
-        check::non_negative(S, "range_sigma_1m", self.range_sigma_1m as f64)
+        check::non_negative(S, "range_sigma_1m", self.range_sigma_1m)
     }
 
     /// The `spear_model` kernel's uniform for `n_clusters` clusters of
