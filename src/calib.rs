@@ -127,10 +127,18 @@ impl CameraCalibration {
         if self.width == 0 || self.height == 0 {
             return Err(format!("image size {}x{} must be positive", self.width, self.height));
         }
-        for (name, v) in [("fx", self.fx), ("fy", self.fy), ("depth_scale", self.depth_scale)] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{name} = {v} must be finite and positive"));
+        // A focal length outside [1, 1e6] pixels or a depth unit outside
+        // (0, 10] metres is a typo, not a camera (fx = 1e-300 made every ray infinite).
+        for (name, v, lo, hi) in [("fx", self.fx, 1.0, 1e6), ("fy", self.fy, 1.0, 1e6)] {
+            if !(v >= lo && v <= hi) {
+                return Err(format!("{name} = {v} must be in [{lo}, {hi}] pixels"));
             }
+        }
+        if !(self.depth_scale > 0.0 && self.depth_scale <= 10.0) {
+            return Err(format!(
+                "depth_scale = {} must be in (0, 10] metres per depth unit",
+                self.depth_scale
+            ));
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {
             if !v.is_finite() {

@@ -65,6 +65,17 @@ enum Cmd {
 }
 
 fn main() -> ExitCode {
+    // Mesa's Vulkan probe prints "error: XDG_RUNTIME_DIR is invalid" when the
+    // variable is unset: give it a private one before any thread starts.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        use std::os::unix::fs::{MetadataExt, PermissionsExt};
+        let uid = std::fs::metadata("/proc/self").map_or(std::process::id(), |m| m.uid());
+        let dir = std::env::temp_dir().join(format!("asparagus-xdg-{uid}"));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            let _ = std::fs::set_permissions(&dir, std::fs::Permissions::from_mode(0o700));
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
     let cli = Cli::parse();
     let level = match (cli.quiet, cli.verbose) {
         (true, _) => "error",

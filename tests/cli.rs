@@ -178,3 +178,99 @@ fn long_work_shows_a_progress_bar_on_a_terminal_only() {
     let (ok, _, err) = run(&args);
     assert!(ok && !err.contains('\r') && !err.contains("sim field-nz"), "{err:?}");
 }
+
+/// Input that once panicked, allocated without bound or gave a silent wrong
+/// answer: each is an error naming what is wrong and the limit or range.
+#[test]
+fn bad_input_is_an_error_naming_the_limit_not_a_crash() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path().to_str().unwrap();
+    let table = "data/pcl_tutorial_scans/table_scene_lms400_downsampled.pcd";
+    let calib = dir.path().join("tiny_f.toml");
+    let good = std::fs::read_to_string("calibration/openni_525.toml").unwrap();
+    let fx = good.lines().find(|l| l.trim_start().starts_with("fx")).unwrap();
+    std::fs::write(&calib, good.replace(fx, "fx = 1e-300")).unwrap();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["sim", "--profile", "field-nz:speed=inf", "--out", d],
+            "speed = inf must be in [0, 10]",
+        ),
+        (
+            vec!["sim", "--profile", "field-nz:fps=1e-300", "--out", d],
+            "must be in [0.1, 1000]",
+        ),
+        (
+            vec!["sim", "--frames", "1000000000", "--out", d],
+            "the simulator's limit is 1000 m",
+        ),
+        (
+            vec!["run", "--source", "sim:field-nz:speed=inf", "--galil", "model"],
+            "speed = inf",
+        ),
+        (
+            vec!["run", "--frames", "1000000000", "--galil", "model"],
+            "the simulator's limit is 1000 m",
+        ),
+        (
+            vec!["bench", "--size", "100000x100000", "--backend", "cpu"],
+            "more than 67108864 pixels",
+        ),
+        (
+            vec!["bench", "--size=-1x5", "--backend", "cpu"],
+            "--size \"-1x5\": width",
+        ),
+        (
+            vec!["cluster", "--input", table, "--remove-plane", "given:0,0,0,0"],
+            "(a, b, c) not zero",
+        ),
+        (
+            vec!["cluster", "--input", table, "--remove-plane", "given:nan,0,1,0"],
+            "must be finite",
+        ),
+        (
+            vec!["cluster", "--input", table, "--threshold", "nan"],
+            "--threshold NaN",
+        ),
+        (
+            vec!["cluster", "--input", table, "--tolerance=-0.02"],
+            "[cluster] tolerance = -0.02",
+        ),
+        (
+            vec!["plane", "--input", table, "--threshold=-1"],
+            "[soil.ransac] threshold = -1",
+        ),
+        (
+            vec!["plane", "--input", table, "--iterations", "4294967295"],
+            "[soil.ransac] hypotheses = 4294967295",
+        ),
+        (
+            vec!["cloud", "--depth", FRAME, "--calib", calib.to_str().unwrap()],
+            "must be in [1, 1000000] pixels",
+        ),
+    ];
+    for (args, want) in cases {
+        let (ok, _, err) = run(&args);
+        assert!(!ok && err.contains(want), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+    }
+}
+
+/// A newcomer's first command prints no error: with XDG_RUNTIME_DIR unset,
+/// Mesa's probe would print one twice; the binary gives it a private dir.
+#[test]
+fn a_first_run_without_xdg_runtime_dir_prints_no_error() {
+    for args in [
+        vec!["cloud", "--depth", FRAME, "--calib", "calibration/openni_525.toml"],
+        vec!["run", "--frames", "3", "--galil", "model"],
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+            .args(&args)
+            .env_remove("XDG_RUNTIME_DIR")
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{args:?}: {err}");
+        assert!(!err.to_lowercase().contains("error"), "{args:?}: {err}");
+    }
+}

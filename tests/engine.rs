@@ -209,6 +209,10 @@ fn calibrate_encoder_fits_lambda() {
     std::fs::write(&p, "1.0,2000\nnot,a number\n").unwrap();
     let (ok, _, err) = run(&["calibrate", "encoder", "--pairs", p.to_str().unwrap()]);
     assert!(!ok && err.contains(":2: expected 2 comma-separated numbers"), "{err}");
+    // A first row with `nan` is data that is not finite, not a header.
+    std::fs::write(&p, "nan,2000\n1.0,2000\n2.0,4001\n").unwrap();
+    let (ok, _, err) = run(&["calibrate", "encoder", "--pairs", p.to_str().unwrap()]);
+    assert!(!ok && err.contains(":1: NaN is not a finite number"), "{err}");
 }
 
 #[test]

@@ -76,6 +76,10 @@ fn parse_size(s: &str) -> anyhow::Result<(u32, u32)> {
     if w == 0 || h == 0 {
         bail!("--size {s:?} must be positive");
     }
+    let limit = asparagus_vision::io::depth_image::max_pixels();
+    if w as u64 * h as u64 > limit {
+        bail!("--size {s:?} is more than {limit} pixels (set ASPARAGUS_MAX_PIXELS to raise it)");
+    }
     Ok((w, h))
 }
 

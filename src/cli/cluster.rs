@@ -74,6 +74,10 @@ fn given_plane(g: &str) -> anyhow::Result<[f64; 4]> {
     if v.len() != 4 {
         bail!("--remove-plane {g:?}: four numbers expected");
     }
+    let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if !(v.iter().all(|x| x.is_finite()) && n > 0.0) {
+        bail!("--remove-plane {g:?}: a, b, c, d must be finite and (a, b, c) not zero");
+    }
     Ok([v[0], v[1], v[2], v[3]])
 }
 
@@ -85,6 +89,12 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         max_size: a.max.unwrap_or(c.max_size),
     };
     ccfg.validate()?;
+    if !(a.threshold.is_finite() && a.threshold >= 0.0) {
+        bail!(
+            "--threshold {}: the plane's inlier distance must be finite and at least 0 m",
+            a.threshold
+        );
+    }
     let backend = Backend::select(a.backend, &ctx.cfg.gpu)?;
     let cloud = load_cloud(&a.input, a.calib.as_deref(), &backend, &ctx.cfg)?;
     let valid: Vec<_> = cloud.points.iter().copied().filter(|p| p.w > 0.0).collect();

@@ -84,13 +84,18 @@ pub fn read_csv(path: &PathBuf, n: usize) -> anyhow::Result<Vec<Vec<f64>>> {
         if line.is_empty() || line.starts_with('#') {
             continue;
         }
-        let f: Option<Vec<f64>> = line
-            .split(',')
-            .map(|x| x.trim().parse::<f64>().ok().filter(|v| v.is_finite()))
-            .collect();
+        // A first line of words is a header; numbers that are not finite are an error.
+        let f: Option<Vec<f64>> = line.split(',').map(|x| x.trim().parse::<f64>().ok()).collect();
+        if let Some(bad) = f.as_ref().and_then(|f| f.iter().find(|v| !v.is_finite())) {
+            anyhow::bail!(
+                "{}:{}: {bad} is not a finite number, in {line:?}",
+                path.display(),
+                k + 1
+            );
+        }
         match f {
             Some(f) if f.len() == n => rows.push(f),
-            _ if k == 0 => continue, // a header
+            None if k == 0 => continue, // a header
             _ => anyhow::bail!(
                 "{}:{}: expected {n} comma-separated numbers, got {line:?}",
                 path.display(),

@@ -1,32 +1,7 @@
-//! `eval cp-filter`: the thesis' dowel experiment (section 3.5.4, lines
-//! ~3905-4150, Table 3.2) on the `dowel-grid` profile: a 20 mm dowel planted
-//! at each of 45 positions of a 5 x 9 grid (100 mm spacing), a static camera
-//! 0.9 m up at 45°, `frames` frames per position. Each frame: cloud → soil
-//! plane (RANSAC) → band removed → the largest cluster (the dowel), before
-//! and after the CP filter.
-//!
-//! What the thesis gathered per position as H_λ is not fully stated ("a
-//! number of points from each of these recordings were sampled and projected
-//! to the soil plane", line ~3995); the experiment's stated purpose is "more
-//! precise base point predictions" (line ~3935), so the primary rows gather
-//! **one base point per frame** (the spear model of section 3.6.1 on the
-//! cluster, projected onto the soil plane). A second pair of rows gathers
-//! **every cluster point** projected onto the soil plane, the other reading;
-//! there a 20 mm dowel's own visible surface keeps the spread near 5 mm
-//! whatever the filter does.
-//!
-//! Columns, as Table 3.2: µ̄(σ(H)), the mean over positions of the mean
-//! distance of H_λ's members from their mean; µ̄(R) and σ̄(µ(R)), the means
-//! over positions of the mean and the standard deviation of the distances
-//! from each position's mean to its four nearest neighbours' means; and what
-//! the thesis could not measure: the mean distance of each position's mean
-//! from the true dowel axis.
-//!
-//! "Four nearest neighbours" is read as the grid neighbours (up, down, left,
-//! right; two or three at the grid's border): taken literally as the four
-//! nearest means, a perfect 5 x 9 grid gives µ̄(R) = 106.5 mm and σ̄(µ(R)) =
-//! 9.75 mm because border positions reach diagonal neighbours 141 mm away, so
-//! the thesis' 101.9 and 5.0 mm cannot come from that reading.
+//! `eval cp-filter`: the thesis' dowel experiment (section 3.5.4, Table 3.2)
+//! on the `dowel-grid` profile, base points and all points before and after
+//! the CP filter. `docs/experiments.md` says how H_λ and the "four nearest
+//! neighbours" are read.
 
 use serde::Serialize;
 

@@ -1,34 +1,8 @@
-//! `eval harvest`: the thesis' field trial of AHR-2 (section 5.4.2, lines
-//! ~7485-8060, Table 5.4) on simulated `field-nz` rows. Per ground speed,
-//! `sections` test sections of `section_length` metres, each its own seeded
-//! row with a run-up so that the robot is at speed and the register and arm
-//! are in their steady state before the section, and, as the thesis did
-//! (line ~7691), no spears in the last `cleared` metres before it, so that
-//! the arm is idle when the section begins; the engine runs end to end
-//! on the CPU backend with the rails as a kinematic model ([`SimRails`]),
-//! and the ground truth is the simulator's: every spear whose base lies in
-//! the section, eligible when its z-height is at least h_t (the thesis used
-//! z-height as its ground truth too).
-//!
-//! The three perspectives of Table 5.4 (definitions at lines ~7764-7860):
-//! - All Detections: TP = detected and classified right (harvestable and
-//!   eligible, or not harvestable and not eligible), FP = detected and
-//!   classified wrong, FN = not detected;
-//! - Targets Only: TP = eligible and classified harvestable, FP = not
-//!   eligible and classified harvestable, FN = eligible and not detected;
-//! - Harvests: TP = eligible and gripped, FP = not eligible and gripped,
-//!   FN = eligible and not gripped.
-//!
-//! A spear is detected when a confirmed register entry lies within 50 mm of
-//! its base (each entry matches one spear, nearest first); it is gripped
-//! when the jaws close within 30 mm along and 20 mm across the row of its
-//! base (assumed jaw capture window).
-//!
-//! The detector is the simulated one ([`crate::detect::sim::SimDetector`]):
-//! its `thesis` profile (calibrated to the thesis' max F1 of 0.73) by
-//! default, `perfect`, or `truth` (the truth's spear boxes straight in depth
-//! space, no homography); its boxes, above C_t, mask the depth image through
-//! the RGB → depth homography (the `mask_warp` stage, 4 px margin).
+//! `eval harvest`: the thesis' field trial of AHR-2 (section 5.4.2, Table
+//! 5.4) on simulated `field-nz` rows, the engine end to end on the CPU
+//! backend against the rails' kinematic model; Table 5.4's three
+//! perspectives per ground speed. `docs/experiments.md` says how the trial
+//! and its ground truth are read.
 
 use std::collections::HashSet;
 

@@ -7,13 +7,59 @@ use crate::calib::CameraCalibration;
 use crate::error::{Error, Result};
 use crate::frame::DepthFrame;
 
+/// Pixels a depth image may have unless `ASPARAGUS_MAX_PIXELS` says
+/// otherwise (8192 x 8192; decoding takes 4 bytes a pixel).
+pub const MAX_PIXELS: u64 = 1 << 26;
+
+/// The largest image the readers decode ([`MAX_PIXELS`], or `ASPARAGUS_MAX_PIXELS`).
+pub fn max_pixels() -> u64 {
+    std::env::var("ASPARAGUS_MAX_PIXELS")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(MAX_PIXELS)
+}
+
 /// Read a 16-bit single-channel PNG or TIFF depth image (chosen by its magic bytes).
 pub fn read_depth_image(path: &Path) -> Result<DepthFrame> {
+    read_checked(path, None)
+}
+
+/// The image's size from its header, checked against `expect` (the
+/// calibration's size and name) and the pixel limit before anything is decoded.
+fn check_size(path: &Path, (w, h): (u32, u32), expect: Option<&CameraCalibration>) -> Result<()> {
+    if let Some(calib) = expect {
+        if (w, h) != (calib.width, calib.height) {
+            return Err(Error::format(
+                path,
+                format!(
+                    "depth image is {w}x{h} but the calibration{} is for {}x{}",
+                    if calib.name.is_empty() {
+                        String::new()
+                    } else {
+                        format!(" '{}'", calib.name)
+                    },
+                    calib.width,
+                    calib.height
+                ),
+            ));
+        }
+    }
+    let limit = max_pixels();
+    if w as u64 * h as u64 > limit {
+        return Err(Error::format(
+            path,
+            format!("depth image is {w}x{h}, more than the reader's limit of {limit} pixels (set ASPARAGUS_MAX_PIXELS to raise it)"),
+        ));
+    }
+    Ok(())
+}
+
+fn read_checked(path: &Path, expect: Option<&CameraCalibration>) -> Result<DepthFrame> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
     if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        read_png16(path, &bytes)
+        read_png16(path, &bytes, expect)
     } else if bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*") {
-        read_tiff16(path, &bytes)
+        read_tiff16(path, &bytes, expect)
     } else {
         Err(Error::format(
             path,
@@ -25,30 +71,13 @@ pub fn read_depth_image(path: &Path) -> Result<DepthFrame> {
     }
 }
 
-/// Read a depth image and check that it has the calibration's size.
+/// Read a depth image and check that it has the calibration's size (from
+/// its header, before decoding).
 pub fn read_depth_for(path: &Path, calib: &CameraCalibration) -> Result<DepthFrame> {
-    let f = read_depth_image(path)?;
-    if (f.width, f.height) != (calib.width, calib.height) {
-        return Err(Error::format(
-            path,
-            format!(
-                "depth image is {}x{} but the calibration{} is for {}x{}",
-                f.width,
-                f.height,
-                if calib.name.is_empty() {
-                    String::new()
-                } else {
-                    format!(" '{}'", calib.name)
-                },
-                calib.width,
-                calib.height
-            ),
-        ));
-    }
-    Ok(f)
+    read_checked(path, Some(calib))
 }
 
-fn read_png16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
+fn read_png16(path: &Path, bytes: &[u8], expect: Option<&CameraCalibration>) -> Result<DepthFrame> {
     let mut dec = png::Decoder::new(std::io::Cursor::new(bytes));
     dec.set_transformations(png::Transformations::IDENTITY);
     let mut reader = dec
@@ -56,6 +85,7 @@ fn read_png16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
         .map_err(|e| Error::format(path, format!("PNG header: {e}")))?;
     let info = reader.info();
     let (w, h) = (info.width, info.height);
+    check_size(path, (w, h), expect)?;
     if info.color_type != png::ColorType::Grayscale || info.bit_depth != png::BitDepth::Sixteen {
         return Err(Error::format(
             path,
@@ -80,13 +110,14 @@ fn read_png16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
     DepthFrame::new(w, h, data).map_err(|e| Error::format(path, e.to_string()))
 }
 
-fn read_tiff16(path: &Path, bytes: &[u8]) -> Result<DepthFrame> {
+fn read_tiff16(path: &Path, bytes: &[u8], expect: Option<&CameraCalibration>) -> Result<DepthFrame> {
     use tiff::decoder::{Decoder, DecodingResult};
     let mut dec =
         Decoder::new(std::io::Cursor::new(bytes)).map_err(|e| Error::format(path, format!("TIFF header: {e}")))?;
     let (w, h) = dec
         .dimensions()
         .map_err(|e| Error::format(path, format!("TIFF dimensions: {e}")))?;
+    check_size(path, (w, h), expect)?;
     let ct = dec
         .colortype()
         .map_err(|e| Error::format(path, format!("TIFF colour type: {e}")))?;
@@ -133,6 +164,32 @@ mod tests {
         let f = read_depth_image(&frame_path()).unwrap();
         assert_eq!((f.width, f.height), (640, 480));
         assert_eq!(f.data.iter().filter(|&&d| d != 0).count(), 271_328);
+    }
+
+    #[test]
+    fn a_huge_image_is_refused_from_its_header() {
+        // A 9000 x 9000 all-zero PNG: a small file, 324 MB once decoded.
+        let dir = std::env::temp_dir().join(format!("asparagus-bomb-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("bomb.png");
+        {
+            let file = std::fs::File::create(&p).unwrap();
+            let mut enc = png::Encoder::new(std::io::BufWriter::new(file), 9_000, 9_000);
+            enc.set_color(png::ColorType::Grayscale);
+            enc.set_depth(png::BitDepth::Sixteen);
+            let mut w = enc.write_header().unwrap().into_stream_writer().unwrap();
+            let row = vec![0u8; 18_000];
+            for _ in 0..9_000 {
+                std::io::Write::write_all(&mut w, &row).unwrap();
+            }
+            w.finish().unwrap();
+        }
+        let e = read_depth_image(&p).unwrap_err().to_string();
+        assert!(e.contains("9000x9000") && e.contains("limit of 67108864"), "{e}");
+        let calib = crate::sim::kinect_v2();
+        let e = read_depth_for(&p, &calib).unwrap_err().to_string();
+        assert!(e.contains("but the calibration") && e.contains("512x424"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]

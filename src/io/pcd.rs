@@ -70,9 +70,28 @@ struct Header {
     width: usize,
     height: usize,
     points: usize,
+    /// Bytes of one point's record (every field's SIZE x COUNT).
+    record: usize,
     data: PcdData,
     /// Byte offset of the first data byte.
     data_offset: usize,
+}
+
+/// Points a cloud may hold unless `ASPARAGUS_MAX_POINTS` says otherwise
+/// (16 bytes each in memory: 800 MB).
+pub const MAX_POINTS: usize = 50_000_000;
+/// Bytes one point's record may take (a few fields with long COUNTs fit).
+pub const MAX_RECORD: usize = 1 << 16;
+/// LZF turns a 3-byte back reference into at most 264 bytes: no honest
+/// `binary_compressed` body expands more than this many times.
+const LZF_MAX_RATIO: usize = 90;
+
+/// The largest cloud the readers accept ([`MAX_POINTS`], or `ASPARAGUS_MAX_POINTS`).
+pub fn max_points() -> usize {
+    std::env::var("ASPARAGUS_MAX_POINTS")
+        .ok()
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or(MAX_POINTS)
 }
 
 /// Read a PCD file.
@@ -90,12 +109,13 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<PcdCloud> {
         (Some(x), Some(y), Some(z)) => (x, y, z),
         _ => return Err(Error::format(path, "header FIELDS: x, y and z are required")),
     };
+    // Sizes were checked against the file and the limits in `parse_header`.
     let mut points = vec![Vec4::ZERO; h.points];
+    let rec = h.record;
+    let need = rec * h.points;
     match h.data {
         PcdData::Ascii => read_ascii(path, bytes, &h, [xi, yi, zi], &mut points)?,
         PcdData::Binary => {
-            let rec: usize = h.fields.iter().map(|f| f.size * f.count).sum();
-            let need = rec * h.points;
             if body.len() < need {
                 return Err(Error::format(
                     path,
@@ -127,8 +147,6 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<PcdCloud> {
             }
             let csize = u32::from_le_bytes([body[0], body[1], body[2], body[3]]) as usize;
             let usize_ = u32::from_le_bytes([body[4], body[5], body[6], body[7]]) as usize;
-            let rec: usize = h.fields.iter().map(|f| f.size * f.count).sum();
-            let need = rec * h.points;
             if usize_ != need {
                 return Err(Error::format(
                     path,
@@ -183,9 +201,12 @@ pub fn parse_pcd(path: &Path, bytes: &[u8]) -> Result<PcdCloud> {
     })
 }
 
+/// A point, or the invalid point when a coordinate is not finite as an f32
+/// (NaN, infinite, or beyond f32's range such as 1e39).
 fn to_point(v: [f64; 3]) -> Vec4 {
-    if v.iter().all(|c| c.is_finite()) {
-        Vec4::new(v[0] as f32, v[1] as f32, v[2] as f32, 1.0)
+    let p = Vec4::new(v[0] as f32, v[1] as f32, v[2] as f32, 1.0);
+    if p.truncate().is_finite() {
+        p
     } else {
         Vec4::ZERO
     }
@@ -400,17 +421,51 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                         format!("header: WIDTH {width} x HEIGHT {height} does not equal POINTS {points}"),
                     ));
                 }
-                let rec: usize = fields.iter().map(|f| f.size * f.count).sum();
-                // The data cannot hold more points than bytes (ascii: at least 2 bytes a point).
-                let floor = if data == PcdData::Ascii { 2 } else { rec };
-                if data != PcdData::BinaryCompressed && points.saturating_mul(floor) > bytes.len() - offset {
+                let mut rec = 0usize;
+                for f in &fields {
+                    rec = f
+                        .size
+                        .checked_mul(f.count)
+                        .and_then(|b| rec.checked_add(b))
+                        .ok_or_else(|| {
+                            Error::format(
+                                path,
+                                format!(
+                                    "header field {}: COUNT {} makes a point's record overflow",
+                                    f.name, f.count
+                                ),
+                            )
+                        })?;
+                }
+                if rec > MAX_RECORD {
+                    return Err(Error::format(
+                        path,
+                        format!("header: a point's record is {rec} bytes; the reader's limit is {MAX_RECORD}"),
+                    ));
+                }
+                // The data cannot hold more points than bytes (ascii: at least 2
+                // bytes a point; binary_compressed: LZF's largest expansion).
+                let after = bytes.len() - offset;
+                let (floor, room) = match data {
+                    PcdData::Ascii => (2, after),
+                    PcdData::Binary => (rec, after),
+                    PcdData::BinaryCompressed => (rec, after.saturating_mul(LZF_MAX_RATIO)),
+                };
+                if points.saturating_mul(floor) > room {
                     return Err(Error::format(
                         path,
                         format!(
-                            "data truncated: header promises POINTS {points}, at least {} bytes, but only {} bytes follow the header at byte offset {offset}",
+                            "data truncated: header promises POINTS {points}, at least {} bytes, but the {after} bytes after the header at byte offset {offset} hold at most {room}{}",
                             points.saturating_mul(floor),
-                            bytes.len() - offset
+                            if data == PcdData::BinaryCompressed { format!(" ({LZF_MAX_RATIO}x, LZF's largest expansion)") } else { String::new() }
                         ),
+                    ));
+                }
+                let limit = max_points();
+                if points > limit {
+                    return Err(Error::format(
+                        path,
+                        format!("header: POINTS {points} exceeds the reader's limit of {limit} (set ASPARAGUS_MAX_POINTS to raise it)"),
                     ));
                 }
                 return Ok(Header {
@@ -418,6 +473,7 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header> {
                     width,
                     height,
                     points,
+                    record: rec,
                     data,
                     data_offset: offset,
                 });
@@ -653,6 +709,52 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("/nonexistent/dir/cloud.pcd"), "{e}");
+    }
+
+    #[test]
+    fn sizes_that_overflow_or_outgrow_the_file_are_refused_before_allocating() {
+        let parse = |b: &[u8]| parse_pcd(Path::new("bomb.pcd"), b).unwrap_err().to_string();
+        // SIZE x COUNT wraps the record size round to almost nothing.
+        for kind in ["binary", "binary_compressed"] {
+            let h = format!("VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 4611686018427387902\nWIDTH 3\nDATA {kind}\n");
+            let e = parse(h.as_bytes());
+            assert!(e.contains("bomb.pcd") && e.contains("record overflow"), "{e}");
+        }
+        let e = parse(b"VERSION 0.7\nFIELDS x y z\nSIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 10000\nWIDTH 1\nDATA binary\n");
+        assert!(
+            e.contains("record is 80016 bytes") && e.contains("limit is 65536"),
+            "{e}"
+        );
+        // 300 million points promised by 94 bytes of binary_compressed data.
+        let mut b =
+            b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 300000000\nDATA binary_compressed\n".to_vec();
+        b.extend([0u8; 16]);
+        let e = parse(&b);
+        assert!(
+            e.contains("POINTS 300000000") && e.contains("LZF's largest expansion"),
+            "{e}"
+        );
+        // More points than the reader takes, in a file that could hold them.
+        let mut b = format!(
+            "VERSION 0.7\nFIELDS x\nSIZE 1\nTYPE U\nWIDTH {}\nDATA binary\n",
+            MAX_POINTS + 1
+        )
+        .into_bytes();
+        b.resize(b.len() + MAX_POINTS + 1, 0);
+        let e = parse(&b);
+        assert!(
+            e.contains("exceeds the reader's limit of 50000000") && e.contains("ASPARAGUS_MAX_POINTS"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_coordinate_beyond_f32_is_an_invalid_point() {
+        let b = b"VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nDATA ascii\n1e39 0 1\n1 2 3\n";
+        let c = parse_pcd(Path::new("big.pcd"), b).unwrap();
+        assert_eq!(c.points[0], Vec4::ZERO);
+        assert_eq!(c.points[1], Vec4::new(1.0, 2.0, 3.0, 1.0));
+        assert_eq!(c.valid_count(), 1);
     }
 
     #[test]

@@ -111,6 +111,7 @@ impl Simulator {
     ) -> Result<Self> {
         depth.validate().map_err(Error::Config)?;
         rgb.validate().map_err(Error::Config)?;
+        profile.checked_extent(frames)?;
         let scene = profile.build_scene(seed, frames);
         Ok(Self::from_scene(profile, tof, seed, scene, depth, rgb))
     }

@@ -30,6 +30,9 @@ use super::scene::{BedShape, BedSpec, Material, ObjectClass, Scene, SceneBuilder
 use crate::error::{Error, Result};
 use crate::rng;
 
+/// The longest simulated row, metres (its bed heightfield: 5 mm cells, about 0.3 MB a metre).
+pub const MAX_ROW_M: f64 = 1000.0;
+
 /// How objects are laid out.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub enum Layout {
@@ -256,10 +259,23 @@ impl Profile {
                 _ => return Err(Error::Config(format!("unknown profile override {k:?}"))),
             }
         }
-        if !(p.fps > 0.0 && p.speed >= 0.0 && p.camera_height > 0.0 && p.tilt_deg > 0.0 && p.tilt_deg <= 90.0) {
-            return Err(Error::Config(format!(
-                "profile {spec:?}: fps, speed, camera height and tilt out of range"
-            )));
+        // Every override finite and in a range a field could have.
+        for (k, v, lo, hi) in [
+            ("fps", p.fps, 0.1, 1000.0),
+            ("speed", p.speed, 0.0, 10.0),
+            ("height", p.camera_height, 0.05, 10.0),
+            ("tilt", p.tilt_deg, 1e-3, 90.0),
+            ("density", p.spears_per_m, 0.0, 1000.0),
+            ("eligible", p.eligible_fraction, 0.0, 1.0),
+            ("length", p.length, 0.0, MAX_ROW_M),
+            ("clear_from", p.clear.0, -MAX_ROW_M, MAX_ROW_M),
+            ("clear_to", p.clear.1, -MAX_ROW_M, MAX_ROW_M),
+        ] {
+            if !(v >= lo && v <= hi) {
+                return Err(Error::Config(format!(
+                    "profile {spec:?}: {k} = {v} must be in [{lo}, {hi}]"
+                )));
+            }
         }
         if p.name == "lab-sandbox" {
             // Clutter: weed clusters cover more of the box as Cl rises (thesis Figure 3.4).
@@ -272,13 +288,28 @@ impl Profile {
         Ok(p)
     }
 
+    /// The bed's x range for `frames` frames, refused past [`MAX_ROW_M`] (the
+    /// heightfield is stored whole: 5 mm cells).
+    pub fn checked_extent(&self, frames: usize) -> Result<(f64, f64)> {
+        let (x0, x1) = self.x_extent(frames);
+        if !(x1 - x0 <= MAX_ROW_M) {
+            return Err(Error::Config(format!(
+                "a row for {frames} frames at {} m/s and {} frames/s is {:.0} m long; the simulator's limit is {MAX_ROW_M} m",
+                self.speed,
+                self.fps,
+                x1 - x0
+            )));
+        }
+        Ok((x0, x1))
+    }
+
     /// The x range the bed must cover for frames 0..frames.
     pub fn x_extent(&self, frames: usize) -> (f64, f64) {
         let travel = self.speed * frames as f64 / self.fps;
         (self.start_x - 1.0, (self.start_x + travel + 6.0).max(self.length + 1.0))
     }
 
-    /// Build the seeded scene.
+    /// Build the seeded scene (its extent checked by [`Profile::checked_extent`]).
     pub fn build_scene(&self, seed: u64, frames: usize) -> Scene {
         let (x0, x1) = self.x_extent(frames);
         let bed = self.bed.build(seed, x0, x1, self.half_width + 0.5, 0.005);
