@@ -20,7 +20,8 @@ fn run_in_process(cfg: &Config, frames: usize) -> RunReport {
         ..Default::default()
     };
     let mut seconds = 0;
-    let r = asparagus_vision::run::run(cfg, &opts, &mut |_| seconds += 1).unwrap();
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let r = asparagus_vision::run::run(cfg, &opts, &halt, &mut |_| seconds += 1).unwrap();
     assert!(seconds <= 1 + r.seconds as usize, "progress is heard once a second");
     r
 }
@@ -360,4 +361,87 @@ fn eval_detector_through_onnx_runtime() {
         !out.status.success() && err.contains("ONNX Runtime library not found"),
         "{err}"
     );
+}
+
+/// The commands the simulator saw after the last move began.
+fn after_last_move(log: &[String]) -> Vec<String> {
+    let k = log.iter().rposition(|c| c.starts_with("BG")).map_or(0, |k| k + 1);
+    log[k..].to_vec()
+}
+
+#[test]
+fn every_run_ends_with_a_safe_stop_the_controller_sees_last() {
+    use asparagus_vision::io::galil::GalilSim;
+    let sim = GalilSim::start(0).unwrap();
+    let opts = RunOptions {
+        frames: 20,
+        galil: sim.addr.to_string(),
+        detector: "truth".into(),
+        backend: BackendChoice::Cpu,
+        ..Default::default()
+    };
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    assert!(r.stop.stopped && !r.stop.aborted && r.stop.errors.is_empty(), "{r:?}");
+    assert_eq!(r.stop.outputs_cleared, vec![1]);
+    let log = sim.state.lock().unwrap().log.clone();
+    assert_eq!(
+        log[log.len() - 2..],
+        ["ST ABC".to_string(), "CB 1".to_string()],
+        "{log:?}"
+    );
+    // Asked to halt before the first frame: no frame, still the stop.
+    let halt = std::sync::atomic::AtomicBool::new(true);
+    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    assert!(r.interrupted && r.frames == 0 && r.stop.stopped, "{r:?}");
+}
+
+#[test]
+fn sigint_stops_the_axes_and_clears_the_outputs() {
+    use asparagus_vision::io::galil::GalilSim;
+    let sim = GalilSim::start(0).unwrap();
+    let addr = sim.addr.to_string();
+    let child = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args([
+            "run",
+            "--frames",
+            "5000",
+            "--galil",
+            &addr,
+            "--detector",
+            "truth",
+            "--backend",
+            "cpu",
+            "--json",
+        ])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the engine has connected and run for a while, then interrupt it.
+    let t0 = std::time::Instant::now();
+    while sim.state.lock().unwrap().log.is_empty() {
+        assert!(t0.elapsed().as_secs() < 60, "the run never reached the controller");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let ok = Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(ok.success());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(130), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["interrupted"] == true && v["stop"]["stopped"] == true, "{v}");
+    let log = sim.state.lock().unwrap().log.clone();
+    let tail = after_last_move(&log);
+    let stop = log.iter().rposition(|c| c == "ST ABC").expect("a stop was sent");
+    assert_eq!(
+        log[stop..],
+        ["ST ABC".to_string(), "CB 1".to_string()],
+        "nothing after the stop: {tail:?}"
+    );
+    assert_eq!(sim.state.lock().unwrap().outputs, 0);
 }

@@ -1,5 +1,8 @@
 //! `run`: the whole engine on a source, a live line per second, a summary at the end.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
 use asparagus_vision::run::{Progress, RunOptions, RunReport};
 use asparagus_vision::BackendChoice;
 
@@ -38,6 +41,24 @@ impl Report for RunReport {
             self.frames, self.dropped, self.skipped, self.seconds, self.detections, self.confirmed, self.targets,
             self.harvested, self.backend, self.perceiver
         );
+        let st = &self.stop;
+        s += &format!(
+            "{}safe stop: axes {}, outputs cleared {:?}{}\n",
+            if self.interrupted { "interrupted; " } else { "" },
+            if st.aborted {
+                "aborted"
+            } else if st.stopped {
+                "stopped"
+            } else {
+                "NOT acknowledged"
+            },
+            st.outputs_cleared,
+            if st.errors.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", st.errors.join("; "))
+            }
+        );
         let b = &self.boxes;
         if b.frames > 0 {
             s += &format!(
@@ -63,7 +84,12 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         backend: a.backend,
     };
     let live = ctx.progress && !ctx.json;
-    let report = asparagus_vision::run::run(&cfg, &opts, &mut |p: &Progress| {
+    // SIGINT and SIGTERM end the run after the frame in hand; the run's safe
+    // stop then stops the axes and clears the outputs.
+    let halt = Arc::new(AtomicBool::new(false));
+    let h = halt.clone();
+    ctrlc::set_handler(move || h.store(true, Ordering::Relaxed))?;
+    let report = asparagus_vision::run::run(&cfg, &opts, &halt, &mut |p: &Progress| {
         if live {
             eprintln!(
                 "t {:6.1} s  {:5.1} fps  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}",
@@ -77,5 +103,9 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
             );
         }
     })?;
-    ctx.emit(&report)
+    ctx.emit(&report)?;
+    if report.interrupted {
+        std::process::exit(130);
+    }
+    Ok(())
 }

@@ -213,6 +213,11 @@ impl<T: Read + Write> MotionController for GalilClient<T> {
         self.command("ST ABC")?;
         Ok(())
     }
+
+    fn abort(&mut self) -> Result<()> {
+        self.command("AB")?;
+        Ok(())
+    }
 }
 
 /// One simulated axis: trapezoidal moves from `from` to `to` starting at `t0`.

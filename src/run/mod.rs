@@ -7,6 +7,7 @@
 mod odometry;
 
 use std::collections::HashSet;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use glam::{Vec2, Vec4};
@@ -27,7 +28,7 @@ use crate::io::source::{DataFrame, FrameSource, SimFeed, SimSource};
 use crate::mask::BoxMask;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::track::arm::SimRails;
-use crate::track::motion::MotionController;
+use crate::track::motion::{safe_stop, MotionController, StopReport};
 
 /// What `asparagus-vision run` is asked for.
 #[derive(Clone, Debug, PartialEq)]
@@ -132,13 +133,23 @@ pub struct RunReport {
     /// The encoder's counted troubles.
     pub encoder: serde_json::Value,
     pub boxes: BoxReport,
+    /// The run ended early because a stop was asked for (SIGINT, SIGTERM).
+    pub interrupted: bool,
+    /// The safe stop every run ends with: axes stopped, outputs cleared.
+    pub stop: StopReport,
 }
 
 /// The engine on `opts.source` as `asparagus-vision run` runs it: the
 /// configuration's sections, the simulated wheel encoder read through the
 /// QSB-D client, the detector (on its own thread in real time), and the
-/// controller `opts.galil` names. `progress` hears once a second.
-pub fn run(cfg: &Config, opts: &RunOptions, progress: &mut dyn FnMut(&Progress)) -> Result<RunReport> {
+/// controller `opts.galil` names. `progress` hears once a second; setting
+/// `halt` ends the run after the frame in hand (then the safe stop).
+pub fn run(
+    cfg: &Config,
+    opts: &RunOptions,
+    halt: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<RunReport> {
     let profile = opts.source.strip_prefix("sim:").ok_or_else(|| {
         Error::Config(format!(
             "source {:?}: only sim:PROFILE sources exist so far",
@@ -206,6 +217,7 @@ pub fn run(cfg: &Config, opts: &RunOptions, progress: &mut dyn FnMut(&Progress))
                 Clock::Frames,
                 opts.frames,
                 set_clock,
+                halt,
                 progress,
             )?
         }
@@ -232,6 +244,7 @@ pub fn run(cfg: &Config, opts: &RunOptions, progress: &mut dyn FnMut(&Progress))
                 clock,
                 opts.frames,
                 set_clock,
+                halt,
                 progress,
             )?
         }
@@ -242,8 +255,11 @@ pub fn run(cfg: &Config, opts: &RunOptions, progress: &mut dyn FnMut(&Progress))
 
 /// The loop: up to `frames` frames of `source` through `engine`, each with
 /// the encoder count `odometry` reads and the mask `boxes` gives, the arm
-/// ticked after each. A frame the engine cannot process is dropped and
-/// counted; an encoder that fails 100 times in a row ends the run.
+/// ticked after each, until `halt` is set. A frame the engine cannot process
+/// is dropped and counted; an encoder that fails 100 times in a row or a
+/// controller error ends the run. However it ends, the rails are brought to
+/// a safe stop (every axis stopped, the gripper's output cleared) and the
+/// report says what the stop did; an error names it too.
 #[allow(clippy::too_many_arguments)]
 pub fn drive<M: MotionController>(
     engine: &mut Engine<M>,
@@ -253,20 +269,106 @@ pub fn drive<M: MotionController>(
     clock: Clock,
     frames: usize,
     set_clock: &mut dyn FnMut(&mut M, f64),
+    halt: &AtomicBool,
     progress: &mut dyn FnMut(&Progress),
 ) -> Result<RunReport> {
+    let start = Instant::now();
+    let mut counts = Counts::default();
+    let result = frame_loop(
+        engine,
+        source,
+        odometry,
+        boxes,
+        clock,
+        frames,
+        set_clock,
+        halt,
+        progress,
+        &mut counts,
+    );
+    let stop = safe_stop(&mut engine.rails, &[engine.cfg.arm.grip_bit]);
+    if let Err(e) = result {
+        return Err(Error::device(
+            "run",
+            format!(
+                "{e}; then the safe stop: stopped {}, outputs cleared {:?}, {:?}",
+                stop.stopped, stop.outputs_cleared, stop.errors
+            ),
+        ));
+    }
+    let el = start.elapsed().as_secs_f64();
+    let s = &engine.stats;
+    let (detected, detector_errors) = match boxes {
+        BoxFeed::Worker { worker, .. } => (Some(worker.counts().0), Some(worker.counts().1)),
+        _ => (None, None),
+    };
+    Ok(RunReport {
+        frames: counts.done,
+        dropped: s.dropped,
+        skipped: counts.skipped,
+        seconds: el,
+        fps: counts.done as f64 / el,
+        detections: s.detections,
+        confirmed: engine.all_entries().filter(|e| e.confirmed).count(),
+        targets: engine.arm.targets,
+        harvested: engine.arm.grips.len(),
+        aborted: engine.arm.aborted,
+        robot_x: engine.robot_x,
+        backend: String::new(),
+        perceiver: engine.perceiver().to_string(),
+        source: source.name(),
+        encoder: odometry.report(),
+        boxes: BoxReport {
+            frames: s.box_frames,
+            age_mean_frames: s.box_age_mean(),
+            age_max_frames: s.box_age_max,
+            before_first: s.no_boxes,
+            detected,
+            detector_errors,
+        },
+        interrupted: counts.interrupted,
+        stop,
+    })
+}
+
+/// What the frame loop has counted.
+#[derive(Default)]
+struct Counts {
+    done: usize,
+    skipped: usize,
+    interrupted: bool,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn frame_loop<M: MotionController>(
+    engine: &mut Engine<M>,
+    source: &mut dyn FrameSource,
+    odometry: &mut dyn Odometry,
+    boxes: &mut BoxFeed,
+    clock: Clock,
+    frames: usize,
+    set_clock: &mut dyn FnMut(&mut M, f64),
+    halt: &AtomicBool,
+    progress: &mut dyn FnMut(&Progress),
+    counts: &mut Counts,
+) -> Result<()> {
     let fps = source.fps().unwrap_or(30.0);
     let start = Instant::now();
-    let (mut next, mut done, mut skipped, mut last_line) = (0usize, 0usize, 0usize, 0.0f64);
+    let (mut next, mut last_line) = (0usize, 0.0f64);
+    let (done, skipped) = (&mut counts.done, &mut counts.skipped);
     let mut enc_failures = 0;
-    while done < frames {
+    while *done < frames {
+        if halt.load(Ordering::Relaxed) {
+            counts.interrupted = true;
+            break;
+        }
         let now = start.elapsed().as_secs_f64();
         if clock == Clock::Realtime {
             // The frame the camera would deliver now; the ones missed are skipped.
             let want = (now * fps) as usize;
             if want > next {
                 source.skip(want - next)?;
-                skipped += want - next;
+                *skipped += want - next;
                 next = want;
             }
         }
@@ -302,52 +404,22 @@ pub fn drive<M: MotionController>(
             Clock::Frames => t + 0.5 / fps,
         };
         engine.tick_arm(t_arm, set_clock)?;
-        done += 1;
+        *done += 1;
         let el = start.elapsed().as_secs_f64();
         if el - last_line >= 1.0 {
             last_line = el;
             progress(&Progress {
                 seconds: el,
-                frames: done,
+                frames: *done,
                 dropped: engine.stats.dropped,
-                skipped,
+                skipped: *skipped,
                 confirmed: engine.all_entries().filter(|e| e.confirmed).count(),
                 targets: engine.arm.targets,
                 harvested: engine.arm.grips.len(),
             });
         }
     }
-    let el = start.elapsed().as_secs_f64();
-    let s = &engine.stats;
-    let (detected, detector_errors) = match boxes {
-        BoxFeed::Worker { worker, .. } => (Some(worker.counts().0), Some(worker.counts().1)),
-        _ => (None, None),
-    };
-    Ok(RunReport {
-        frames: done,
-        dropped: s.dropped,
-        skipped,
-        seconds: el,
-        fps: done as f64 / el,
-        detections: s.detections,
-        confirmed: engine.all_entries().filter(|e| e.confirmed).count(),
-        targets: engine.arm.targets,
-        harvested: engine.arm.grips.len(),
-        aborted: engine.arm.aborted,
-        robot_x: engine.robot_x,
-        backend: String::new(),
-        perceiver: engine.perceiver().to_string(),
-        source: source.name(),
-        encoder: odometry.report(),
-        boxes: BoxReport {
-            frames: s.box_frames,
-            age_mean_frames: s.box_age_mean(),
-            age_max_frames: s.box_age_max,
-            before_first: s.no_boxes,
-            detected,
-            detector_errors,
-        },
-    })
+    Ok(())
 }
 
 /// One frame through the engine under the feed's mask.

@@ -21,6 +21,48 @@ pub trait MotionController {
     fn set_output(&mut self, bit: u8, on: bool) -> Result<()>;
     /// Decelerate every axis to a stop.
     fn stop(&mut self) -> Result<()>;
+    /// Stop every axis at once, without the deceleration ramp (a Galil's
+    /// `AB`); by default the same as [`MotionController::stop`].
+    fn abort(&mut self) -> Result<()> {
+        self.stop()
+    }
+}
+
+/// What a safe stop did, for the run's report.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StopReport {
+    /// The axes acknowledged the stop (`stop`, or `abort` after it failed).
+    pub stopped: bool,
+    /// The stop was not acknowledged and the axes were aborted.
+    pub aborted: bool,
+    /// Output bits cleared.
+    pub outputs_cleared: Vec<u8>,
+    /// What failed on the way, in order.
+    pub errors: Vec<String>,
+}
+
+/// Bring the rails to a safe state, whatever happened before: stop every
+/// axis (`abort` if the stop is not acknowledged), then clear `outputs`
+/// (the gripper). Every step is tried; failures are reported, not raised.
+pub fn safe_stop(m: &mut dyn MotionController, outputs: &[u8]) -> StopReport {
+    let mut r = StopReport::default();
+    match m.stop() {
+        Ok(()) => r.stopped = true,
+        Err(e) => {
+            r.errors.push(format!("stop: {e}"));
+            match m.abort() {
+                Ok(()) => (r.stopped, r.aborted) = (true, true),
+                Err(e) => r.errors.push(format!("abort: {e}")),
+            }
+        }
+    }
+    for &bit in outputs {
+        match m.set_output(bit, false) {
+            Ok(()) => r.outputs_cleared.push(bit),
+            Err(e) => r.errors.push(format!("clearing output {bit}: {e}")),
+        }
+    }
+    r
 }
 
 /// The reachable box of the rails, metres.
