@@ -46,6 +46,10 @@ pub struct ArmConfig {
     /// Which target comes next: "thesis" (the lowest qualifying ID, with the
     /// exclusion zone) or "lookahead" (default "thesis").
     pub strategy: Strategy,
+    /// A move still running this long past its trapezoid's own duration is
+    /// a fault (an axis that never settles): the arm stops with an error and
+    /// the run's safe stop follows, seconds (default 3).
+    pub motion_timeout_s: f64,
 }
 
 impl ArmConfig {
@@ -69,6 +73,7 @@ impl ArmConfig {
             check::non_negative("arm", field, v)?;
         }
         check::range("arm", "grip_bit", self.grip_bit, 0, 63)?;
+        check::positive("arm", "motion_timeout_s", self.motion_timeout_s)?;
         self.rails.validate()
     }
 
@@ -98,6 +103,7 @@ impl Default for ArmConfig {
             t_cy: 1.5,
             d_f: 1.2,
             strategy: Strategy::Thesis,
+            motion_timeout_s: 3.0,
         }
     }
 }
@@ -146,6 +152,10 @@ pub struct Arm {
     /// back, which a controller reports quantised to encoder counts and can
     /// put a hair outside the workspace when the target was on its boundary.
     last_target: Option<[f64; 3]>,
+    /// The tick's time, and when the move in progress must have ended
+    /// (its trapezoid's duration plus `motion_timeout_s`).
+    now: f64,
+    deadline: Option<f64>,
 }
 
 impl Arm {
@@ -157,6 +167,36 @@ impl Arm {
             aborted: 0,
             targets: 0,
             last_target: None,
+            now: 0.0,
+            deadline: None,
+        }
+    }
+
+    /// Send a move from `from` to `to` and set its deadline.
+    fn send(&mut self, rails: &mut dyn MotionController, from: [f64; 3], to: [f64; 3]) -> Result<()> {
+        rails.move_to(to)?;
+        let r = &self.cfg.rails;
+        let takes = (0..3)
+            .map(|i| schedule::move_time(to[i] - from[i], r.speed[i], r.accel[i]))
+            .fold(0.0, f64::max);
+        self.deadline = Some(self.now + takes + self.cfg.motion_timeout_s);
+        self.last_target = Some(to);
+        Ok(())
+    }
+
+    /// Is the move still running? An error once it runs past its deadline.
+    fn moving(&mut self, rails: &mut dyn MotionController) -> Result<bool> {
+        let moving = rails.in_motion()?;
+        match self.deadline {
+            Some(d) if moving && self.now > d => Err(crate::error::Error::device(
+                "rails",
+                format!(
+                    "motion timeout: the axes are still moving {:.2} s past the move's expected end plus {} s",
+                    self.now - d + self.cfg.motion_timeout_s,
+                    self.cfg.motion_timeout_s
+                ),
+            )),
+            _ => Ok(moving),
         }
     }
 
@@ -168,13 +208,11 @@ impl Arm {
     /// Move z only: x and y stay at the last target sent (or where the
     /// rails are, before any target).
     fn move_z(&mut self, rails: &mut dyn MotionController, z: f64) -> Result<()> {
-        let [x, y, _] = match self.last_target {
+        let from = match self.last_target {
             Some(t) => t,
             None => rails.position()?,
         };
-        rails.move_to([x, y, z])?;
-        self.last_target = Some([x, y, z]);
-        Ok(())
+        self.send(rails, from, [from[0], from[1], z])
     }
 
     fn give_up(&mut self, id: u64, reg: &mut Register, rails: &mut dyn MotionController) -> Result<()> {
@@ -199,6 +237,7 @@ impl Arm {
         reg: &mut Register,
         rails: &mut dyn MotionController,
     ) -> Result<()> {
+        self.now = t;
         let bl = self.base_link_x(robot_x);
         let ws = self.cfg.rails.workspace.clone();
         // Spear `id` in the Base Link frame.
@@ -234,14 +273,13 @@ impl Arm {
                     return Ok(());
                 }
                 self.targets += 1;
-                rails.move_to(target)?;
-                self.last_target = Some(target);
+                self.send(rails, p, target)?;
                 self.state = ArmState::Approach { id };
             }
             ArmState::Approach { id } => {
                 if spear(reg, id).is_none() {
                     self.state = ArmState::DropOff { until: t };
-                } else if !rails.in_motion()? {
+                } else if !self.moving(rails)? {
                     self.state = ArmState::WaitDown { id };
                 }
             }
@@ -260,7 +298,7 @@ impl Arm {
                 }
             }
             ArmState::Down { id } => {
-                if !rails.in_motion()? {
+                if !self.moving(rails)? {
                     self.state = ArmState::WaitGrab { id };
                 }
             }
@@ -301,7 +339,7 @@ impl Arm {
                 }
             }
             ArmState::DropOff { until } => {
-                if t >= until && !rails.in_motion()? {
+                if t >= until && !self.moving(rails)? {
                     rails.set_output(self.cfg.grip_bit, false)?;
                     self.state = ArmState::Idle;
                 }
@@ -494,6 +532,51 @@ mod tests {
         assert!(rails.0.log.iter().all(|p| ws.check(*p).is_ok()));
         assert_eq!(arm.grips.len(), 1);
         assert!((arm.grips[0].jaws[0] - 3.0).abs() < 0.005, "{:?}", arm.grips[0]);
+    }
+
+    /// Rails whose axes never settle.
+    struct Stuck(SimRails);
+
+    impl MotionController for Stuck {
+        fn move_to(&mut self, target: [f64; 3]) -> Result<()> {
+            self.0.move_to(target)
+        }
+        fn position(&mut self) -> Result<[f64; 3]> {
+            self.0.position()
+        }
+        fn in_motion(&mut self) -> Result<bool> {
+            Ok(true)
+        }
+        fn set_output(&mut self, bit: u8, on: bool) -> Result<()> {
+            self.0.set_output(bit, on)
+        }
+        fn stop(&mut self) -> Result<()> {
+            self.0.stop()
+        }
+    }
+
+    /// An axis that never reports done is a fault once the move has run
+    /// `motion_timeout_s` past its trapezoid, not a poll forever.
+    #[test]
+    fn an_axis_that_never_settles_times_out() {
+        let mut reg = one_confirmed([2.0, 0.1, 0.0]);
+        let cfg = ArmConfig::default();
+        let mut arm = Arm::new(cfg.clone());
+        let mut rails = Stuck(SimRails::new(cfg.rails.clone()));
+        let (robot0, v) = (cfg.camera_ahead, 0.3);
+        let mut failed = None;
+        for k in 0..2000 {
+            let t = k as f64 * 0.01;
+            rails.0.now = t;
+            if let Err(e) = arm.step(t, robot0 + v * t, v, &mut reg, &mut rails) {
+                failed = Some((t, e.to_string()));
+                break;
+            }
+        }
+        let (t, e) = failed.expect("a motion timeout");
+        assert!(e.contains("motion timeout"), "{e}");
+        // The first move (about 1 m of x) takes about 1.2 s; then 3 s more.
+        assert!((3.0..6.0).contains(&t), "timed out at {t} s");
     }
 
     #[test]
