@@ -114,11 +114,13 @@ impl CameraCalibration {
     /// Read the `[depth]` camera of a calibration TOML file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let file: CalibrationFile =
-            toml::from_str(&text).map_err(|e| Error::format(path, format!("calibration TOML: {e}")))?;
-        file.depth
-            .validate()
-            .map_err(|what| Error::format(path, format!("[depth]: {what}")))?;
+        Self::parse(&text).map_err(|what| Error::format(path, what))
+    }
+
+    /// [`CameraCalibration::load`] from text; the error says what is wrong.
+    pub fn parse(text: &str) -> std::result::Result<Self, String> {
+        let file: CalibrationFile = toml::from_str(text).map_err(|e| format!("calibration TOML: {e}"))?;
+        file.depth.validate().map_err(|what| format!("[depth]: {what}"))?;
         Ok(file.depth)
     }
 

@@ -56,10 +56,16 @@ fn check_size(path: &Path, (w, h): (u32, u32), expect: Option<&CameraCalibration
 
 fn read_checked(path: &Path, expect: Option<&CameraCalibration>) -> Result<DepthFrame> {
     let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    decode_depth_image(path, &bytes, expect)
+}
+
+/// Decode PNG or TIFF bytes (`path` names them in errors), checked against
+/// `expect` and the pixel limit from the header before decoding.
+pub fn decode_depth_image(path: &Path, bytes: &[u8], expect: Option<&CameraCalibration>) -> Result<DepthFrame> {
     if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
-        read_png16(path, &bytes, expect)
+        read_png16(path, bytes, expect)
     } else if bytes.starts_with(b"II*\0") || bytes.starts_with(b"MM\0*") {
-        read_tiff16(path, &bytes, expect)
+        read_tiff16(path, bytes, expect)
     } else {
         Err(Error::format(
             path,
