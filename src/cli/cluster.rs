@@ -8,16 +8,12 @@ use asparagus_vision::soil::{self, PlaneMethod};
 use asparagus_vision::{Backend, BackendChoice};
 use serde::Serialize;
 
-use super::{load_cloud, Ctx, Report};
+use super::{CloudInput, Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A PCD file, or a 16-bit depth image with --calib.
-    #[arg(long)]
-    input: PathBuf,
-    /// Calibration of a depth-image input (TOML).
-    #[arg(long)]
-    calib: Option<PathBuf>,
+    #[command(flatten)]
+    src: CloudInput,
     /// The plane removed first: ransac, mhm, none, or given:a,b,c,d.
     #[arg(long, default_value = "ransac")]
     remove_plane: String,
@@ -96,7 +92,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         );
     }
     let backend = Backend::select(a.backend, &ctx.cfg.gpu)?;
-    let cloud = load_cloud(&a.input, a.calib.as_deref(), &backend, &ctx.cfg)?;
+    let cloud = a.src.load(&backend, &ctx.cfg)?;
     let valid: Vec<_> = cloud.points.iter().copied().filter(|p| p.w > 0.0).collect();
     let plane = match a.remove_plane.as_str() {
         "none" => None,
@@ -129,7 +125,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     };
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     ctx.emit(&ClusterReport {
-        input: a.input,
+        input: a.src.input,
         plane,
         points_in: valid.len(),
         points_after_plane: rest.len(),

@@ -59,6 +59,24 @@ impl Ctx {
     }
 }
 
+/// A cloud to read: a PCD file, or a depth image with its calibration.
+#[derive(clap::Args)]
+pub struct CloudInput {
+    /// A PCD file, or a 16-bit depth image (millimetres) with --calib.
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Calibration of a depth-image input (TOML).
+    #[arg(long)]
+    pub calib: Option<PathBuf>,
+}
+
+impl CloudInput {
+    /// The cloud, converted on `backend` when it is a depth image.
+    pub fn load(&self, backend: &Backend, cfg: &Config) -> anyhow::Result<asparagus_vision::OrganisedCloud> {
+        load_cloud(&self.input, self.calib.as_deref(), backend, cfg)
+    }
+}
+
 /// A cloud from a PCD file, or from a depth image with its calibration.
 pub fn load_cloud(
     input: &Path,

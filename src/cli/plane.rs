@@ -6,16 +6,12 @@ use asparagus_vision::soil::{self, PlaneMethod};
 use asparagus_vision::{Backend, BackendChoice};
 use serde::Serialize;
 
-use super::{load_cloud, Ctx, Report};
+use super::{CloudInput, Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// A PCD file, or a 16-bit depth image with --calib.
-    #[arg(long)]
-    input: PathBuf,
-    /// Calibration of a depth-image input (TOML).
-    #[arg(long)]
-    calib: Option<PathBuf>,
+    #[command(flatten)]
+    src: CloudInput,
     /// ransac or mhm.
     #[arg(long, value_enum, default_value = "ransac")]
     method: PlaneMethod,
@@ -70,12 +66,12 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     soil.ransac.seed = a.seed.unwrap_or(soil.ransac.seed);
     soil.validate()?;
     let backend = Backend::select(a.backend, &ctx.cfg.gpu)?;
-    let cloud = load_cloud(&a.input, a.calib.as_deref(), &backend, &ctx.cfg)?;
+    let cloud = a.src.load(&backend, &ctx.cfg)?;
     let t0 = std::time::Instant::now();
     let fit = soil::fit_plane(&backend, a.method, &soil, &cloud)?;
     let ms = t0.elapsed().as_secs_f64() * 1e3;
     ctx.emit(&PlaneReport {
-        input: a.input,
+        input: a.src.input,
         method: a.method,
         plane: fit.plane,
         inliers: fit.inliers,

@@ -275,15 +275,17 @@ pub fn drive<M: MotionController>(
     let start = Instant::now();
     let mut counts = Counts::default();
     let result = frame_loop(
-        engine,
-        source,
-        odometry,
-        boxes,
-        clock,
-        frames,
-        set_clock,
-        halt,
-        progress,
+        Loop {
+            engine,
+            source,
+            odometry,
+            boxes,
+            clock,
+            frames,
+            set_clock,
+            halt,
+            progress,
+        },
         &mut counts,
     );
     let stop = safe_stop(&mut engine.rails, &[engine.cfg.arm.grip_bit]);
@@ -339,19 +341,31 @@ struct Counts {
     interrupted: bool,
 }
 
-#[allow(clippy::too_many_arguments)]
-fn frame_loop<M: MotionController>(
-    engine: &mut Engine<M>,
-    source: &mut dyn FrameSource,
-    odometry: &mut dyn Odometry,
-    boxes: &mut BoxFeed,
+/// What the frame loop works on: [`drive`]'s arguments, borrowed.
+struct Loop<'a, M: MotionController> {
+    engine: &'a mut Engine<M>,
+    source: &'a mut dyn FrameSource,
+    odometry: &'a mut dyn Odometry,
+    boxes: &'a mut BoxFeed,
     clock: Clock,
     frames: usize,
-    set_clock: &mut dyn FnMut(&mut M, f64),
-    halt: &AtomicBool,
-    progress: &mut dyn FnMut(&Progress),
-    counts: &mut Counts,
-) -> Result<()> {
+    set_clock: &'a mut dyn FnMut(&mut M, f64),
+    halt: &'a AtomicBool,
+    progress: &'a mut dyn FnMut(&Progress),
+}
+
+fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Result<()> {
+    let Loop {
+        engine,
+        source,
+        odometry,
+        boxes,
+        clock,
+        frames,
+        set_clock,
+        halt,
+        progress,
+    } = l;
     let fps = source.fps().unwrap_or(30.0);
     let start = Instant::now();
     let (mut next, mut last_line) = (0usize, 0.0f64);

@@ -488,24 +488,55 @@ mod tests {
 
     /// Rails that report positions as a controller does, quantised to
     /// encoder counts (rounded up here, so that a target on the workspace's
-    /// boundary reads back a hair outside it).
+    /// boundary reads back a hair outside it), and optionally with axes that
+    /// never settle.
     struct Quantised(SimRails, f64);
+    struct Stuck(SimRails);
 
-    impl MotionController for Quantised {
+    /// The rails model behind a test double, and what the double changes.
+    trait Double {
+        fn rails(&mut self) -> &mut SimRails;
+        fn read_back(&self, p: [f64; 3]) -> [f64; 3] {
+            p
+        }
+        fn stuck(&self) -> bool {
+            false
+        }
+    }
+    impl Double for Quantised {
+        fn rails(&mut self) -> &mut SimRails {
+            &mut self.0
+        }
+        fn read_back(&self, p: [f64; 3]) -> [f64; 3] {
+            p.map(|v| (v * self.1).ceil() / self.1 + 1e-12)
+        }
+    }
+    impl Double for Stuck {
+        fn rails(&mut self) -> &mut SimRails {
+            &mut self.0
+        }
+        fn stuck(&self) -> bool {
+            true
+        }
+    }
+
+    impl<D: Double> MotionController for D {
         fn move_to(&mut self, target: [f64; 3]) -> Result<()> {
-            self.0.move_to(target)
+            self.rails().move_to(target)
         }
         fn position(&mut self) -> Result<[f64; 3]> {
-            Ok(self.0.position()?.map(|v| (v * self.1).ceil() / self.1 + 1e-12))
+            let p = self.rails().position()?;
+            Ok(self.read_back(p))
         }
         fn in_motion(&mut self) -> Result<bool> {
-            self.0.in_motion()
+            let m = self.rails().in_motion()?;
+            Ok(m || self.stuck())
         }
         fn set_output(&mut self, bit: u8, on: bool) -> Result<()> {
-            self.0.set_output(bit, on)
+            self.rails().set_output(bit, on)
         }
         fn stop(&mut self) -> Result<()> {
-            self.0.stop()
+            self.rails().stop()
         }
     }
 
@@ -532,27 +563,6 @@ mod tests {
         assert!(rails.0.log.iter().all(|p| ws.check(*p).is_ok()));
         assert_eq!(arm.grips.len(), 1);
         assert!((arm.grips[0].jaws[0] - 3.0).abs() < 0.005, "{:?}", arm.grips[0]);
-    }
-
-    /// Rails whose axes never settle.
-    struct Stuck(SimRails);
-
-    impl MotionController for Stuck {
-        fn move_to(&mut self, target: [f64; 3]) -> Result<()> {
-            self.0.move_to(target)
-        }
-        fn position(&mut self) -> Result<[f64; 3]> {
-            self.0.position()
-        }
-        fn in_motion(&mut self) -> Result<bool> {
-            Ok(true)
-        }
-        fn set_output(&mut self, bit: u8, on: bool) -> Result<()> {
-            self.0.set_output(bit, on)
-        }
-        fn stop(&mut self) -> Result<()> {
-            self.0.stop()
-        }
     }
 
     /// An axis that never reports done is a fault once the move has run
