@@ -445,3 +445,62 @@ fn sigint_stops_the_axes_and_clears_the_outputs() {
     );
     assert_eq!(sim.state.lock().unwrap().outputs, 0);
 }
+
+/// Each fault the Galil simulator plays mid-move (an axis that never
+/// settles, a reply cut mid-line, the connection dropped) ends the run with
+/// an error naming it, after a safe stop the controller sees last.
+#[test]
+fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
+    use asparagus_vision::io::galil::{Faults, GalilSim};
+    let cases = [
+        (
+            Faults {
+                never_settle: true,
+                ..Default::default()
+            },
+            "motion timeout",
+        ),
+        (
+            Faults {
+                cut_reply_mid_move: true,
+                ..Default::default()
+            },
+            "no reply",
+        ),
+        (
+            Faults {
+                drop_mid_move: true,
+                ..Default::default()
+            },
+            "connection closed",
+        ),
+    ];
+    for (faults, want) in cases {
+        let sim = GalilSim::with_faults(0, faults.clone()).unwrap();
+        let opts = RunOptions {
+            frames: 3000,
+            galil: sim.addr.to_string(),
+            detector: "truth".into(),
+            backend: BackendChoice::Cpu,
+            ..Default::default()
+        };
+        let halt = std::sync::atomic::AtomicBool::new(false);
+        let e = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {})
+            .expect_err("the fault ends the run")
+            .to_string();
+        assert!(
+            e.contains(want) && e.contains("then the safe stop: stopped true"),
+            "{faults:?}: {e}"
+        );
+        let log = sim.state.lock().unwrap().log.clone();
+        assert!(
+            log.iter().any(|c| c.starts_with("BG")),
+            "{faults:?}: no move began: {log:?}"
+        );
+        assert_eq!(
+            log[log.len() - 2..],
+            ["ST ABC".to_string(), "CB 1".to_string()],
+            "{faults:?}: {log:?}"
+        );
+    }
+}

@@ -244,10 +244,25 @@ impl Axis {
     }
 }
 
+/// Faults the simulator can play, to test that every fault ends in a safe stop.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Faults {
+    /// `MG _BGx` answers 1 for ever: an axis that never settles.
+    pub never_settle: bool,
+    /// After the first move begins, the reply to the next command stops
+    /// mid-line and that connection goes silent (once).
+    pub cut_reply_mid_move: bool,
+    /// The connection is dropped right after the first `BG` is acknowledged (once).
+    pub drop_mid_move: bool,
+}
+
 /// The simulator's state, shared with tests.
 #[derive(Debug, Default)]
 pub struct SimState {
     axes: [Axis; 3],
+    pub faults: Faults,
+    /// A move has begun since the start.
+    moved: bool,
     /// Every command line received, in order.
     pub log: Vec<String>,
     /// Output bits set.
@@ -266,9 +281,17 @@ pub struct GalilSim {
 impl GalilSim {
     /// Listen on 127.0.0.1 (port 0: any free port); one thread per connection.
     pub fn start(port: u16) -> Result<Self> {
+        Self::with_faults(port, Faults::default())
+    }
+
+    /// [`GalilSim::start`], playing `faults`.
+    pub fn with_faults(port: u16, faults: Faults) -> Result<Self> {
         let l = TcpListener::bind(("127.0.0.1", port)).map_err(|e| Error::device("galil-sim", format!("bind: {e}")))?;
         let addr = l.local_addr().map_err(|e| Error::device("galil-sim", e.to_string()))?;
-        let state = Arc::new(Mutex::new(SimState::default()));
+        let state = Arc::new(Mutex::new(SimState {
+            faults,
+            ..Default::default()
+        }));
         let st = state.clone();
         std::thread::spawn(move || {
             for conn in l.incoming().flatten() {
@@ -302,14 +325,40 @@ fn serve(mut conn: TcpStream, st: Arc<Mutex<SimState>>) {
             }
             let cmd = String::from_utf8_lossy(&line).to_string();
             line.clear();
-            let reply = {
+            let (reply, fault) = {
                 let mut s = st.lock().unwrap_or_else(|p| p.into_inner());
                 s.log.push(cmd.clone());
                 if s.silent {
                     continue;
                 }
-                execute(&mut s, &cmd)
+                let cut = s.moved && s.faults.cut_reply_mid_move;
+                let reply = execute(&mut s, &cmd);
+                let is_bg = cmd.trim_start().to_ascii_uppercase().starts_with("BG");
+                s.moved |= is_bg;
+                let drop = is_bg && s.faults.drop_mid_move;
+                if cut {
+                    s.faults.cut_reply_mid_move = false;
+                    (reply, Some(true))
+                } else if drop {
+                    s.faults.drop_mid_move = false;
+                    (reply, Some(false))
+                } else {
+                    (reply, None)
+                }
             };
+            match fault {
+                // Half the reply, no terminating `:`, then silence on this connection.
+                Some(true) => {
+                    let _ = conn.write_all(&reply.as_bytes()[..reply.len() / 2]);
+                    while matches!(conn.read(&mut buf), Ok(n) if n > 0) {}
+                    return;
+                }
+                Some(false) => {
+                    let _ = conn.write_all(reply.as_bytes());
+                    return;
+                }
+                None => {}
+            }
             if conn.write_all(reply.as_bytes()).is_err() {
                 return;
             }
@@ -450,7 +499,8 @@ fn run_one(s: &mut SimState, cmd: &str) -> std::result::Result<String, (u32, &'s
                     .strip_prefix("_BG")
                     .and_then(|a| axis_list(a).filter(|v| v.len() == 1))
                     .ok_or(UNRECOGNISED)?[0];
-                vals.push(if s.axes[i].at(now).1 { "1.0000" } else { "0.0000" });
+                let moving = s.faults.never_settle && s.moved || s.axes[i].at(now).1;
+                vals.push(if moving { "1.0000" } else { "0.0000" });
             }
             Ok(vals.join(" "))
         }
