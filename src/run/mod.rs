@@ -235,13 +235,12 @@ pub fn run(
             let client = GalilClient::connect(addr, ecfg.arm.rails.clone())?;
             let mut engine = Engine::new(ecfg, backend, calib, mount, lambda, modulus, client)?;
             let set_clock = &mut |_: &mut GalilClient<std::net::TcpStream>, _| {};
-            let clock = if realtime { Clock::Realtime } else { Clock::Frames };
             drive(
                 &mut engine,
                 &mut source,
                 &mut odometry,
                 &mut boxes,
-                clock,
+                Clock::Realtime,
                 opts.frames,
                 set_clock,
                 halt,
