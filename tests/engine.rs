@@ -472,7 +472,8 @@ fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
                 drop_mid_move: true,
                 ..Default::default()
             },
-            "connection closed",
+            // Closed, reset or a broken pipe, as the timing of the drop falls.
+            "connection closed|Connection reset|Broken pipe",
         ),
     ];
     for (faults, want) in cases {
@@ -488,8 +489,9 @@ fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
         let e = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {})
             .expect_err("the fault ends the run")
             .to_string();
+        let named = want.split('|').any(|w| e.contains(w));
         assert!(
-            e.contains(want) && e.contains("then the safe stop: stopped true"),
+            named && e.contains("then the safe stop: stopped true"),
             "{faults:?}: {e}"
         );
         let log = sim.state.lock().unwrap().log.clone();
