@@ -11,6 +11,7 @@ use crate::backend::Backend;
 use crate::calib::CameraCalibration;
 use crate::check;
 use crate::cloud::CloudConfig;
+use crate::detect::worker::LatestBoxes;
 use crate::error::Result;
 use crate::frame::DepthFrame;
 use crate::io::qsb::Odometer;
@@ -213,18 +214,18 @@ impl<M: MotionController> Engine<M> {
         depth: &DepthFrame,
         count: u32,
         frame: u64,
-        boxes: Option<(u64, &[glam::Vec4], f64)>,
+        boxes: Option<&LatestBoxes>,
         rgb_of: &[glam::Vec2],
         margin: f32,
     ) -> Result<()> {
         let x = self.advance(t, count);
         let (b, shift): (&[glam::Vec4], [f32; 3]) = match boxes {
-            Some((made, boxes, robot_x)) => {
-                let age = frame.saturating_sub(made);
+            Some(l) => {
+                let age = frame.saturating_sub(l.frame);
                 self.stats.box_frames += 1;
                 self.stats.box_age_sum += age;
                 self.stats.box_age_max = self.stats.box_age_max.max(age);
-                (boxes, self.shift_since(robot_x, x))
+                (&l.boxes, self.shift_since(l.robot_x, x))
             }
             None => {
                 self.stats.no_boxes += 1;

@@ -363,6 +363,17 @@ fn eval_detector_through_onnx_runtime() {
     );
 }
 
+/// `frames` frames in real time against `sim`, the truth mask, the CPU backend.
+fn against(sim: &asparagus_vision::io::galil::GalilSim, frames: usize) -> RunOptions {
+    RunOptions {
+        frames,
+        galil: sim.addr.to_string(),
+        detector: "truth".into(),
+        backend: BackendChoice::Cpu,
+        ..Default::default()
+    }
+}
+
 /// The commands the simulator saw after the last move began.
 fn after_last_move(log: &[String]) -> Vec<String> {
     let k = log.iter().rposition(|c| c.starts_with("BG")).map_or(0, |k| k + 1);
@@ -373,13 +384,7 @@ fn after_last_move(log: &[String]) -> Vec<String> {
 fn every_run_ends_with_a_safe_stop_the_controller_sees_last() {
     use asparagus_vision::io::galil::GalilSim;
     let sim = GalilSim::start(0).unwrap();
-    let opts = RunOptions {
-        frames: 20,
-        galil: sim.addr.to_string(),
-        detector: "truth".into(),
-        backend: BackendChoice::Cpu,
-        ..Default::default()
-    };
+    let opts = against(&sim, 20);
     let halt = std::sync::atomic::AtomicBool::new(false);
     let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
     assert!(r.stop.stopped && !r.stop.aborted && r.stop.errors.is_empty(), "{r:?}");
@@ -478,13 +483,7 @@ fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
     ];
     for (faults, want) in cases {
         let sim = GalilSim::with_faults(0, faults.clone()).unwrap();
-        let opts = RunOptions {
-            frames: 3000,
-            galil: sim.addr.to_string(),
-            detector: "truth".into(),
-            backend: BackendChoice::Cpu,
-            ..Default::default()
-        };
+        let opts = against(&sim, 3000);
         let halt = std::sync::atomic::AtomicBool::new(false);
         let e = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {})
             .expect_err("the fault ends the run")

@@ -13,7 +13,7 @@ use std::time::Instant;
 use glam::{Vec2, Vec4};
 use serde::Serialize;
 
-pub use odometry::{FrameCounts, Odometry, SimulatedQsb};
+pub use odometry::{Odometry, SimulatedQsb};
 
 use crate::backend::{Backend, BackendChoice};
 use crate::config::Config;
@@ -474,8 +474,7 @@ fn perceive<M: MotionController>(
             // The newest boxes, wherever the detector has got to; this frame
             // is offered to it afterwards (taken only when it is idle).
             let latest = worker.latest();
-            let newest = latest.as_ref().map(|l| (l.frame, l.boxes.as_slice(), l.robot_x));
-            let r = engine.frame_with_boxes(t, &frame.depth, count, frame.seq, newest, rgb_of, MARGIN);
+            let r = engine.frame_with_boxes(t, &frame.depth, count, frame.seq, latest.as_ref(), rgb_of, MARGIN);
             if let Some(rgb) = frame.rgb.take() {
                 worker.offer(DetectorJob {
                     frame: frame.seq,

@@ -1,6 +1,6 @@
-//! Where the run loop's encoder counts come from: the QSB-D client reading
-//! the encoder simulator on a pseudo-terminal (as a real QSB-D is read), or
-//! the frames' own counts.
+//! Where the run loop's encoder counts come from: the [`Odometry`] trait, and
+//! the QSB-D client reading the encoder simulator on a pseudo-terminal (as a
+//! real QSB-D is read).
 
 use std::sync::{Arc, Mutex};
 
@@ -54,23 +54,5 @@ impl Odometry for SimulatedQsb {
 
     fn report(&self) -> serde_json::Value {
         serde_json::to_value(&self.client.stats).unwrap_or_default()
-    }
-}
-
-/// The frame's own encoder count, modulo `modulus` (recordings that carry it).
-pub struct FrameCounts {
-    pub modulus: u32,
-}
-
-impl Odometry for FrameCounts {
-    fn count(&mut self, frame: &DataFrame) -> Result<u32> {
-        let c = frame
-            .encoder_counts
-            .ok_or_else(|| Error::Frame(format!("frame {}: no encoder count", frame.seq)))?;
-        Ok(c.rem_euclid(self.modulus.max(1) as i64) as u32)
-    }
-
-    fn report(&self) -> serde_json::Value {
-        serde_json::json!({})
     }
 }
