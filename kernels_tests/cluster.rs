@@ -33,6 +33,8 @@ fn gpu_and_cpu_partitions_equal_the_kdtree_oracle() {
     let mut rng = Rng::new(404);
     let tol = 0.02f32;
     let mut cases: Vec<(String, Vec<Vec4>)> = Vec::new();
+    // Cases clustered at another tolerance than κr = 0.02.
+    let mut other_tol: Vec<(String, Vec<Vec4>, f32)> = Vec::new();
     for i in 0..16 {
         let n = [1usize, 2, 255, 257, 1000, 3001, 10_000, 70_001][i % 8];
         let spread = [0.01, 0.05, 0.2, 0.6][i % 4];
@@ -80,10 +82,60 @@ fn gpu_and_cpu_partitions_equal_the_kdtree_oracle() {
             })
             .collect(),
     ));
+    // Tags mixed inside every voxel (points with a tag other than their
+    // voxel's lead's take the exhaustive path), on a dense surface.
+    cases.push((
+        "tags mixed in each voxel".into(),
+        (0..20_000)
+            .map(|i| {
+                Vec4::new(
+                    0.001 * (i % 200) as f32,
+                    0.001 * (i / 200) as f32,
+                    1.0 + 0.0002 * rng.range(-1.0, 1.0) as f32,
+                    1.0 + rng.below(3) as f32,
+                )
+            })
+            .collect(),
+    ));
+    // A dense surface (1 mm grid, a hundred points per 2 cm of it) with a gap
+    // of exactly κr + 1 mm between two halves.
+    cases.push((
+        "dense surface, split".into(),
+        (0..40_000)
+            .map(|i| {
+                let x = 0.001 * (i % 200) as f32;
+                Vec4::new(if x < 0.1 { x } else { x + 0.021 }, 0.001 * (i / 200) as f32, 1.0, 1.0)
+            })
+            .collect(),
+    ));
+    // Points on the voxel faces: multiples of the voxel edge.
+    let edge = tol * asparagus_vision::cpu::cluster::VOXEL_FRACTION;
+    cases.push((
+        "points on voxel faces".into(),
+        (0..4096)
+            .map(|i| {
+                Vec4::new(
+                    edge * (i % 16) as f32,
+                    edge * ((i / 16) % 16) as f32,
+                    edge * (i / 256) as f32,
+                    1.0,
+                )
+            })
+            .collect(),
+    ));
+    for (t, spread) in [(0.5f32, 0.6), (0.002, 0.05), (0.05, 0.2)] {
+        other_tol.push((format!("κr {t}"), blobs(&mut rng, 5000, spread, 4), t));
+    }
     assert!(cases.len() >= 20);
-    for (name, pts) in &cases {
+    let cases = cases
+        .into_iter()
+        .map(|(n, p)| (n, p, tol))
+        .chain(other_tol)
+        .collect::<Vec<_>>();
+    for (name, pts, tol) in &cases {
+        let (pts, tol) = (pts, *tol);
         let origin = min_corner(pts);
-        let cpu = cluster_voxel(pts, tol, origin);
+        let cpu = cluster_voxel(pts, tol, origin).unwrap();
         let gpu_labels = k.labels(ctx, pts, tol, origin).unwrap();
         assert_eq!(gpu_labels, cpu, "{name}: GPU and CPU labels");
         let oracle = cluster_kdtree(pts, tol, 1, usize::MAX);
@@ -97,6 +149,9 @@ fn gpu_and_cpu_partitions_equal_the_kdtree_oracle() {
             "spacing below tolerance" => assert_eq!(oracle.len(), 1, "a chain closer than κr links"),
             "spacing above tolerance" => assert_eq!(oracle.len(), 300, "a chain farther than κr does not"),
             "box tags" => assert_eq!(oracle.len(), 3, "a cluster never spans two tags"),
+            "tags mixed in each voxel" => assert_eq!(oracle.len(), 3, "one cluster per tag"),
+            "dense surface, split" => assert_eq!(oracle.len(), 2, "a gap wider than κr splits"),
+            "points on voxel faces" => assert_eq!(oracle.len(), 1),
             _ => {}
         }
     }

@@ -31,7 +31,7 @@ fn gpu_selection_matches_cpu() {
                 ));
             }
         }
-        let roots = cpu::cluster::cluster_voxel(&pts, 0.02, cpu::cluster::min_corner(&pts));
+        let roots = cpu::cluster::cluster_voxel(&pts, 0.02, cpu::cluster::min_corner(&pts)).unwrap();
         let mut sizes = vec![0u32; n];
         for &r in &roots {
             sizes[r as usize] += 1;
@@ -87,7 +87,11 @@ fn gpu_selection_matches_cpu() {
         assert_eq!(&info[5..8], &[sel.kept, 1, 1], "case {case}: spear_model grid");
         assert_eq!(
             &info[2..5],
-            &[(n as u32).div_ceil(256), 27, 1],
+            &[
+                (n as u32).div_ceil(256),
+                asparagus_vision::gpu::cluster::LINK_OFFSETS,
+                1
+            ],
             "case {case}: link grid (largest voxel 123)"
         );
         let o = cpu::cluster_select::origin(&pts);

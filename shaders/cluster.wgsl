@@ -1,20 +1,29 @@
 //! cluster: Euclidean cluster extraction (thesis section 3.6; PCL's
 //! EuclideanClusterExtraction semantics) by voxel hashing and lock-free
-//! union-find. Points are hashed into voxels of edge κr (an open-addressing
-//! table built with atomics), every pair in neighbouring voxels is tested
-//! exactly (dx² + dy² + dz² < κr², and the same w: a box tag after the
-//! detector's mask, 1 otherwise), and unions hook the larger root under the
-//! smaller, so every label ends as the smallest index of its cluster — the
-//! same labels as the CPU twin (src/cpu/cluster.rs::cluster_voxel).
+//! union-find, at a cost that does not grow with density. Points are hashed
+//! into voxels a hair under κr/√3 wide (an open-addressing table built with
+//! atomics), so two points of one voxel are always closer than κr: each is
+//! joined to its voxel's smallest index (its *lead*) after one test. A
+//! point whose tag (w) differs from its lead's is tested against its voxel's
+//! points of the same tag instead. Between a point and each of the 62
+//! forward neighbour voxels (up to two away per axis) the scan stops at the
+//! first close point of the same tag, or at once when the point and that
+//! voxel's lead already share a root, or when the voxel's cell lies farther
+//! than κr. The test is exact (dx² + dy² + dz² < κr², and the same w: a box
+//! tag after the detector's mask, 1 otherwise) and unions hook the larger
+//! root under the smaller, so every label ends as the smallest index of its
+//! cluster — the same labels as the CPU twin
+//! (src/cpu/cluster.rs::cluster_voxel).
 //! Entry points, in order: init, insert, scan, scatter, link, compress.
-//! `link`'s grid: x over points, y over the 27 neighbour voxels, z over
-//! chunks of CHUNK members, so no loop runs more than CHUNK times.
+//! `link`'s grid: x over points, y over the voxel itself (0) and the 62
+//! forward offsets, z over chunks of CHUNK members, so no loop runs more
+//! than CHUNK times.
 //!
 //! Bindings (= host bind-group order):
 //!   @binding(0) params: uniform ClusterParams
 //!   @binding(1) points: array<vec4<f32>>
 //!   @binding(2) keys: array<atomic<u32>> (table; 0 = empty, else voxel key + 1)
-//!   @binding(3) slots: array<atomic<u32>> (count | start | fill, table_size each)
+//!   @binding(3) slots: array<atomic<u32>> (count | start | fill | !lead, table_size each)
 //!   @binding(4) aux: array<u32> (point's slot | items sorted by slot, n_points each)
 //!   @binding(5) uf: array<atomic<u32>> (parent | size, n_points each)
 //!   @binding(6) stats: array<atomic<u32>> (0: largest voxel count, 1: keys out of range)
@@ -28,7 +37,8 @@ struct ClusterParams {
     _pad1: u32,
     origin: vec4<f32>,
     r2: f32,
-    inv_tol: f32,
+    /// 1 / voxel edge (κr · src/cpu/cluster.rs::VOXEL_FRACTION).
+    inv_edge: f32,
     _pad2: u32,
     _pad3: u32,
 }
@@ -46,18 +56,31 @@ const CHUNK: u32 = 2048u;
 
 fn cell(p: vec4<f32>) -> vec3<i32> {
     return vec3<i32>(
-        i32(floor((p.x - params.origin.x) * params.inv_tol)),
-        i32(floor((p.y - params.origin.y) * params.inv_tol)),
-        i32(floor((p.z - params.origin.z) * params.inv_tol)),
+        i32(floor((p.x - params.origin.x) * params.inv_edge)),
+        i32(floor((p.y - params.origin.y) * params.inv_edge)),
+        i32(floor((p.z - params.origin.z) * params.inv_edge)),
     );
 }
 
+/// Voxel keys: 11 bits of x, 11 of y, 10 of z (src/gpu/cluster.rs::MAX_CELL).
 fn in_range(c: vec3<i32>) -> bool {
-    return all(c >= vec3<i32>(0)) && all(c <= vec3<i32>(1023));
+    return all(c >= vec3<i32>(0)) && all(c <= vec3<i32>(2047, 2047, 1023));
 }
 
 fn pack(c: vec3<i32>) -> u32 {
-    return u32(c.x) | (u32(c.y) << 10u) | (u32(c.z) << 20u);
+    return u32(c.x) | (u32(c.y) << 11u) | (u32(c.z) << 22u);
+}
+
+/// Offset k of −2..=2 per axis, k = (dx+2) + 5(dy+2) + 25(dz+2) (62: none).
+fn offset(k: u32) -> vec3<i32> {
+    return vec3<i32>(i32(k % 5u) - 2, i32((k / 5u) % 5u) - 2, i32(k / 25u) - 2);
+}
+
+fn close(p: vec4<f32>, q: vec4<f32>) -> bool {
+    let dx = p.x - q.x;
+    let dy = p.y - q.y;
+    let dz = p.z - q.z;
+    return dx * dx + dy * dy + dz * dz < params.r2 && p.w == q.w;
 }
 
 /// Slot of voxel `key`, or 0xffffffff when it is not in the table.
@@ -145,6 +168,11 @@ fn insert(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups
     aux[i] = s;
     let count = atomicAdd(&slots[s], 1u) + 1u;
     atomicMax(&stats[0], count);
+    atomicMax(&slots[3u * params.table_size + s], ~i); // the lead: the smallest index
+}
+
+fn lead_of(s: u32) -> u32 {
+    return ~atomicLoad(&slots[3u * params.table_size + s]);
 }
 
 var<workgroup> wg_sums: array<u32, 256>;
@@ -204,33 +232,62 @@ fn link(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wi
     if !in_range(c) {
         return;
     }
-    let o = vec3<i32>(i32(wid.y % 3u) - 1, i32((wid.y / 3u) % 3u) - 1, i32(wid.y / 9u) - 1);
-    let nc = c + o;
+    let t = params.table_size;
+    if wid.y == 0u {
+        // The point's own voxel: joined to the lead after one test, or, with
+        // another tag (or, beyond the rounding the edge allows for, too far
+        // from it), tested against every member of its tag.
+        let s = aux[i];
+        let lead = lead_of(s);
+        if lead == i {
+            return;
+        }
+        if close(p, points[lead]) {
+            if wid.z == 0u {
+                unite(i, lead);
+            }
+            return;
+        }
+        let count = atomicLoad(&slots[s]);
+        let first = wid.z * CHUNK;
+        let base = params.n_points + atomicLoad(&slots[t + s]);
+        let last = min(count, first + CHUNK);
+        for (var k = first; k < last; k = k + 1u) {
+            let j = aux[base + k];
+            if j != i && close(p, points[j]) {
+                unite(i, j);
+            }
+        }
+        return;
+    }
+    let nc = c + offset(62u + wid.y);
     if !in_range(nc) {
+        return;
+    }
+    // Skip a cell farther than κr (with room for the cells' rounding).
+    let edge = 1.0 / params.inv_edge;
+    let lo = params.origin.xyz + vec3<f32>(nc) * edge;
+    let gap = max(max(lo - p.xyz, p.xyz - (lo + vec3<f32>(edge))), vec3<f32>(0.0));
+    if dot(gap, gap) > params.r2 * 1.01 {
         return;
     }
     let s = lookup(pack(nc));
     if s == 0xffffffffu {
         return;
     }
-    let t = params.table_size;
     let count = atomicLoad(&slots[s]);
     let first = wid.z * CHUNK;
-    if first >= count {
+    if first >= count || find(i) == find(lead_of(s)) {
         return;
     }
+    // One close point of the tag joins the point to all of that voxel's.
     let base = params.n_points + atomicLoad(&slots[t + s]);
     let last = min(count, first + CHUNK);
     for (var k = first; k < last; k = k + 1u) {
         let j = aux[base + k];
-        if j > i {
-            let q = points[j];
-            let dx = p.x - q.x;
-            let dy = p.y - q.y;
-            let dz = p.z - q.z;
-            if dx * dx + dy * dy + dz * dz < params.r2 && p.w == q.w {
-                unite(i, j);
-            }
+        if close(p, points[j]) {
+            unite(i, j);
+            return;
         }
     }
 }

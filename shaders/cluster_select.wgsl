@@ -109,7 +109,7 @@ fn origin() {
 @compute @workgroup_size(1)
 fn link_args() {
     atomicStore(&info.link_args[0], (params.n_points + WG_SIZE - 1u) / WG_SIZE);
-    atomicStore(&info.link_args[1], 27u);
+    atomicStore(&info.link_args[1], 63u); // src/gpu/cluster.rs::LINK_OFFSETS
     atomicStore(&info.link_args[2], max((atomicLoad(&info.largest_voxel) + CHUNK - 1u) / CHUNK, 1u));
 }
 

@@ -65,7 +65,7 @@ pub fn extract_with(
     let origin = cpu::cluster::min_corner(points);
     match backend {
         Backend::Cpu => {
-            work.run(points, cfg.tolerance, origin);
+            work.run(points, cfg.tolerance, origin)?;
             Ok(cpu::cluster::clusters_from_labels(
                 &work.labels,
                 cfg.min_size,

@@ -88,12 +88,12 @@ pub struct ClusterParams {
     pub origin: [f32; 4],
     /// κr².
     pub r2: f32,
-    /// 1 / κr.
-    pub inv_tol: f32,
+    /// 1 / voxel edge (κr · `cpu::cluster::VOXEL_FRACTION`).
+    pub inv_edge: f32,
     pub _pad2: u32,
     pub _pad3: u32,
 }
-shader_struct!(ClusterParams in "cluster" { n_points, table_size, _pad0, _pad1, origin, r2, inv_tol, _pad2, _pad3 });
+shader_struct!(ClusterParams in "cluster" { n_points, table_size, _pad0, _pad1, origin, r2, inv_edge, _pad2, _pad3 });
 
 /// Uniform of `cp_filter` (keep in sync with `shaders/cp_filter.wgsl`).
 #[repr(C)]

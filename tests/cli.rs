@@ -4,6 +4,7 @@
 use std::process::Command;
 
 const FRAME: &str = "data/depth_frames/pcl_openni_2012/frame_20121214T142256.332395_depth.tiff";
+const MILK: &str = "data/pcl_tutorial_scans/milk_cartoon_all_small_clorox.pcd";
 
 mod common;
 use common::{json, run};
@@ -247,11 +248,76 @@ fn bad_input_is_an_error_naming_the_limit_not_a_crash() {
             vec!["cloud", "--depth", FRAME, "--calib", calib.to_str().unwrap()],
             "must be in [1, 1000000] pixels",
         ),
+        (
+            vec!["cluster", "--input", MILK, "--tolerance", "1e-30", "--backend", "cpu"],
+            "the CPU grid holds 1073741824 voxels a side",
+        ),
+        (
+            vec!["cluster", "--input", MILK, "--tolerance", "1e-30", "--backend", "gpu"],
+            "the GPU grid holds 2048 x 2048 x 1024",
+        ),
     ];
     for (args, want) in cases {
-        let (ok, _, err) = run(&args);
-        assert!(!ok && err.contains(want), "{args:?}: {err}");
+        let t = std::time::Instant::now();
+        let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+            .args(&args)
+            .env("RUST_BACKTRACE", "0")
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        let secs = t.elapsed().as_secs_f64();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            matches!(out.status.code(), Some(1 | 2)),
+            "{args:?}: {:?}: {err}",
+            out.status
+        );
+        assert!(err.contains(want), "{args:?}: {err}");
         assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert!(secs < 10.0, "{args:?}: {secs:.1} s");
+    }
+    // The largest resident set of any child of this test binary so far.
+    assert!(children_max_rss_kb() < 1 << 20, "{} kB", children_max_rss_kb());
+}
+
+/// The largest resident set (kB) of the children this process has waited for.
+fn children_max_rss_kb() -> i64 {
+    let mut u = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage fills the struct it is given.
+    unsafe {
+        assert_eq!(libc::getrusage(libc::RUSAGE_CHILDREN, u.as_mut_ptr()), 0);
+        u.assume_init().ru_maxrss
+    }
+}
+
+/// Clustering cannot go quadratic: one voxel of all 44,618 points (κr = 20 m)
+/// and voxels a few points wide (κr = 3 mm) finish at once on both backends
+/// (the all-pairs voxels took over a minute at 20 m).
+#[test]
+fn clustering_at_any_tolerance_finishes_at_once() {
+    for backend in ["cpu", "gpu"] {
+        for (tol, max) in [("20", "100000"), ("0.003", "25000")] {
+            let t = std::time::Instant::now();
+            let v = json(&[
+                "cluster",
+                "--input",
+                MILK,
+                "--tolerance",
+                tol,
+                "--max",
+                max,
+                "--backend",
+                backend,
+                "--json",
+            ]);
+            let secs = t.elapsed().as_secs_f64();
+            let sizes = v["clusters"].as_array().unwrap();
+            if tol == "20" {
+                assert_eq!(sizes.len(), 1, "{backend}: one cluster of everything: {v}");
+                assert_eq!(sizes[0], v["points_after_plane"], "{backend}: {v}");
+            }
+            assert!(secs < 10.0, "{backend} κr {tol}: {secs:.1} s");
+        }
     }
 }
 

@@ -6,16 +6,20 @@
 //! Two implementations with the same neighbour test — squared distance
 //! dx² + dy² + dz² (f32, in that order) strictly below κr² —:
 //! - [`cluster_kdtree`]: the thesis' steps 1-6 with a kd-tree (the oracle);
-//! - [`cluster_voxel`]: the CPU backend and the GPU kernel's twin: points
-//!   hashed into voxels of edge κr, every pair in neighbouring voxels tested
-//!   exactly, union-find with roots at the smallest index (so the labels,
-//!   not only the partition, are the same on both backends).
+//! - [`cluster_voxel`]: the CPU backend and the GPU kernel's twin, whose
+//!   cost does not grow with density: voxels a hair under κr/√3 wide, so the
+//!   points of one voxel are joined without pair tests, and two neighbouring
+//!   voxels are joined by the first close pair found (none when they already
+//!   share a root); union-find with roots at the smallest index, so the
+//!   labels, not only the partition, are the same on both backends.
 
 use std::collections::HashMap;
-use std::sync::atomic::{AtomicU32, Ordering};
+use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 
 use glam::Vec4;
 use rayon::prelude::*;
+
+use crate::error::{Error, Result};
 
 /// The neighbour test shared by every implementation (and the shader):
 /// closer than κr, and the same `w`. A cloud's points all have w = 1 (PCL's
@@ -81,15 +85,25 @@ pub fn cluster_kdtree(points: &[Vec4], tolerance: f32, min: usize, max: usize) -
     sort_clusters(clusters)
 }
 
-/// Voxel of a point: floor((p − origin) / κr) per axis.
+/// Voxel edge as a fraction of κr: a hair under 1/√3, so any two points in
+/// one voxel are closer than κr even after their voxel coordinates are
+/// rounded (docs/stages.md, "Clustering"). Points sharing a voxel are joined
+/// without pair tests; neighbours lie up to two voxels away per axis.
+pub const VOXEL_FRACTION: f32 = 0.576_786_4; // (1/√3)·(1 − 2⁻¹⁰)
+
+/// Voxel coordinates the CPU twin holds per axis (the cloud's extent over
+/// the voxel edge); a wider cloud, or a smaller κr, is an error naming both.
+pub const MAX_CPU_CELLS: f64 = (1u64 << 30) as f64;
+
+/// Voxel offsets −2..=2 per axis, numbered k = (dx+2) + 5(dy+2) + 25(dz+2):
+/// 62 is the voxel itself, 63..125 the forward half (the shader's numbering).
 #[inline]
-pub fn voxel(p: Vec4, origin: [f32; 3], inv_tol: f32) -> [i32; 3] {
-    [
-        ((p.x - origin[0]) * inv_tol).floor() as i32,
-        ((p.y - origin[1]) * inv_tol).floor() as i32,
-        ((p.z - origin[2]) * inv_tol).floor() as i32,
-    ]
+pub fn offset(k: u32) -> [i32; 3] {
+    [(k % 5) as i32 - 2, ((k / 5) % 5) as i32 - 2, (k / 25) as i32 - 2]
 }
+
+/// The first forward offset (k = 63) and one past the last.
+pub const FORWARD: std::ops::Range<u32> = 63..125;
 
 /// Root of `x`, halving the path on the way (any ancestor is a valid parent,
 /// so the racy store is safe; roots only move by `union`'s CAS).
@@ -124,50 +138,41 @@ fn union(parent: &[AtomicU32], a: u32, b: u32) {
 
 /// Component label of every point: the smallest index in its cluster.
 /// `origin` is the voxel grid's origin (the cloud's minimum corner).
-pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Vec<u32> {
+pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Result<Vec<u32>> {
     let mut work = VoxelWork::default();
-    work.run(points, tolerance, origin);
-    work.labels
+    work.run(points, tolerance, origin)?;
+    Ok(work.labels)
 }
 
-/// Voxel neighbours paired from one side: every voxel is paired once with
-/// itself and with these 13 (the other 13 of its 26 see it from their side).
-const FORWARD: [[i32; 3]; 13] = [
-    [1, 0, 0],
-    [-1, 1, 0],
-    [0, 1, 0],
-    [1, 1, 0],
-    [-1, -1, 1],
-    [0, -1, 1],
-    [1, -1, 1],
-    [-1, 0, 1],
-    [0, 0, 1],
-    [1, 0, 1],
-    [-1, 1, 1],
-    [0, 1, 1],
-    [1, 1, 1],
-];
-
 const EMPTY: u32 = u32::MAX;
+
+/// A voxel's key: its cell and the w (box tag) bits of its points, so a
+/// voxel never mixes tags and [`close`]'s `w` test holds inside it.
+type Key = ([i32; 3], u32);
 
 /// The buffers of [`cluster_voxel`], reused frame after frame: once they have
 /// held the largest cloud, a run allocates nothing.
 ///
-/// Points are bucketed by voxel through an open-addressing hash table
-/// (voxels numbered in order of first appearance), counting-sorted so each
-/// voxel's points lie together (ascending index), then every voxel is paired
-/// with itself and its 13 forward neighbours in parallel and each pair of
-/// points closer than κr is united (lock-free union-find, roots at the
-/// smallest index). The kernel walks all 27 neighbours per point instead;
-/// the labels are the same: the smallest index of each connected component.
+/// Points are bucketed by (voxel, tag) through an open-addressing hash table
+/// (voxels numbered in order of first appearance) and counting-sorted so
+/// each voxel's points lie together in ascending index. A voxel whose
+/// points' bounding box has a diagonal under κr (every voxel, but for
+/// rounding at absurd scales) is *compact*: its points are one component
+/// outright. Then every voxel is paired, in parallel, with its forward
+/// neighbours: boxes farther apart than κr are skipped; two compact voxels
+/// already under one root are skipped; otherwise points are tested until
+/// the first close pair (compact) or exhaustively (not compact).
 #[derive(Default)]
 pub struct VoxelWork {
     /// Hash slots: a voxel number or EMPTY.
     table: Vec<u32>,
-    /// Per voxel: key, then first point (into `order`), count.
-    keys: Vec<[i32; 3]>,
+    /// Per voxel: key, first point (into `order`), count, bounds, compact.
+    keys: Vec<Key>,
     start: Vec<u32>,
     count: Vec<u32>,
+    lo: Vec<[f32; 3]>,
+    hi: Vec<[f32; 3]>,
+    compact: Vec<bool>,
     /// Voxel of each point.
     voxel_of: Vec<u32>,
     /// Points in voxel order, and their coordinates.
@@ -175,18 +180,33 @@ pub struct VoxelWork {
     xs: Vec<f32>,
     ys: Vec<f32>,
     zs: Vec<f32>,
-    ws: Vec<f32>,
     parent: Vec<AtomicU32>,
+    /// Pair tests the last run made (the work bound the tests check).
+    pair_tests: AtomicU64,
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
 }
 
 #[inline]
-fn slot_of(k: [i32; 3], mask: usize) -> usize {
-    let h = (k[0] as u32 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (k[1] as u32 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-        ^ (k[2] as u32 as u64).wrapping_mul(0x1656_67B1_9E37_79F9);
+fn slot_of(k: Key, mask: usize) -> usize {
+    let h = (k.0[0] as u32 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        ^ (k.0[1] as u32 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
+        ^ (k.0[2] as u32 as u64).wrapping_mul(0x1656_67B1_9E37_79F9)
+        ^ (k.1 as u64).wrapping_mul(0x27D4_EB2F_1656_67C5);
     ((h ^ (h >> 29)) as usize) & mask
+}
+
+/// Squared distance between two boxes (0 when they overlap), in f64.
+#[inline]
+fn box_gap2(alo: [f32; 3], ahi: [f32; 3], blo: [f32; 3], bhi: [f32; 3]) -> f64 {
+    (0..3)
+        .map(|k| {
+            let g = (blo[k] as f64 - ahi[k] as f64)
+                .max(alo[k] as f64 - bhi[k] as f64)
+                .max(0.0);
+            g * g
+        })
+        .sum()
 }
 
 impl VoxelWork {
@@ -195,6 +215,11 @@ impl VoxelWork {
         let mut w = VoxelWork::default();
         w.reserve(points);
         w
+    }
+
+    /// Pair tests (squared distances) the last run computed.
+    pub fn pair_tests(&self) -> u64 {
+        self.pair_tests.load(Ordering::Relaxed)
     }
 
     fn reserve(&mut self, n: usize) {
@@ -211,17 +236,21 @@ impl VoxelWork {
         ] {
             v.reserve(n.saturating_sub(v.len()));
         }
-        for v in [&mut self.xs, &mut self.ys, &mut self.zs, &mut self.ws] {
+        for v in [&mut self.xs, &mut self.ys, &mut self.zs] {
+            v.reserve(n.saturating_sub(v.len()));
+        }
+        for v in [&mut self.lo, &mut self.hi] {
             v.reserve(n.saturating_sub(v.len()));
         }
         self.keys.reserve(n.saturating_sub(self.keys.len()));
+        self.compact.reserve(n.saturating_sub(self.compact.len()));
         if self.parent.len() < n {
             let k = self.parent.len();
             self.parent.extend((k..n).map(|_| AtomicU32::new(0)));
         }
     }
 
-    fn find_voxel(&self, k: [i32; 3], mask: usize) -> Option<u32> {
+    fn find_voxel(&self, k: Key, mask: usize) -> Option<u32> {
         let mut s = slot_of(k, mask);
         loop {
             let v = self.table[s];
@@ -235,11 +264,17 @@ impl VoxelWork {
         }
     }
 
-    /// Label the components of `points` into `self.labels`.
-    pub fn run(&mut self, points: &[Vec4], tolerance: f32, origin: [f32; 3]) {
+    /// Label the components of `points` into `self.labels`. An error when κr
+    /// is not a positive number, a point is not finite, or the cloud spans
+    /// more than [`MAX_CPU_CELLS`] voxels along an axis.
+    pub fn run(&mut self, points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Result<()> {
+        if !(tolerance > 0.0 && tolerance.is_finite()) {
+            return Err(Error::Config(format!("cluster tolerance {tolerance} must be positive")));
+        }
         let n = points.len();
         self.reserve(n);
-        let inv = 1.0 / tolerance;
+        let edge = tolerance as f64 * VOXEL_FRACTION as f64;
+        let inv = 1.0 / edge;
         let r2 = tolerance * tolerance;
         let slots = (2 * n).next_power_of_two().max(16);
         let mask = slots - 1;
@@ -247,9 +282,27 @@ impl VoxelWork {
         self.keys.clear();
         self.count.clear();
         self.voxel_of.clear();
+        self.pair_tests.store(0, Ordering::Relaxed);
         // Bucket: number the voxels in order of first appearance.
-        for p in points {
-            let k = voxel(*p, origin, inv);
+        for (i, p) in points.iter().enumerate() {
+            let mut cell = [0i32; 3];
+            for (a, (c, o)) in [p.x, p.y, p.z].into_iter().zip(origin).enumerate() {
+                let t = ((c as f64 - o as f64) * inv).floor();
+                if !(0.0..MAX_CPU_CELLS).contains(&t) {
+                    return Err(if c.is_finite() {
+                        Error::Frame(format!(
+                            "cluster: point {i} lies {t:.1e} voxels from the grid's origin along {}; the CPU grid \
+                             holds {MAX_CPU_CELLS:.0} voxels a side, each κr·{VOXEL_FRACTION} = {edge:.1e} m \
+                             (κr = {tolerance:e} m): raise the tolerance",
+                            ["x", "y", "z"][a]
+                        ))
+                    } else {
+                        Error::Frame(format!("cluster: point {i} is not finite ({c})"))
+                    });
+                }
+                cell[a] = t as i32;
+            }
+            let k = (cell, p.w.to_bits());
             let mut s = slot_of(k, mask);
             let v = loop {
                 let v = self.table[s];
@@ -289,53 +342,115 @@ impl VoxelWork {
         self.xs.clear();
         self.ys.clear();
         self.zs.clear();
-        self.ws.clear();
         for &i in &self.order {
             let p = points[i as usize];
             self.xs.push(p.x);
             self.ys.push(p.y);
             self.zs.push(p.z);
-            self.ws.push(p.w);
         }
-        for (i, a) in self.parent[..n].iter_mut().enumerate() {
-            *a.get_mut() = i as u32;
+        // Bounds, compactness, and the compact voxels' unions (every member
+        // under the first, the voxel's smallest index).
+        self.lo.clear();
+        self.hi.clear();
+        self.compact.clear();
+        let r2_64 = r2 as f64;
+        for v in 0..self.keys.len() {
+            let (s0, e0) = (self.start[v] as usize, (self.start[v] + self.count[v]) as usize);
+            let mut lo = [f32::INFINITY; 3];
+            let mut hi = [f32::NEG_INFINITY; 3];
+            for a in s0..e0 {
+                for (k, c) in [self.xs[a], self.ys[a], self.zs[a]].into_iter().enumerate() {
+                    lo[k] = lo[k].min(c);
+                    hi[k] = hi[k].max(c);
+                }
+            }
+            // Every pair's f32 test passes when the box's diagonal, exact in
+            // f64, is this far under κr² (the test's rounding is ~4 ulp).
+            let diag2: f64 = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum();
+            let compact = e0 - s0 == 1 || (!f32::from_bits(self.keys[v].1).is_nan() && diag2 < r2_64 * (1.0 - 1e-6));
+            self.lo.push(lo);
+            self.hi.push(hi);
+            self.compact.push(compact);
+            let first = self.order[s0];
+            for a in s0..e0 {
+                let i = self.order[a];
+                *self.parent[i as usize].get_mut() = if compact { first } else { i };
+            }
         }
         let this = &*self;
         let parent = &this.parent[..n];
+        let test = |a: usize, b: usize| {
+            let (dx, dy, dz) = (
+                this.xs[a] - this.xs[b],
+                this.ys[a] - this.ys[b],
+                this.zs[a] - this.zs[b],
+            );
+            dx * dx + dy * dy + dz * dz < r2
+        };
+        // A box gap this far over κr² rules out a pair passing the f32 test.
+        let reach2 = r2_64 * (1.0 + 1e-5);
         (0..this.keys.len()).into_par_iter().with_min_len(64).for_each(|v| {
-            let key = this.keys[v];
+            let (cell, w) = this.keys[v];
             let (s0, e0) = (this.start[v] as usize, (this.start[v] + this.count[v]) as usize);
-            let pair = |s1: usize, e1: usize, same: bool| {
+            if f32::from_bits(w).is_nan() {
+                return; // a NaN tag matches nothing (close's w test)
+            }
+            let mut tests = 0u64;
+            if !this.compact[v] {
                 for a in s0..e0 {
-                    let (ax, ay, az, aw) = (this.xs[a], this.ys[a], this.zs[a], this.ws[a]);
-                    let from = if same { a + 1 } else { s1 };
-                    for b in from..e1 {
-                        let (dx, dy, dz) = (ax - this.xs[b], ay - this.ys[b], az - this.zs[b]);
-                        if dx * dx + dy * dy + dz * dz < r2 && aw == this.ws[b] {
+                    for b in a + 1..e0 {
+                        tests += 1;
+                        if test(a, b) {
                             union(parent, this.order[a], this.order[b]);
                         }
                     }
                 }
-            };
-            pair(s0, e0, true);
-            for o in FORWARD {
-                if let Some(u) = this.find_voxel(
-                    [
-                        key[0].wrapping_add(o[0]),
-                        key[1].wrapping_add(o[1]),
-                        key[2].wrapping_add(o[2]),
-                    ],
-                    mask,
-                ) {
-                    let s1 = this.start[u as usize] as usize;
-                    pair(s1, s1 + this.count[u as usize] as usize, false);
+            }
+            for k in FORWARD {
+                let o = offset(k);
+                let key = ([cell[0] + o[0], cell[1] + o[1], cell[2] + o[2]], w);
+                let Some(u) = this.find_voxel(key, mask) else { continue };
+                let u = u as usize;
+                if box_gap2(this.lo[v], this.hi[v], this.lo[u], this.hi[u]) > reach2 {
+                    continue;
+                }
+                let (s1, e1) = (this.start[u] as usize, (this.start[u] + this.count[u]) as usize);
+                if this.compact[v] && this.compact[u] {
+                    // One close pair joins the two components.
+                    if find(parent, this.order[s0]) == find(parent, this.order[s1]) {
+                        continue;
+                    }
+                    'scan: for a in s0..e0 {
+                        let pa = [this.xs[a], this.ys[a], this.zs[a]];
+                        if box_gap2(pa, pa, this.lo[u], this.hi[u]) > reach2 {
+                            continue;
+                        }
+                        for b in s1..e1 {
+                            tests += 1;
+                            if test(a, b) {
+                                union(parent, this.order[a], this.order[b]);
+                                break 'scan;
+                            }
+                        }
+                    }
+                } else {
+                    for a in s0..e0 {
+                        for b in s1..e1 {
+                            tests += 1;
+                            if test(a, b) {
+                                union(parent, this.order[a], this.order[b]);
+                            }
+                        }
+                    }
                 }
             }
+            this.pair_tests.fetch_add(tests, Ordering::Relaxed);
         });
         let mut labels = std::mem::take(&mut self.labels);
         labels.clear();
         labels.extend((0..n as u32).map(|i| find(&self.parent[..n], i)));
         self.labels = labels;
+        Ok(())
     }
 }
 
@@ -361,4 +476,69 @@ pub fn min_corner(points: &[Vec4]) -> [f32; 3] {
     points
         .iter()
         .fold([f32::INFINITY; 3], |m, p| [m[0].min(p.x), m[1].min(p.y), m[2].min(p.z)])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(n: usize, step: f32) -> Vec<Vec4> {
+        (0..n)
+            .map(|i| Vec4::new(step * (i % 300) as f32, step * (i / 300) as f32, 1.0, 1.0))
+            .collect()
+    }
+
+    /// The work stays linear in the points however dense the cloud or wide
+    /// κr: under 16 pair tests per point (0.3 on the 1 mm grid, 7 on the
+    /// 0.2 mm one, whose 2 cm voxels hold 400 and 10,000 points).
+    #[test]
+    fn pair_tests_do_not_grow_with_density() {
+        let mut w = VoxelWork::default();
+        for (pts, tol) in [
+            (grid(90_000, 0.001), 0.02f32), // a dense surface
+            (grid(90_000, 0.0002), 0.02),   // five times denser
+            (grid(90_000, 0.001), 20.0),    // everything in one voxel
+            (grid(90_000, 0.001), 0.00101), // about a point per voxel
+        ] {
+            w.run(&pts, tol, min_corner(&pts)).unwrap();
+            let per_point = w.pair_tests() as f64 / pts.len() as f64;
+            assert!(per_point < 16.0, "κr {tol}: {per_point} pair tests per point");
+            let roots = w.labels.iter().enumerate().filter(|&(i, &l)| i as u32 == l).count();
+            assert_eq!(roots, 1, "κr {tol}: one connected grid");
+        }
+    }
+
+    /// A compact voxel is one component only when its points are close: a
+    /// grid spaced just over κr stays apart, one just under joins.
+    #[test]
+    fn spacing_just_over_tolerance_stays_apart() {
+        let mut w = VoxelWork::default();
+        for (step, want) in [(0.020_01f32, 900), (0.019_99, 1)] {
+            let pts = grid(900, step);
+            w.run(&pts, 0.02, min_corner(&pts)).unwrap();
+            let roots = w.labels.iter().enumerate().filter(|&(i, &l)| i as u32 == l).count();
+            assert_eq!(roots, want, "step {step}");
+            assert_eq!(
+                clusters_from_labels(&w.labels, 1, usize::MAX),
+                cluster_kdtree(&pts, 0.02, 1, usize::MAX)
+            );
+        }
+    }
+
+    #[test]
+    fn a_grid_wider_than_the_cpu_holds_is_an_error_naming_the_limit() {
+        let pts = grid(10, 0.01);
+        let e = cluster_voxel(&pts, 1e-30, min_corner(&pts)).unwrap_err().to_string();
+        assert!(
+            e.contains("1073741824 voxels a side") && e.contains("raise the tolerance"),
+            "{e}"
+        );
+        for t in [0.0, -0.02, f32::NAN, f32::INFINITY] {
+            assert!(cluster_voxel(&pts, t, min_corner(&pts)).is_err(), "κr {t}");
+        }
+        let mut bad = pts.clone();
+        bad[3].x = f32::INFINITY;
+        let e = cluster_voxel(&bad, 0.02, [0.0; 3]).unwrap_err().to_string();
+        assert!(e.contains("point 3 is not finite"), "{e}");
+    }
 }

@@ -3,6 +3,7 @@
 
 use glam::Vec4;
 
+use crate::cpu::cluster::VOXEL_FRACTION;
 use crate::error::{Error, Result};
 use crate::gpu::context::{GpuContext, MAX_GROUPS_PER_DIM, WG_SIZE};
 use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, uniform, Bind, Kernel};
@@ -11,8 +12,15 @@ use crate::layout::ClusterParams;
 /// Members each `link` invocation scans (keep in sync with the shader).
 pub const CHUNK: u32 = 2048;
 
-/// The largest voxel coordinate a key can hold (10 bits per axis, one spare for neighbours).
-pub const MAX_CELL: f32 = 1022.0;
+/// `link`'s y grid: the point's own voxel and the 62 forward offsets (keep in
+/// sync with both shaders' `link` grids).
+pub const LINK_OFFSETS: u32 = 63;
+
+/// The largest voxel coordinate a key holds per axis (11, 11 and 10 bits).
+pub const MAX_CELL: [f32; 3] = [2047.0, 2047.0, 1023.0];
+
+/// The grid's size, for messages.
+pub const GRID: &str = "2048 x 2048 x 1024";
 
 pub struct Cluster {
     pub kernel: Kernel,
@@ -40,15 +48,22 @@ impl Cluster {
         if !(tolerance > 0.0) {
             return Err(Error::Config(format!("cluster tolerance {tolerance} must be positive")));
         }
-        let inv = 1.0 / tolerance;
-        let far = points.iter().fold(0f32, |m, p| {
-            m.max((p.x - origin[0]) * inv)
-                .max((p.y - origin[1]) * inv)
-                .max((p.z - origin[2]) * inv)
+        let edge = tolerance * VOXEL_FRACTION;
+        let inv = 1.0 / edge;
+        let far = points.iter().fold([0f32; 3], |m, p| {
+            [
+                m[0].max((p.x - origin[0]) * inv),
+                m[1].max((p.y - origin[1]) * inv),
+                m[2].max((p.z - origin[2]) * inv),
+            ]
         });
-        if far.floor() > MAX_CELL {
+        if (0..3).any(|k| !(far[k].floor() <= MAX_CELL[k])) {
+            let far = far
+                .map(|f| if f < 1e6 { format!("{f:.0}") } else { format!("{f:.1e}") })
+                .join(" x ");
             return Err(Error::Gpu(format!(
-                "cluster: the cloud spans {far:.0} voxels of {tolerance} m; the GPU voxel keys hold {MAX_CELL}"
+                "cluster: the cloud spans {far} voxels of κr·{VOXEL_FRACTION} = {edge:e} m (κr = {tolerance:e} m); \
+                 the GPU grid holds {GRID}"
             )));
         }
         let table = (2 * n).max(1024).next_power_of_two();
@@ -57,13 +72,13 @@ impl Cluster {
             table_size: table,
             origin: [origin[0], origin[1], origin[2], 0.0],
             r2: tolerance * tolerance,
-            inv_tol: inv,
+            inv_edge: inv,
             ..Default::default()
         };
         let pbuf = uniform(ctx, "cluster params", &params);
         let pts = storage_init(ctx, "cluster points", points);
         let keys = storage(ctx, "cluster keys", table as u64 * 4);
-        let slots = storage(ctx, "cluster slots", 3 * table as u64 * 4);
+        let slots = storage(ctx, "cluster slots", 4 * table as u64 * 4);
         let aux = storage(ctx, "cluster aux", 2 * n as u64 * 4);
         let uf = storage(ctx, "cluster uf", 2 * n as u64 * 4);
         let stats = storage(ctx, "cluster stats", 16);
@@ -92,7 +107,7 @@ impl Cluster {
         }
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         ctx.scoped("cluster: linking", || -> Result<()> {
-            self.kernel.dispatch(&mut enc, "link", &bg, (x, 27, chunks))?;
+            self.kernel.dispatch(&mut enc, "link", &bg, (x, LINK_OFFSETS, chunks))?;
             self.kernel.dispatch(&mut enc, "compress", &bg, g)
         })??;
         submit_and_read(ctx, enc, &uf, n as usize)

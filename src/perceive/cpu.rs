@@ -90,7 +90,7 @@ impl FramePipeline {
         self.residual(plane, mask)?;
         let t3 = lap(&mut self.out.ms.residual, t2);
         // Section 3.6: Euclidean clusters.
-        self.clusters();
+        self.clusters()?;
         let t4 = lap(&mut self.out.ms.cluster, t3);
         // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per cluster.
         self.models(plane);
@@ -187,11 +187,11 @@ impl FramePipeline {
     /// Label the residual points, keep the clusters within the size limits
     /// and lay their members out cluster by cluster (largest first, ties by
     /// smallest index; members ascending: `clusters_from_labels`' order).
-    fn clusters(&mut self) {
+    fn clusters(&mut self) -> Result<()> {
         let cfg = &self.cfg.cluster;
         let n = self.rest.len();
         let origin = cpu::cluster::min_corner(&self.rest);
-        self.voxels.run(&self.rest, cfg.tolerance, origin);
+        self.voxels.run(&self.rest, cfg.tolerance, origin)?;
         let labels = &self.voxels.labels;
         self.size.clear();
         self.size.resize(n, 0);
@@ -229,6 +229,7 @@ impl FramePipeline {
             }
         }
         self.out.clusters = self.roots.len();
+        Ok(())
     }
 
     fn models(&mut self, plane: [f64; 4]) {

@@ -250,12 +250,12 @@ impl GpuFramePipeline {
                 &ClusterParams {
                     table_size: table,
                     r2: cfg.cluster.tolerance * cfg.cluster.tolerance,
-                    inv_tol: 1.0 / cfg.cluster.tolerance,
+                    inv_edge: 1.0 / (cfg.cluster.tolerance * crate::cpu::cluster::VOXEL_FRACTION),
                     ..Default::default()
                 },
             );
             let keys = storage(c, "frame cluster keys", table as u64 * 4);
-            let slots = storage(c, "frame cluster slots", 3 * table as u64 * 4);
+            let slots = storage(c, "frame cluster slots", 4 * table as u64 * 4);
             let aux = storage(c, "frame cluster aux", 2 * n as u64 * 4);
             let uf = storage(c, "frame cluster uf", 2 * n as u64 * 4);
             let stats = storage(c, "frame cluster stats", 16);
@@ -689,9 +689,11 @@ impl GpuFramePipeline {
         self.out.clusters = info.clusters as usize;
         if info.out_of_grid > 0 {
             return Err(Error::Frame(format!(
-                "{} residual points lie outside the GPU voxel grid ({} voxels of {} m a side)",
+                "{} residual points lie outside the GPU voxel grid ({} voxels of κr·{} = {} m; κr = {} m)",
                 info.out_of_grid,
-                cluster::MAX_CELL,
+                cluster::GRID,
+                crate::cpu::cluster::VOXEL_FRACTION,
+                self.cfg.cluster.tolerance * crate::cpu::cluster::VOXEL_FRACTION,
                 self.cfg.cluster.tolerance
             )));
         }
