@@ -12,7 +12,7 @@ use crate::calib::CameraCalibration;
 use crate::check;
 use crate::cloud::CloudConfig;
 use crate::detect::worker::LatestBoxes;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::frame::DepthFrame;
 use crate::io::qsb::Odometer;
 use crate::mask::BoxMask;
@@ -89,6 +89,15 @@ pub struct EngineStats {
     pub box_age_max: u64,
     /// Frames that came before the detector's first boxes (nothing kept).
     pub no_boxes: u64,
+    /// Register entries cropped behind the arm, and the confirmed among
+    /// them: counted whether or not the engine keeps them ([`Engine::keep_history`]).
+    pub cropped: u64,
+    pub cropped_confirmed: u64,
+    /// Grips the arm made and the engine did not keep.
+    pub grips_forgotten: u64,
+    /// The GPU fault that moved the engine to the CPU backend (that frame
+    /// dropped), if one did: the engine's frame number (from 0) and the error.
+    pub gpu_fault: Option<(u64, String)>,
 }
 
 impl EngineStats {
@@ -108,9 +117,16 @@ pub struct Engine<M: MotionController> {
     mount: Mount,
     /// How a frame is perceived (CPU frame, GPU frame, or stage by stage).
     perceiver: Perceiver,
+    /// The depth camera's calibration (the CPU perceiver a GPU fault falls back to).
+    calib: CameraCalibration,
     pub register: Register,
-    /// Entries cropped from the register (behind the arm), for the record.
+    /// Entries cropped from the register (behind the arm), for the record,
+    /// when the engine keeps its history (else only counted).
     pub archive: Vec<Entry>,
+    /// Keep the cropped entries and the arm's grips (an evaluation matches
+    /// them against the truth); a run on a field only counts them, so its
+    /// memory stays flat however long it runs.
+    history: bool,
     pub arm: Arm,
     pub rails: M,
     odometer: Odometer,
@@ -149,11 +165,13 @@ impl<M: MotionController> Engine<M> {
             register: Register::new(cfg.register.clone()),
             arm: Arm::new(cfg.arm.clone()),
             top_view: TopView::new(&calib, cfg.top_view.clone()),
+            calib,
             cfg,
             robot_x: mount.start_x,
             mount,
             perceiver,
             archive: Vec::new(),
+            history: false,
             rails,
             odometer: Odometer::new(lambda, modulus),
             last: None,
@@ -166,6 +184,11 @@ impl<M: MotionController> Engine<M> {
     /// How this engine perceives a frame, for logs.
     pub fn perceiver(&self) -> &'static str {
         self.perceiver.describe()
+    }
+
+    /// What the last frame's perception gave (stale after a dropped frame).
+    pub fn last_output(&self) -> &crate::perceive::FrameOutput {
+        self.perceiver.output()
     }
 
     /// The depth camera's pose in the World frame with the robot at `robot_x`
@@ -192,7 +215,27 @@ impl<M: MotionController> Engine<M> {
             self.arm.step(ta, x, self.speed, &mut self.register, &mut self.rails)?;
             self.t_arm += dt;
         }
+        if !self.history {
+            self.stats.grips_forgotten += self.arm.grips.len() as u64;
+            self.arm.grips.clear();
+        }
         Ok(())
+    }
+
+    /// Keep every cropped register entry in [`Engine::archive`] and every grip
+    /// in `arm.grips` (off by default: they are only counted).
+    pub fn keep_history(&mut self, keep: bool) {
+        self.history = keep;
+    }
+
+    /// Confirmed register entries so far: cropped and current.
+    pub fn confirmed(&self) -> usize {
+        self.stats.cropped_confirmed as usize + self.register.entries.iter().filter(|e| e.confirmed).count()
+    }
+
+    /// Grips so far (the spears harvested).
+    pub fn harvested(&self) -> usize {
+        self.stats.grips_forgotten as usize + self.arm.grips.len()
     }
 
     /// One frame at time `t` with the encoder reading `count`. A frame the
@@ -276,13 +319,20 @@ impl<M: MotionController> Engine<M> {
         // Crop what is behind the rails' back end.
         let behind = self.arm.base_link_x(x) + self.cfg.arm.rails.workspace.min[0] - 0.1;
         let gone = self.register.crop(behind);
-        self.archive.extend(gone);
+        self.stats.cropped += gone.len() as u64;
+        self.stats.cropped_confirmed += gone.iter().filter(|e| e.confirmed).count() as u64;
+        if self.history {
+            self.archive.extend(gone);
+        }
         result
     }
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
         let to_world = self.camera_to_world(robot_x);
-        let spears = &self.perceiver.run(depth, &mask)?.spears;
+        let spears = match self.perceiver.run(depth, &mask) {
+            Ok(out) => &out.spears,
+            Err(e) => return Err(self.gpu_fault(e)),
+        };
         let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
         register_spears(
             &mut self.register,
@@ -295,7 +345,33 @@ impl<M: MotionController> Engine<M> {
         Ok(())
     }
 
-    /// Every entry seen so far: archived and current.
+    /// After a frame's error: a GPU backend's device error (a lost device, a
+    /// failed submission or readback, a validation error) moves the engine
+    /// to the CPU backend for the frames that follow, logged and counted;
+    /// the frame itself is dropped. Errors of the frame's data change nothing.
+    fn gpu_fault(&mut self, e: Error) -> Error {
+        if !(self.perceiver.on_gpu() && matches!(e, Error::Gpu(_))) {
+            return e;
+        }
+        match Perceiver::new(
+            &Backend::Cpu,
+            &self.calib,
+            &self.cfg.cloud,
+            self.cfg.perceive.clone(),
+            0,
+        ) {
+            Ok(cpu) => {
+                let frame = self.stats.frames.saturating_sub(1); // counted on arrival
+                tracing::error!("frame {frame}: {e}; the engine goes on on the CPU backend");
+                self.perceiver = cpu;
+                self.stats.gpu_fault = Some((frame, e.to_string()));
+                Error::Gpu(format!("{e}; the frames that follow run on the CPU backend"))
+            }
+            Err(cpu_err) => Error::Gpu(format!("{e}; and the CPU backend failed too: {cpu_err}")),
+        }
+    }
+
+    /// Every entry kept so far: archived (with [`Engine::keep_history`]) and current.
     pub fn all_entries(&self) -> impl Iterator<Item = &Entry> {
         self.archive.iter().chain(&self.register.entries)
     }

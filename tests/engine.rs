@@ -40,11 +40,15 @@ fn the_run_loop_is_a_library_function_and_takes_the_cloud_section() {
         RunReport {
             seconds: 0.0,
             fps: 0.0,
+            rss_mb: None,
+            peak_rss_mb: None,
             ..again
         },
         RunReport {
             seconds: 0.0,
             fps: 0.0,
+            rss_mb: None,
+            peak_rss_mb: None,
             ..r.clone()
         }
     );
@@ -503,5 +507,79 @@ fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
             ["ST ABC".to_string(), "CB 1".to_string()],
             "{faults:?}: {log:?}"
         );
+    }
+}
+
+/// A run on a field counts its history and keeps none of it (memory stays
+/// flat however long it runs: `scripts/soak`); an evaluation keeps it all.
+/// Fed by a cycled source (`--cycle`), which carries time and counts on.
+#[test]
+fn a_long_run_counts_its_history_and_keeps_none() {
+    use asparagus_vision::engine::{Engine, Mount};
+    use asparagus_vision::io::source::{Cycle, DataFrame, SimFeed, SimSource};
+    use asparagus_vision::run::{drive, BoxFeed, Clock, Odometry};
+    use asparagus_vision::sim::{Profile, Simulator, TofConfig};
+    use asparagus_vision::track::arm::SimRails;
+    struct Counts;
+    impl Odometry for Counts {
+        fn count(&mut self, f: &DataFrame) -> asparagus_vision::Result<u32> {
+            Ok(f.encoder_counts.unwrap().rem_euclid(1 << 24) as u32)
+        }
+        fn report(&self) -> serde_json::Value {
+            serde_json::Value::Null
+        }
+    }
+    for keep in [false, true] {
+        let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 1, 30).unwrap();
+        let p = simu.profile.clone();
+        let spears = simu.spear_labels();
+        let cfg = Config::default().engine();
+        let rails = SimRails::new(cfg.arm.rails.clone());
+        let mount = Mount {
+            height: p.camera_height,
+            tilt_deg: p.tilt_deg,
+            start_x: p.start_x,
+        };
+        let mut engine = Engine::new(
+            cfg,
+            asparagus_vision::Backend::Cpu,
+            asparagus_vision::sim::kinect_v2(),
+            mount,
+            1.0 / p.counts_per_metre,
+            1 << 24,
+            rails,
+        )
+        .unwrap();
+        engine.keep_history(keep);
+        let mut source = Cycle::new(Box::new(SimSource::from_simulator(simu, 30, SimFeed::Labels, 1)), 30).unwrap();
+        let halt = std::sync::atomic::AtomicBool::new(false);
+        let r = drive(
+            &mut engine,
+            &mut source,
+            &mut Counts,
+            &mut BoxFeed::Truth { spears },
+            Clock::Frames,
+            400,
+            &mut |r: &mut SimRails, t| r.now = t,
+            &halt,
+            &mut |_| {},
+        )
+        .unwrap();
+        let s = &engine.stats;
+        assert_eq!(r.frames, 400);
+        assert!(
+            s.cropped > 0 && s.cropped_confirmed > 0 && r.harvested > 0,
+            "{s:?} {r:?}"
+        );
+        assert_eq!(r.harvested, engine.harvested());
+        assert_eq!(r.confirmed, engine.confirmed());
+        assert!(r.confirmed as u64 > s.cropped_confirmed, "{r:?}");
+        if keep {
+            assert_eq!(engine.archive.len() as u64, s.cropped);
+            assert_eq!(engine.arm.grips.len(), r.harvested);
+        } else {
+            assert!(engine.archive.is_empty() && engine.arm.grips.is_empty(), "{s:?}");
+            assert_eq!(s.grips_forgotten as usize, r.harvested);
+        }
     }
 }

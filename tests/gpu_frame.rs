@@ -279,3 +279,86 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
         .to_string();
     assert!(e.contains("RANSAC"), "{e}");
 }
+
+/// A GPU fault at frame k (the device destroyed under the engine, as a lost
+/// device): the frames before it give the GPU run's spears exactly, frame k is
+/// dropped and counted, the engine reports the CPU backend and the fault, and
+/// the frames after it give the CPU run's spears exactly (which agree with
+/// the GPU run's as the twins do).
+#[test]
+fn a_gpu_fault_drops_its_frame_and_the_engine_goes_on_on_the_cpu() {
+    use asparagus_vision::engine::{Engine, Mount};
+    use asparagus_vision::io::source::{FrameSource, SimFeed, SimSource};
+    use asparagus_vision::track::arm::SimRails;
+    use asparagus_vision::{Backend, Error};
+    const FRAMES: usize = 8;
+    const K: usize = 4;
+    let run = |backend: Backend, fault: Option<&Arc<GpuContext>>| {
+        let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, FRAMES).unwrap();
+        let p = simu.profile.clone();
+        let spears = simu.spear_labels();
+        let cfg = asparagus_vision::config::Config::default().engine();
+        let rails = SimRails::new(cfg.arm.rails.clone());
+        let mount = Mount {
+            height: p.camera_height,
+            tilt_deg: p.tilt_deg,
+            start_x: p.start_x,
+        };
+        let mut engine = Engine::new(
+            cfg,
+            backend,
+            sim::kinect_v2(),
+            mount,
+            1.0 / p.counts_per_metre,
+            1 << 24,
+            rails,
+        )
+        .unwrap();
+        let mut source = SimSource::from_simulator(simu, FRAMES, SimFeed::Labels, 3);
+        let mut out = Vec::new();
+        for k in 0..FRAMES {
+            let f = source.next_frame().unwrap().unwrap();
+            if k == K {
+                if let Some(ctx) = fault {
+                    ctx.device.destroy();
+                }
+            }
+            let mask = BoxMask::Labels {
+                labels: f.labels.as_deref().unwrap(),
+                spears: &spears,
+            };
+            let count = f.encoder_counts.unwrap().rem_euclid(1 << 24) as u32;
+            let r = engine.frame(f.depth.timestamp, &f.depth, count, mask);
+            out.push(r.map(|()| engine.last_output().spears.clone()));
+        }
+        (out, engine.stats.clone(), engine.perceiver())
+    };
+    let (gpu_run, gpu_stats, _) = run(Backend::Gpu(gpu()), None);
+    let (cpu_run, ..) = run(Backend::Cpu, None);
+    let ctx = gpu();
+    let (faulted, stats, perceiver) = run(Backend::Gpu(ctx.clone()), Some(&ctx));
+    assert_eq!(gpu_stats.dropped, 0);
+    assert_eq!(stats.dropped, 1, "frame {K} dropped and counted");
+    let (at, why) = stats.gpu_fault.clone().expect("the fault is reported");
+    assert_eq!(at, K as u64, "{why}");
+    eprintln!("the fault: {why}");
+    assert_eq!(
+        perceiver, "the whole frame on the CPU",
+        "the backend is reported as changed"
+    );
+    let mut spears = 0;
+    for k in 0..FRAMES {
+        let want_gpu = gpu_run[k].as_ref().unwrap();
+        match (&faulted[k], k) {
+            (Err(e), K) => assert!(matches!(e, Error::Gpu(_)), "frame {K}: {e}"),
+            (Ok(s), k) if k < K => assert_eq!(s, want_gpu, "frame {k}: as the run without the fault"),
+            (Ok(s), k) if k > K => {
+                assert_eq!(s, cpu_run[k].as_ref().unwrap(), "frame {k}: as the CPU run");
+                assert!(unmatched(s, want_gpu, 1e-3) <= 1, "frame {k}: the twins disagree");
+                spears += s.len();
+            }
+            (r, k) => panic!("frame {k}: {:?}", r.as_ref().map(|s| s.len())),
+        }
+    }
+    assert!(spears > 0, "the frames after the fault see spears");
+}

@@ -32,6 +32,10 @@ pub struct Args {
     /// Seed of the simulated row.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+    /// Replay the source's first N frames without end, its time and encoder
+    /// counts running on: a long run fed for free (`scripts/soak`).
+    #[arg(long)]
+    cycle: Option<usize>,
 }
 
 impl Report for RunReport {
@@ -59,6 +63,12 @@ impl Report for RunReport {
                 format!(" ({})", st.errors.join("; "))
             }
         );
+        if let Some(f) = &self.gpu_fault {
+            s += &format!("GPU fault at {f}\n");
+        }
+        if let (Some(now), Some(peak)) = (self.rss_mb, self.peak_rss_mb) {
+            s += &format!("resident memory: {now:.1} MB at the end, {peak:.1} MB at the peak\n");
+        }
         let b = &self.boxes;
         if b.frames > 0 {
             s += &format!(
@@ -82,6 +92,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         detector: a.detector,
         seed: a.seed,
         backend: a.backend,
+        cycle: a.cycle,
     };
     let live = ctx.progress && !ctx.json;
     // SIGINT and SIGTERM end the run after the frame in hand; the run's safe
@@ -92,14 +103,15 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let report = asparagus_vision::run::run(&cfg, &opts, &halt, &mut |p: &Progress| {
         if live {
             eprintln!(
-                "t {:6.1} s  {:5.1} fps  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}",
+                "t {:6.1} s  {:5.1} fps  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}{}",
                 p.seconds,
                 p.frames as f64 / p.seconds,
                 p.dropped,
                 p.skipped,
                 p.confirmed,
                 p.targets,
-                p.harvested
+                p.harvested,
+                p.rss_mb.map(|m| format!("  rss {m:.0} MB")).unwrap_or_default()
             );
         }
     })?;

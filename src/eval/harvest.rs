@@ -204,6 +204,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
         modulus,
         rails,
     )?;
+    engine.keep_history(true); // the entries and grips are matched against the truth
     let spear_labels: HashSet<u16> = sim
         .scene
         .objects

@@ -61,7 +61,7 @@ impl Cluster {
             let far = far
                 .map(|f| if f < 1e6 { format!("{f:.0}") } else { format!("{f:.1e}") })
                 .join(" x ");
-            return Err(Error::Gpu(format!(
+            return Err(Error::Frame(format!(
                 "cluster: the cloud spans {far} voxels of κr·{VOXEL_FRACTION} = {edge:e} m (κr = {tolerance:e} m); \
                  the GPU grid holds {GRID}"
             )));
@@ -95,7 +95,7 @@ impl Cluster {
         })??;
         let st: Vec<u32> = submit_and_read(ctx, enc, &stats, 2)?;
         if st[1] > 0 {
-            return Err(Error::Gpu(format!(
+            return Err(Error::Frame(format!(
                 "cluster: {} points fell outside the voxel key range",
                 st[1]
             )));
@@ -103,7 +103,7 @@ impl Cluster {
         let chunks = st[0].div_ceil(CHUNK).max(1);
         let x = n.div_ceil(WG_SIZE);
         if x > MAX_GROUPS_PER_DIM || chunks > MAX_GROUPS_PER_DIM {
-            return Err(Error::Gpu(format!("cluster: {n} points exceed one dispatch")));
+            return Err(Error::Frame(format!("cluster: {n} points exceed one dispatch")));
         }
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         ctx.scoped("cluster: linking", || -> Result<()> {

@@ -24,7 +24,7 @@ impl MhmGroup {
     pub fn dispatch(&self, enc: &mut wgpu::CommandEncoder, bg: &wgpu::BindGroup, n: u32) -> Result<()> {
         let x = n.div_ceil(WG_SIZE);
         if x > MAX_GROUPS_PER_DIM {
-            return Err(Error::Gpu(format!("mhm_group: {n} samples exceed one dispatch row")));
+            return Err(Error::Frame(format!("mhm_group: {n} samples exceed one dispatch row")));
         }
         self.kernel.dispatch(enc, "main", bg, (x, n.div_ceil(CHUNK), 1))
     }

@@ -4,11 +4,12 @@
 use crate::calib::CameraCalibration;
 use crate::detect::sim::truth_boxes;
 use crate::detect::TruthBoxes;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::frame::{DepthFrame, RgbFrame};
 use crate::sim::{FrameTruth, Profile, Simulator, TofConfig};
 
 /// One synchronised set of sensor data.
+#[derive(Clone)]
 pub struct DataFrame {
     /// The frame's number in its stream (0, 1, ...; skipped frames count).
     pub seq: u64,
@@ -145,5 +146,130 @@ impl FrameSource for SimSource {
     fn skip(&mut self, n: usize) -> Result<()> {
         self.next = self.next.saturating_add(n);
         Ok(())
+    }
+}
+
+/// The first `period` frames of a source, replayed without end: each pass
+/// carries the stream's sequence numbers, timestamps and encoder counts on
+/// (as if the robot drove on through the same stretch of field again), so a
+/// long run — a soak test of memory — is fed for free. The frames are held
+/// in memory: `period` × one frame's depth, RGB and truth.
+pub struct Cycle {
+    frames: Vec<DataFrame>,
+    calib: CameraCalibration,
+    name: String,
+    fps: Option<f64>,
+    next: u64,
+    /// One pass's time and encoder counts (the last frame's step included).
+    span_t: f64,
+    span_counts: i64,
+}
+
+impl Cycle {
+    /// Read `period` frames (at least 2) of `source` to replay.
+    pub fn new(mut source: Box<dyn FrameSource>, period: usize) -> Result<Self> {
+        if period < 2 {
+            return Err(Error::Config(format!("--cycle {period}: at least 2 frames")));
+        }
+        let mut frames = Vec::new();
+        while frames.len() < period {
+            match source.next_frame()? {
+                Some(f) => frames.push(f),
+                None => break,
+            }
+        }
+        if frames.len() < period {
+            return Err(Error::Config(format!(
+                "--cycle {period}: {} has only {} frames",
+                source.name(),
+                frames.len()
+            )));
+        }
+        let (first, last) = (&frames[0], &frames[period - 1]);
+        let steps = (period - 1) as f64;
+        let span_t = (last.depth.timestamp - first.depth.timestamp) * period as f64 / steps;
+        let span_counts = match (first.encoder_counts, last.encoder_counts) {
+            (Some(a), Some(b)) => ((b - a) as f64 * period as f64 / steps).round() as i64,
+            _ => 0,
+        };
+        Ok(Cycle {
+            calib: source.depth_calibration().clone(),
+            name: format!("{} (its first {period} frames, cycled)", source.name()),
+            fps: source.fps(),
+            frames,
+            next: 0,
+            span_t,
+            span_counts,
+        })
+    }
+}
+
+impl FrameSource for Cycle {
+    fn next_frame(&mut self) -> Result<Option<DataFrame>> {
+        let n = self.frames.len() as u64;
+        let (pass, k) = (self.next / n, (self.next % n) as usize);
+        let mut f = self.frames[k].clone();
+        f.seq = self.next;
+        f.depth.timestamp += pass as f64 * self.span_t;
+        if let Some(rgb) = &mut f.rgb {
+            rgb.timestamp += pass as f64 * self.span_t;
+        }
+        f.encoder_counts = f.encoder_counts.map(|c| c + pass as i64 * self.span_counts);
+        self.next += 1;
+        Ok(Some(f))
+    }
+
+    fn depth_calibration(&self) -> &CameraCalibration {
+        &self.calib
+    }
+
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn fps(&self) -> Option<f64> {
+        self.fps
+    }
+
+    fn skip(&mut self, n: usize) -> Result<()> {
+        self.next = self.next.saturating_add(n as u64);
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Replayed frames carry the stream's sequence, time and counts on, one
+    /// frame step across each seam, and show the same depth as their originals.
+    #[test]
+    fn a_cycle_carries_time_and_counts_on_across_its_seam() {
+        let src = SimSource::new("field-nz", TofConfig::default(), 1, 3).unwrap();
+        let mut c = Cycle::new(Box::new(src), 3).unwrap();
+        let f: Vec<DataFrame> = (0..7).map(|_| c.next_frame().unwrap().unwrap()).collect();
+        let dt = f[1].depth.timestamp - f[0].depth.timestamp;
+        let dc = f[1].encoder_counts.unwrap() - f[0].encoder_counts.unwrap();
+        assert!(dt > 0.0 && dc > 0);
+        for k in 1..7 {
+            assert_eq!(f[k].seq, k as u64);
+            assert!(
+                (f[k].depth.timestamp - f[k - 1].depth.timestamp - dt).abs() < 1e-9,
+                "frame {k}"
+            );
+            let step = f[k].encoder_counts.unwrap() - f[k - 1].encoder_counts.unwrap();
+            assert!((step - dc).abs() <= 1, "frame {k}: {step} counts, not {dc}");
+            assert_eq!(f[k].depth.data, f[k % 3].depth.data, "frame {k}");
+        }
+        assert!(Cycle::new(
+            Box::new(SimSource::new("field-nz", TofConfig::default(), 1, 2).unwrap()),
+            3
+        )
+        .is_err());
+        assert!(Cycle::new(
+            Box::new(SimSource::new("field-nz", TofConfig::default(), 1, 2).unwrap()),
+            1
+        )
+        .is_err());
     }
 }

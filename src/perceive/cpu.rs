@@ -69,6 +69,11 @@ impl FramePipeline {
         })
     }
 
+    /// What the last frame gave.
+    pub fn output(&self) -> &FrameOutput {
+        &self.out
+    }
+
     /// One frame, Figure 3.14 top to bottom.
     pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
         let t = std::time::Instant::now();

@@ -643,6 +643,11 @@ impl GpuFramePipeline {
         Ok(enc)
     }
 
+    /// What the last frame gave.
+    pub fn output(&self) -> &FrameOutput {
+        &self.out
+    }
+
     /// One frame: upload, one submission, one readback.
     pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
         if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.b.cloud.len() {

@@ -108,6 +108,20 @@ impl Perceiver {
         }
     }
 
+    /// What the last frame gave (empty before the first; stale after an error).
+    pub fn output(&self) -> &FrameOutput {
+        match self {
+            Perceiver::Cpu(p) => p.output(),
+            Perceiver::Gpu(p) => p.output(),
+            Perceiver::Staged(p) => p.output(),
+        }
+    }
+
+    /// Does this perceiver run on a GPU?
+    pub fn on_gpu(&self) -> bool {
+        !matches!(self, Perceiver::Cpu(_))
+    }
+
     /// How this perceiver runs a frame, for logs.
     pub fn describe(&self) -> &'static str {
         match self {

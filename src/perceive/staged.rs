@@ -90,6 +90,11 @@ impl StagedPipeline {
         })
     }
 
+    /// What the last frame gave.
+    pub fn output(&self) -> &FrameOutput {
+        &self.out
+    }
+
     /// One frame under `mask`.
     pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
         let cloud = self.cloud.run(depth)?;

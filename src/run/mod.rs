@@ -24,7 +24,7 @@ use crate::detect::BoxSource;
 use crate::engine::{Engine, Mount};
 use crate::error::{Error, Result};
 use crate::io::galil::{GalilClient, GalilSim};
-use crate::io::source::{DataFrame, FrameSource, SimFeed, SimSource};
+use crate::io::source::{Cycle, DataFrame, FrameSource, SimFeed, SimSource};
 use crate::mask::BoxMask;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::track::arm::SimRails;
@@ -45,6 +45,9 @@ pub struct RunOptions {
     pub detector: String,
     pub seed: u64,
     pub backend: BackendChoice,
+    /// Replay the source's first N frames without end, its time and encoder
+    /// counts running on ([`Cycle`]): a long run fed for free (a soak test).
+    pub cycle: Option<usize>,
 }
 
 impl Default for RunOptions {
@@ -56,6 +59,7 @@ impl Default for RunOptions {
             detector: "thesis".into(),
             seed: 1,
             backend: BackendChoice::Auto,
+            cycle: None,
         }
     }
 }
@@ -93,6 +97,8 @@ pub struct Progress {
     pub confirmed: usize,
     pub targets: u64,
     pub harvested: usize,
+    /// The process' resident memory, MB (Linux; None elsewhere).
+    pub rss_mb: Option<f64>,
 }
 
 /// The detector's boxes over the run.
@@ -137,6 +143,27 @@ pub struct RunReport {
     pub interrupted: bool,
     /// The safe stop every run ends with: axes stopped, outputs cleared.
     pub stop: StopReport,
+    /// The GPU fault that moved the run to the CPU backend, if one did (that
+    /// frame dropped; `backend` then names both).
+    pub gpu_fault: Option<String>,
+    /// The process' resident memory at the end and at its peak, MB (Linux).
+    pub rss_mb: Option<f64>,
+    pub peak_rss_mb: Option<f64>,
+}
+
+/// The process' resident memory now and at its peak (VmRSS, VmHWM), MB.
+pub fn resident_mb() -> Option<(f64, f64)> {
+    let s = std::fs::read_to_string("/proc/self/status").ok()?;
+    let kb = |key: &str| -> Option<f64> {
+        let line = s.lines().find(|l| l.starts_with(key))?;
+        line[key.len()..]
+            .trim()
+            .trim_end_matches("kB")
+            .trim()
+            .parse::<f64>()
+            .ok()
+    };
+    Some((kb("VmRSS:")? / 1024.0, kb("VmHWM:")? / 1024.0))
 }
 
 /// The engine on `opts.source` as `asparagus-vision run` runs it: the
@@ -161,8 +188,12 @@ pub fn run(
     }
     let realtime = opts.galil != "model";
     let backend = Backend::select(opts.backend, &cfg.gpu)?;
-    // Four times the frames' row, so a real-time run that skips stays on it.
-    let scene_frames = opts.frames.saturating_mul(4).saturating_add(1);
+    // Four times the frames' row, so a real-time run that skips stays on it
+    // (a cycled run needs only the frames it replays).
+    let scene_frames = match opts.cycle {
+        Some(n) => n,
+        None => opts.frames.saturating_mul(4).saturating_add(1),
+    };
     let sim = Simulator::new(Profile::parse(profile)?, TofConfig::default(), opts.seed, scene_frames)?;
     let p = sim.profile.clone();
     let mount = Mount {
@@ -196,7 +227,13 @@ pub fn run(
             (SimFeed::Full, boxes)
         }
     };
-    let mut source = SimSource::from_simulator(sim, usize::MAX, feed, opts.seed);
+    let mut source: Box<dyn FrameSource> = match opts.cycle {
+        Some(n) => Box::new(Cycle::new(
+            Box::new(SimSource::from_simulator(sim, n, feed, opts.seed)),
+            n,
+        )?),
+        None => Box::new(SimSource::from_simulator(sim, usize::MAX, feed, opts.seed)),
+    };
     let mut odometry = SimulatedQsb::start()?;
     let ecfg = cfg.engine();
     let (lambda, modulus) = (1.0 / p.counts_per_metre, 1u32 << 24);
@@ -211,7 +248,7 @@ pub fn run(
             let set_clock = &mut |r: &mut SimRails, t| r.now = t;
             drive(
                 &mut engine,
-                &mut source,
+                source.as_mut(),
                 &mut odometry,
                 &mut boxes,
                 Clock::Frames,
@@ -237,7 +274,7 @@ pub fn run(
             let set_clock = &mut |_: &mut GalilClient<std::net::TcpStream>, _| {};
             drive(
                 &mut engine,
-                &mut source,
+                source.as_mut(),
                 &mut odometry,
                 &mut boxes,
                 Clock::Realtime,
@@ -248,7 +285,10 @@ pub fn run(
             )?
         }
     };
-    report.backend = backend_name;
+    report.backend = match &report.gpu_fault {
+        Some(_) => format!("{backend_name}, then cpu after a GPU fault"),
+        None => backend_name,
+    };
     Ok(report)
 }
 
@@ -310,9 +350,9 @@ pub fn drive<M: MotionController>(
         seconds: el,
         fps: counts.done as f64 / el,
         detections: s.detections,
-        confirmed: engine.all_entries().filter(|e| e.confirmed).count(),
+        confirmed: engine.confirmed(),
         targets: engine.arm.targets,
-        harvested: engine.arm.grips.len(),
+        harvested: engine.harvested(),
         aborted: engine.arm.aborted,
         robot_x: engine.robot_x,
         backend: String::new(),
@@ -329,6 +369,9 @@ pub fn drive<M: MotionController>(
         },
         interrupted: counts.interrupted,
         stop,
+        gpu_fault: s.gpu_fault.as_ref().map(|(k, e)| format!("frame {k}: {e}")),
+        rss_mb: resident_mb().map(|m| m.0),
+        peak_rss_mb: resident_mb().map(|m| m.1),
     })
 }
 
@@ -426,9 +469,10 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
                 frames: *done,
                 dropped: engine.stats.dropped,
                 skipped: *skipped,
-                confirmed: engine.all_entries().filter(|e| e.confirmed).count(),
+                confirmed: engine.confirmed(),
                 targets: engine.arm.targets,
-                harvested: engine.arm.grips.len(),
+                harvested: engine.harvested(),
+                rss_mb: resident_mb().map(|m| m.0),
             });
         }
     }
