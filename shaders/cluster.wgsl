@@ -52,7 +52,7 @@ struct ClusterParams {
 @group(0) @binding(6) var<storage, read_write> stats: array<atomic<u32>>;
 
 /// Members scanned per `link` invocation (keep in sync with src/gpu/cluster.rs::CHUNK).
-const CHUNK: u32 = 2048u;
+const CHUNK: u32 = 16384u;
 
 fn cell(p: vec4<f32>) -> vec3<i32> {
     return vec3<i32>(

@@ -56,7 +56,7 @@ struct ClusterSelectParams {
 @group(0) @binding(7) var<storage, read_write> info: ClusterInfo;
 
 /// Members each `link` invocation of `cluster` scans (src/gpu/cluster.rs::CHUNK).
-const CHUNK: u32 = 2048u;
+const CHUNK: u32 = 16384u;
 
 @compute @workgroup_size(1)
 fn reset() {

@@ -133,13 +133,16 @@ impl CameraCalibration {
         // (0, 10] metres is a typo, not a camera (fx = 1e-300 made every ray infinite).
         for (name, v, lo, hi) in [("fx", self.fx, 1.0, 1e6), ("fy", self.fy, 1.0, 1e6)] {
             if !(v >= lo && v <= hi) {
-                return Err(format!("{name} = {v} must be in [{lo}, {hi}] pixels"));
+                return Err(format!(
+                    "{name} = {} must be in [{lo}, {hi}] pixels",
+                    crate::check::shown(v)
+                ));
             }
         }
         if !(self.depth_scale > 0.0 && self.depth_scale <= 10.0) {
             return Err(format!(
                 "depth_scale = {} must be in (0, 10] metres per depth unit",
-                self.depth_scale
+                crate::check::shown(self.depth_scale)
             ));
         }
         for (name, v) in [("cx", self.cx), ("cy", self.cy)] {

@@ -5,8 +5,18 @@ use std::fmt::Display;
 
 use crate::error::{Error, Result};
 
+/// A value as a person reads it: `1e-300`, not three hundred digits (Rust
+/// prints floats in full).
+pub fn shown(v: impl Display) -> String {
+    let s = v.to_string();
+    match s.parse::<f64>() {
+        Ok(x) if s.len() > 16 && x.is_finite() => format!("{x:e}"),
+        _ => s,
+    }
+}
+
 fn refuse(section: &str, field: &str, value: impl Display, allowed: &str) -> Error {
-    Error::Config(format!("[{section}] {field} = {value}: {allowed}"))
+    Error::Config(format!("[{section}] {field} = {}: {allowed}", shown(value)))
 }
 
 /// `lo <= v <= hi`, and not NaN.
@@ -14,7 +24,12 @@ pub fn range<T: PartialOrd + Display>(section: &str, field: &str, v: T, lo: T, h
     if v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(refuse(section, field, &v, &format!("must be in [{lo}, {hi}]")))
+        Err(refuse(
+            section,
+            field,
+            &v,
+            &format!("must be in [{}, {}]", shown(lo), shown(hi)),
+        ))
     }
 }
 
@@ -54,7 +69,9 @@ pub fn ordered<T: PartialOrd + Display>(section: &str, lo_field: &str, lo: T, hi
         Ok(())
     } else {
         Err(Error::Config(format!(
-            "[{section}] {lo_field} = {lo} exceeds {hi_field} = {hi}: {lo_field} must be at most {hi_field}"
+            "[{section}] {lo_field} = {} exceeds {hi_field} = {}: {lo_field} must be at most {hi_field}",
+            shown(lo),
+            shown(hi)
         )))
     }
 }
@@ -71,6 +88,12 @@ mod tests {
         assert!(
             e.contains("[soil.ransac] hypotheses = 0") && e.contains("[1, 65536]"),
             "{e}"
+        );
+        let e = positive("a", "b", -1e-300).unwrap_err().to_string();
+        assert!(e.contains("b = -1e-300: must be finite"), "{e}");
+        assert_eq!(
+            (shown(0.02), shown(4294967295u32), shown(f64::NAN)),
+            ("0.02".into(), "4294967295".into(), "NaN".into())
         );
         assert!(range("a", "b", 1u32, 1, 2).is_ok() && range("a", "b", 2u32, 1, 2).is_ok());
         assert!(range("a", "b", 3u32, 1, 2).is_err() && range("a", "b", f32::NAN, 0.0, 1.0).is_err());

@@ -30,6 +30,7 @@ pub mod io;
 pub mod layout;
 pub mod mask;
 pub mod perceive;
+pub mod recent;
 pub mod rng;
 pub mod run;
 pub mod sim;

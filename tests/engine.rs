@@ -399,10 +399,28 @@ fn every_run_ends_with_a_safe_stop_the_controller_sees_last() {
         ["ST ABC".to_string(), "CB 1".to_string()],
         "{log:?}"
     );
-    // Asked to halt before the first frame: no frame, still the stop.
+    // Asked to halt before the first frame: no frame, still the stop; the
+    // controller named by host name (localhost) as by address.
     let halt = std::sync::atomic::AtomicBool::new(true);
-    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    let by_name = RunOptions {
+        galil: format!("localhost:{}", sim.addr.port()),
+        ..opts.clone()
+    };
+    let r = asparagus_vision::run::run(&Config::default(), &by_name, &halt, &mut |_| {}).unwrap();
     assert!(r.interrupted && r.frames == 0 && r.stop.stopped, "{r:?}");
+    for bad in ["localhost", "localhost:70000", ":23", "no-such-host.invalid:23"] {
+        let o = RunOptions {
+            galil: bad.into(),
+            ..opts.clone()
+        };
+        let e = asparagus_vision::run::run(&Config::default(), &o, &halt, &mut |_| {})
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(&format!("--galil {bad:?}")) && e.contains("HOST:PORT"),
+            "{e}"
+        );
+    }
 }
 
 #[test]

@@ -84,13 +84,31 @@ pub fn load_cloud(
     backend: &Backend,
     cfg: &Config,
 ) -> anyhow::Result<asparagus_vision::OrganisedCloud> {
-    if input.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd")) {
+    if input.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd")) || looks_like_pcd(input) {
         return Ok(pcd::read_pcd(input)?.into_cloud());
     }
-    let calib = calib.with_context(|| format!("{}: a depth image needs --calib", input.display()))?;
+    let calib = calib.with_context(|| {
+        format!(
+            "{}: not a PCD file (by its name or its first line), so a depth image, which needs --calib",
+            input.display()
+        )
+    })?;
     let calib = CameraCalibration::load(calib)?;
     let frame = depth_image::read_depth_for(input, &calib)?;
     Ok(CloudStage::new(backend, &calib, &cfg.cloud)?.run(&frame)?)
+}
+
+/// Does the file begin as a PCD header does (a comment, VERSION or FIELDS)?
+fn looks_like_pcd(input: &Path) -> bool {
+    use std::io::Read;
+    let mut head = [0u8; 16];
+    let n = std::fs::File::open(input)
+        .and_then(|f| f.take(16).read(&mut head))
+        .unwrap_or(0);
+    let head = &head[..n];
+    [&b"# .PCD"[..], b"VERSION", b"FIELDS"]
+        .iter()
+        .any(|m| head.starts_with(m))
 }
 
 /// Rows of `n` numbers from a CSV file; a first line that is not numbers is a header.

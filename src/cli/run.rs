@@ -17,7 +17,7 @@ pub struct Args {
     #[arg(long, default_value_t = 300)]
     frames: usize,
     /// Motion controller: `sim` (the Galil simulator on loopback, real time),
-    /// `model` (the rails' kinematic model on the frames' clock), or IP:PORT of a Galil DMC.
+    /// `model` (the rails' kinematic model on the frames' clock), or HOST:PORT of a Galil DMC (a name or an IP address).
     #[arg(long, default_value = "sim")]
     galil: String,
     /// Target strategy, thesis or lookahead (default: `[arm] strategy`, thesis).

@@ -10,7 +10,7 @@ use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, unif
 use crate::layout::ClusterParams;
 
 /// Members each `link` invocation scans (keep in sync with the shader).
-pub const CHUNK: u32 = 2048;
+pub const CHUNK: u32 = 16384;
 
 /// `link`'s y grid: the point's own voxel and the 62 forward offsets (keep in
 /// sync with both shaders' `link` grids).

@@ -263,7 +263,7 @@ pub struct SimState {
     pub faults: Faults,
     /// A move has begun since the start.
     moved: bool,
-    /// Every command line received, in order.
+    /// The command lines received, in order (the newest `recent::KEEP` at least).
     pub log: Vec<String>,
     /// Output bits set.
     pub outputs: u64,
@@ -327,7 +327,7 @@ fn serve(mut conn: TcpStream, st: Arc<Mutex<SimState>>) {
             line.clear();
             let (reply, fault) = {
                 let mut s = st.lock().unwrap_or_else(|p| p.into_inner());
-                s.log.push(cmd.clone());
+                crate::recent::push_recent(&mut s.log, cmd.clone());
                 if s.silent {
                     continue;
                 }

@@ -386,6 +386,7 @@ pub struct QsbSimState {
     pub inject: Vec<u8>,
     /// Close the port (the device is unplugged).
     pub vanish: bool,
+    /// The commands received, newest last (the newest `recent::KEEP` at least).
     pub log: Vec<String>,
     started: Option<Instant>,
 }
@@ -444,7 +445,7 @@ fn sim_loop(mut port: serialport::TTYPort, st: Arc<Mutex<QsbSimState>>, rate_hz:
                 continue;
             }
             let mut s = st.lock().unwrap_or_else(|p| p.into_inner());
-            s.log.push(cmd.clone());
+            crate::recent::push_recent(&mut s.log, cmd.clone());
             if let Some(r) = sim_command(&mut s, &cmd, &mut streaming) {
                 out.extend(std::mem::take(&mut s.inject));
                 out.extend(r.into_bytes());

@@ -38,7 +38,7 @@ pub struct RunOptions {
     /// Frames to process.
     pub frames: usize,
     /// `sim` (the Galil simulator on loopback, real time), `model` (the
-    /// rails' kinematic model on the frames' clock) or the IP:PORT of a Galil DMC.
+    /// rails' kinematic model on the frames' clock) or the HOST:PORT of a Galil DMC.
     pub galil: String,
     /// `thesis` or `perfect` (the simulated detector), or `truth` (the
     /// simulator's labels, no detector).
@@ -264,9 +264,7 @@ pub fn run(
                 let a = g.addr;
                 (Some(g), a)
             } else {
-                let a: std::net::SocketAddr = other
-                    .parse()
-                    .map_err(|_| Error::Config(format!("--galil {other:?}: expected sim, model or HOST:PORT")))?;
+                let a = galil_address(other)?;
                 (None, a)
             };
             let client = GalilClient::connect(addr, ecfg.arm.rails.clone())?;
@@ -290,6 +288,23 @@ pub fn run(
         None => backend_name,
     };
     Ok(report)
+}
+
+/// The controller's address from `HOST:PORT` (a name such as `localhost`
+/// or `dmc.local`, or an IP address; the first address it resolves to).
+fn galil_address(spec: &str) -> Result<std::net::SocketAddr> {
+    use std::net::ToSocketAddrs;
+    let bad = |why: String| Error::Config(format!("--galil {spec:?}: {why}; expected sim, model or HOST:PORT"));
+    if !spec
+        .rsplit_once(':')
+        .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
+    {
+        return Err(bad("not HOST:PORT".into()));
+    }
+    spec.to_socket_addrs()
+        .map_err(|e| bad(format!("does not resolve ({e})")))?
+        .next()
+        .ok_or_else(|| bad("resolves to no address".into()))
 }
 
 /// The loop: up to `frames` frames of `source` through `engine`, each with

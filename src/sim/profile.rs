@@ -273,7 +273,8 @@ impl Profile {
         ] {
             if !(v >= lo && v <= hi) {
                 return Err(Error::Config(format!(
-                    "profile {spec:?}: {k} = {v} must be in [{lo}, {hi}]"
+                    "profile {spec:?}: {k} = {} must be in [{lo}, {hi}]",
+                    crate::check::shown(v)
                 )));
             }
         }

@@ -366,7 +366,7 @@ pub struct SimRails {
     pub now: f64,
     axes: [Move; 3],
     pub outputs: u64,
-    /// Every accepted target.
+    /// The accepted targets, newest last (the newest `recent::KEEP` at least).
     pub log: Vec<[f64; 3]>,
 }
 
@@ -400,7 +400,7 @@ impl MotionController for SimRails {
                 t0: self.now,
             };
         }
-        self.log.push(target);
+        crate::recent::push_recent(&mut self.log, target);
         Ok(())
     }
 
