@@ -108,6 +108,41 @@ fn bench_prints_cpu_and_gpu_rows_with_the_adapter() {
     }
 }
 
+/// `bench --stage pipeline --input FRAME --calib CALIB` times the whole frame
+/// on that depth image (its size, its camera), not the simulated one.
+#[test]
+fn bench_times_the_whole_frame_on_a_given_depth_image() {
+    let args = [
+        "bench",
+        "--stage",
+        "pipeline",
+        "--backend",
+        "cpu",
+        "--input",
+        FRAME,
+        "--calib",
+        "calibration/openni_525.toml",
+        "--size",
+        "64x48",
+        "--iterations",
+        "2",
+        "--json",
+    ];
+    let v = json(&args);
+    let rows = v["rows"].as_array().unwrap();
+    assert_eq!(rows[0]["stage"], "pipeline", "{v}");
+    for r in rows {
+        assert_eq!(
+            (r["width"].as_u64(), r["height"].as_u64()),
+            (Some(640), Some(480)),
+            "{r}"
+        );
+    }
+    assert!(rows.iter().any(|r| r["stage"] == "pipeline/cluster"), "{v}");
+    let (ok, _, err) = run(&["bench", "--stage", "pipeline", "--input", MILK, "--backend", "cpu"]);
+    assert!(!ok && err.contains("a depth image with --calib"), "{err}");
+}
+
 #[test]
 fn an_unmatched_adapter_name_lists_the_adapters() {
     let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))

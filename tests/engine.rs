@@ -116,10 +116,12 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
 }
 
 /// Everything but the wall clock.
+/// A run's report without what the clock and the allocator decide.
 fn untimed(mut v: serde_json::Value) -> serde_json::Value {
     let o = v.as_object_mut().unwrap();
-    o.remove("seconds");
-    o.remove("fps");
+    for k in ["seconds", "fps", "rss_mb", "peak_rss_mb"] {
+        o.remove(k);
+    }
     v
 }
 

@@ -70,15 +70,28 @@ pub fn pipeline_frames(
 /// timestamps, given where the adapter has timestamp queries.
 pub fn bench_pipeline(cfg: &Config, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<Vec<BenchRow>> {
     let (calib, frames, boxes) = pipeline_frames(width, height, 8)?;
+    bench_pipeline_on(cfg, backend, &calib, &frames, boxes.as_ref(), iters)
+}
+
+/// [`bench_pipeline`] on given depth frames of `calib`'s camera (a real
+/// frame: `bench --stage pipeline --input FRAME --calib CALIB`), masked by
+/// `boxes` (per frame, with the depth → RGB table) or by nothing.
+#[allow(clippy::type_complexity)]
+pub fn bench_pipeline_on(
+    cfg: &Config,
+    backend: &Backend,
+    calib: &CameraCalibration,
+    frames: &[DepthFrame],
+    boxes: Option<&(Vec<Vec<glam::Vec4>>, Vec<glam::Vec2>)>,
+    iters: usize,
+) -> Result<Vec<BenchRow>> {
+    let (width, height) = (calib.width, calib.height);
+    if frames.is_empty() {
+        return Err(crate::Error::Frame("bench: no frames to time".into()));
+    }
     let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
     let ecfg = cfg.engine();
-    let mut pipe = Perceiver::new(
-        backend,
-        &calib,
-        &ecfg.cloud,
-        ecfg.perceive,
-        ecfg.engine.gpu_max_clusters,
-    )?;
+    let mut pipe = Perceiver::new(backend, calib, &ecfg.cloud, ecfg.perceive, ecfg.engine.gpu_max_clusters)?;
     let per_stage = match (&pipe, backend) {
         (Perceiver::Cpu(_), _) => true,
         (Perceiver::Gpu(_), Backend::Gpu(ctx)) => ctx.timestamps,
@@ -88,7 +101,7 @@ pub fn bench_pipeline(cfg: &Config, backend: &Backend, width: u32, height: u32, 
     let whole = time_ms(frames.len(), iters, || {
         let i = k % frames.len();
         k += 1;
-        let mask = match &boxes {
+        let mask = match boxes {
             Some((b, rgb_of)) => BoxMask::Boxes {
                 boxes: &b[i],
                 rgb_of,

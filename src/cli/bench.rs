@@ -23,7 +23,8 @@ pub struct Args {
     /// Timed iterations per row (after warm-up).
     #[arg(long, default_value_t = 50)]
     iterations: usize,
-    /// Run the soil and cluster stages on this cloud (PCD, or depth image with --calib) instead of the size's frame.
+    /// Run the soil and cluster stages on this cloud (PCD, or depth image with --calib), and the
+    /// whole frame (`pipeline`) on this depth image, instead of the size's frame.
     #[arg(long)]
     input: Option<PathBuf>,
     /// Calibration of a depth-image --input (TOML).
@@ -94,6 +95,21 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         Some(p) => Some(load_cloud(p, a.calib.as_deref(), &Backend::Cpu, cfg)?),
         None => None,
     };
+    // The whole frame needs a depth image and its camera, not a cloud.
+    let input_frame = match (&a.input, &a.calib) {
+        (Some(p), Some(c)) => {
+            let calib = asparagus_vision::CameraCalibration::load(c)?;
+            let frame = asparagus_vision::io::depth_image::read_depth_for(p, &calib)?;
+            Some((calib, frame))
+        }
+        (Some(p), None) if a.stage.iter().any(|s| s == "pipeline") => {
+            bail!(
+                "{}: bench --stage pipeline --input times a whole frame: a depth image with --calib",
+                p.display()
+            )
+        }
+        _ => None,
+    };
     let stages: Vec<String> = if a.stage.is_empty() {
         bench::STAGES
             .iter()
@@ -132,7 +148,12 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
                     continue; // ONNX Runtime's CPU provider only
                 }
                 if st == "pipeline" {
-                    rows.extend(bench::bench_pipeline(cfg, b, w, h, a.iterations)?);
+                    rows.extend(match &input_frame {
+                        Some((calib, frame)) => {
+                            bench::bench_pipeline_on(cfg, b, calib, std::slice::from_ref(frame), None, a.iterations)?
+                        }
+                        None => bench::bench_pipeline(cfg, b, w, h, a.iterations)?,
+                    });
                     continue;
                 }
                 let row = match (&input_cloud, st.as_str()) {

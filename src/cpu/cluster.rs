@@ -283,7 +283,10 @@ impl VoxelWork {
         self.count.clear();
         self.voxel_of.clear();
         self.pair_tests.store(0, Ordering::Relaxed);
-        // Bucket: number the voxels in order of first appearance.
+        // Bucket: number the voxels in order of first appearance. An
+        // organised cloud's neighbours in order mostly share a voxel, so the
+        // last voxel is tried before the table.
+        let mut last: Option<(Key, u32)> = None;
         for (i, p) in points.iter().enumerate() {
             let mut cell = [0i32; 3];
             for (a, (c, o)) in [p.x, p.y, p.z].into_iter().zip(origin).enumerate() {
@@ -303,6 +306,13 @@ impl VoxelWork {
                 cell[a] = t as i32;
             }
             let k = (cell, p.w.to_bits());
+            if let Some((lk, lv)) = last {
+                if lk == k {
+                    self.count[lv as usize] += 1;
+                    self.voxel_of.push(lv);
+                    continue;
+                }
+            }
             let mut s = slot_of(k, mask);
             let v = loop {
                 let v = self.table[s];
@@ -320,6 +330,7 @@ impl VoxelWork {
             };
             self.count[v as usize] += 1;
             self.voxel_of.push(v);
+            last = Some((k, v));
         }
         // Counting sort by voxel (stable: ascending index inside a voxel).
         self.start.clear();
