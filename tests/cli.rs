@@ -102,10 +102,35 @@ fn bench_prints_cpu_and_gpu_rows_with_the_adapter() {
         assert_eq!(row["stage"], "depth_to_points");
         assert_eq!(row["backend"], backend);
         assert!(row["adapter"].as_str().is_some_and(|s| !s.is_empty()), "{row}");
-        for k in ["ms_median", "ms_min", "fps"] {
+        for k in ["ms_median", "ms_min", "ms_p10", "ms_p90", "ms_max", "fps"] {
             assert!(row[k].as_f64().is_some_and(|x| x > 0.0), "{k} in {row}");
         }
+        let (lo, mid, hi) = (
+            row["ms_p10"].as_f64(),
+            row["ms_median"].as_f64(),
+            row["ms_p90"].as_f64(),
+        );
+        assert!(
+            row["ms_min"].as_f64() <= lo && lo <= mid && mid <= hi && hi <= row["ms_max"].as_f64(),
+            "{row}"
+        );
+        assert_eq!(row["runs"], 3);
     }
+    // The machine the rows were timed on.
+    let m = &v["machine"];
+    assert!(
+        m["cpu"].as_str().is_some_and(|s| !s.is_empty()) && m["threads"].as_u64() > Some(0),
+        "{m}"
+    );
+    assert_eq!(
+        m["adapters"].as_array().map(Vec::len),
+        Some(1),
+        "the GPU row's adapter: {m}"
+    );
+    assert!(
+        m["commit"].is_string() && m["date"].as_str().is_some_and(|d| d.ends_with('Z')),
+        "{m}"
+    );
 }
 
 /// `bench --stage pipeline --input FRAME --calib CALIB` times the whole frame

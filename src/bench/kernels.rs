@@ -11,14 +11,14 @@ pub fn bench_depth_to_points(backend: &Backend, width: u32, height: u32, iters: 
     let calib = synthetic_camera(width, height);
     let frame = synthetic_depth(width, height, 7);
     let mut stage = CloudStage::new(backend, &calib, &CloudConfig::default())?;
-    let (ms_median, ms_min) = time_ms(3, iters, || stage.run_in_place(&frame))?;
+    let ms = time_ms(3, iters, || stage.run_in_place(&frame))?;
     Ok(BenchRow::new(
         "depth_to_points",
         backend.name(),
         backend.adapter(),
         (width, height),
         iters,
-        (ms_median, ms_min),
+        ms,
     ))
 }
 
@@ -38,7 +38,7 @@ pub fn bench_soil_on(
     use crate::soil::{self, PlaneMethod, SoilConfig};
     let (width, height) = (cloud.width, cloud.height);
     let cfg = SoilConfig::default();
-    let (ms_median, ms_min) = match stage {
+    let ms = match stage {
         "ransac" | "mhm" => {
             let m = if stage == "ransac" {
                 PlaneMethod::Ransac
@@ -105,7 +105,7 @@ pub fn bench_soil_on(
         backend.adapter(),
         (width, height),
         iters,
-        (ms_median, ms_min),
+        ms,
     ))
 }
 
@@ -127,7 +127,7 @@ pub fn bench_cluster_on(
     let rest = crate::cluster::outside_plane(&cloud.points, plane, 0.01);
     let cfg = crate::cluster::ClusterConfig::default();
     let mut work = crate::cpu::cluster::VoxelWork::with_capacity(rest.len());
-    let (ms_median, ms_min) = time_ms(1, iters, || {
+    let ms = time_ms(1, iters, || {
         crate::cluster::extract_with(backend, &cfg, &rest, &mut work).map(|_| ())
     })?;
     Ok(BenchRow::new(
@@ -136,7 +136,7 @@ pub fn bench_cluster_on(
         backend.adapter(),
         (rest.len() as u32, 1),
         iters,
-        (ms_median, ms_min),
+        ms,
     ))
 }
 
@@ -164,7 +164,7 @@ pub fn bench_kernel_on(
     let ns = mp.n_samples() as usize;
     let (mut normals, mut samples) = (vec![glam::Vec4::ZERO; ns], vec![glam::Vec4::ZERO; ns]);
     cpu::mhm_normals::mhm_normals(&mp, &cloud.points, &mut normals, &mut samples);
-    let (ms_median, ms_min) = match backend {
+    let ms = match backend {
         Backend::Cpu => match stage {
             "ransac_hypotheses" => time_ms(2, iters, || {
                 cpu::ransac_hypotheses::ransac_hypotheses(&rp, &pts, &mut hyps);
@@ -265,7 +265,7 @@ pub fn bench_kernel_on(
         backend.adapter(),
         (cloud.width, cloud.height),
         iters,
-        (ms_median, ms_min),
+        ms,
     ))
 }
 

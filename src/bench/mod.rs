@@ -1,7 +1,8 @@
 //! Per-stage timings for `asparagus-vision bench` and `cargo bench`.
 //!
-//! Times are wall-clock per call, median and minimum over the iterations,
-//! after warm-up. A GPU row times upload + dispatch + wait for completion
+//! Times are wall-clock per call, after warm-up: each row gives the median,
+//! the 10th and 90th percentiles, the minimum and the maximum of its runs;
+//! a report names the machine it ran on ([`Machine`]). A GPU row times upload + dispatch + wait for completion
 //! (no readback: the pipeline keeps data on the GPU between stages).
 
 use std::time::Instant;
@@ -33,19 +34,135 @@ pub struct BenchRow {
     pub iterations: usize,
     pub ms_median: f64,
     pub ms_min: f64,
+    pub ms_p10: f64,
+    pub ms_p90: f64,
+    pub ms_max: f64,
+    /// Timed runs behind the figures (after warm-up).
+    pub runs: usize,
+    /// Frames (or calls) per second at the median.
     pub fps: f64,
 }
 
+/// The spread of timed runs, milliseconds (nearest-rank percentiles).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct Spread {
+    pub median: f64,
+    pub p10: f64,
+    pub p90: f64,
+    pub min: f64,
+    pub max: f64,
+    pub runs: usize,
+}
+
+impl Spread {
+    /// The spread of `ms` (sorted in place); all zero for no samples.
+    pub fn of(ms: &mut [f64]) -> Self {
+        if ms.is_empty() {
+            return Spread::default();
+        }
+        ms.sort_by(f64::total_cmp);
+        let at = |q: f64| ms[((q * ms.len() as f64).ceil() as usize).clamp(1, ms.len()) - 1];
+        Spread {
+            median: ms[ms.len() / 2],
+            p10: at(0.1),
+            p90: at(0.9),
+            min: ms[0],
+            max: ms[ms.len() - 1],
+            runs: ms.len(),
+        }
+    }
+}
+
+/// Where a bench ran: what a figure quoted elsewhere is checked against.
+#[derive(Clone, Debug, Serialize)]
+pub struct Machine {
+    /// The CPU's model name (/proc/cpuinfo), its logical CPUs, and the
+    /// threads the CPU backend used.
+    pub cpu: String,
+    pub logical_cpus: usize,
+    pub threads: usize,
+    pub os: String,
+    /// Each GPU adapter timed: name, type, Vulkan/Metal/DX backend and driver.
+    pub adapters: Vec<String>,
+    /// `git describe --always --dirty` of the source tree, when it is one.
+    pub commit: String,
+    /// UTC, ISO 8601.
+    pub date: String,
+}
+
+impl Machine {
+    /// This machine, with the adapters of `backends`.
+    pub fn here(backends: &[Backend]) -> Self {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split_once(':'))
+                    .map(|(_, v)| v.trim().to_string())
+            })
+            .unwrap_or_else(|| "unknown".into());
+        let commit = std::process::Command::new("git")
+            .args([
+                "-C",
+                env!("CARGO_MANIFEST_DIR"),
+                "describe",
+                "--always",
+                "--dirty",
+                "--abbrev=12",
+            ])
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+            .unwrap_or_else(|| "unknown".into());
+        Machine {
+            cpu,
+            logical_cpus: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            threads: rayon::current_num_threads(),
+            os: format!("{} {}", std::env::consts::OS, std::env::consts::ARCH),
+            adapters: backends
+                .iter()
+                .filter_map(|b| match b {
+                    Backend::Gpu(ctx) => Some(match ctx.info.driver_info.as_str() {
+                        "" => crate::gpu::context::describe(&ctx.info),
+                        di => format!("{} {di}", crate::gpu::context::describe(&ctx.info)),
+                    }),
+                    Backend::Cpu => None,
+                })
+                .collect(),
+            commit,
+            date: utc_now(),
+        }
+    }
+}
+
+/// The time now in UTC as `YYYY-MM-DDTHH:MM:SSZ` (civil from days: H. Hinnant's algorithm).
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs()) as i64;
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + (m <= 2) as i64;
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem / 60 % 60,
+        rem % 60
+    )
+}
+
 impl BenchRow {
-    /// A row from its stage, backend, adapter, size and (median, min) milliseconds.
-    pub fn new(
-        stage: &str,
-        backend: &str,
-        adapter: String,
-        size: (u32, u32),
-        iterations: usize,
-        ms: (f64, f64),
-    ) -> Self {
+    /// A row from its stage, backend, adapter, size and the runs' spread.
+    pub fn new(stage: &str, backend: &str, adapter: String, size: (u32, u32), iterations: usize, ms: Spread) -> Self {
         BenchRow {
             stage: stage.into(),
             backend: backend.into(),
@@ -53,15 +170,19 @@ impl BenchRow {
             width: size.0,
             height: size.1,
             iterations,
-            ms_median: ms.0,
-            ms_min: ms.1,
-            fps: 1e3 / ms.0,
+            ms_median: ms.median,
+            ms_min: ms.min,
+            ms_p10: ms.p10,
+            ms_p90: ms.p90,
+            ms_max: ms.max,
+            runs: ms.runs,
+            fps: 1e3 / ms.median,
         }
     }
 }
 
-/// Median and minimum milliseconds of `iters` calls of `f`, after `warmup` calls.
-pub fn time_ms(warmup: usize, iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<(f64, f64)> {
+/// The spread of `iters` calls of `f` (at least one), after `warmup` calls.
+pub fn time_ms(warmup: usize, iters: usize, mut f: impl FnMut() -> Result<()>) -> Result<Spread> {
     for _ in 0..warmup {
         f()?;
     }
@@ -71,8 +192,7 @@ pub fn time_ms(warmup: usize, iters: usize, mut f: impl FnMut() -> Result<()>) -
         f()?;
         ms.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    ms.sort_by(f64::total_cmp);
-    Ok((ms[ms.len() / 2], ms[0]))
+    Ok(Spread::of(&mut ms))
 }
 
 /// A pinhole camera of `width x height` with a ~70° horizontal field of view
@@ -121,7 +241,7 @@ pub fn bench_sim(iters: usize) -> Result<BenchRow> {
     let profile = crate::sim::Profile::parse("field-nz")?;
     let sim = crate::sim::Simulator::new(profile, crate::sim::TofConfig::default(), 1, iters + 3)?;
     let mut k = 0;
-    let (ms_median, ms_min) = time_ms(3, iters, || {
+    let ms = time_ms(3, iters, || {
         std::hint::black_box(sim.frame(k));
         k += 1;
         Ok(())
@@ -132,7 +252,7 @@ pub fn bench_sim(iters: usize) -> Result<BenchRow> {
         format!("cpu ({} threads)", rayon::current_num_threads()),
         (512, 424),
         iters,
-        (ms_median, ms_min),
+        ms,
     ))
 }
 
@@ -240,5 +360,30 @@ pub fn bench_stage(stage: &str, backend: &Backend, width: u32, height: u32, iter
             "unknown stage {other:?}; known stages: {}",
             STAGES.join(", ")
         ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_spread_gives_nearest_rank_percentiles() {
+        let mut ms: Vec<f64> = (1..=10).rev().map(f64::from).collect();
+        let s = Spread::of(&mut ms);
+        assert_eq!(
+            (s.min, s.p10, s.median, s.p90, s.max, s.runs),
+            (1.0, 1.0, 6.0, 9.0, 10.0, 10)
+        );
+        let one = Spread::of(&mut [2.5]);
+        assert_eq!((one.p10, one.median, one.p90, one.runs), (2.5, 2.5, 2.5, 1));
+        assert_eq!(Spread::of(&mut []).runs, 0);
+    }
+
+    #[test]
+    fn the_date_is_iso_utc() {
+        let d = utc_now();
+        assert_eq!((d.len(), &d[4..5], &d[10..11], &d[19..]), (20, "-", "T", "Z"), "{d}");
+        assert!(d.as_str() >= "2026-01-01", "{d}");
     }
 }

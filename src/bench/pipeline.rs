@@ -132,7 +132,7 @@ fn stage_rows(
     adapter: String,
     (width, height): (u32, u32),
     iters: usize,
-    whole: (f64, f64),
+    whole: super::Spread,
     stages: &[[f64; 5]],
     per_stage: bool,
 ) -> Vec<BenchRow> {
@@ -150,7 +150,6 @@ fn stage_rows(
     }
     for (j, name) in ["cloud", "plane", "residual", "cluster", "models"].iter().enumerate() {
         let mut v: Vec<f64> = stages.iter().map(|s| s[j]).collect();
-        v.sort_by(f64::total_cmp);
         if v.is_empty() {
             continue;
         }
@@ -160,7 +159,7 @@ fn stage_rows(
             adapter.clone(),
             (width, height),
             iters,
-            (v[v.len() / 2], v[0]),
+            super::Spread::of(&mut v),
         ));
     }
     rows

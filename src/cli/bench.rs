@@ -40,24 +40,37 @@ pub struct Args {
 
 #[derive(Serialize)]
 struct BenchReport {
+    /// Where the rows were timed (CPU, threads, adapters, commit, date).
+    machine: bench::Machine,
     rows: Vec<BenchRow>,
 }
 
 impl Report for BenchReport {
     fn text(&self) -> String {
+        let m = &self.machine;
         let mut s = format!(
-            "{:<18} {:<7} {:<34} {:>10} {:>10} {:>10} {:>10}\n",
-            "stage", "backend", "adapter", "size", "ms_median", "ms_min", "fps"
+            "{} ({} logical CPUs, {} threads), {}; commit {}, {}\n",
+            m.cpu, m.logical_cpus, m.threads, m.os, m.commit, m.date
+        );
+        for a in &m.adapters {
+            s += &format!("adapter: {a}\n");
+        }
+        s += &format!(
+            "{:<18} {:<7} {:<34} {:>10} {:>10} {:>9} {:>9} {:>9} {:>5} {:>9}\n",
+            "stage", "backend", "adapter", "size", "ms_median", "ms_p10", "ms_p90", "ms_min", "runs", "fps"
         );
         for r in &self.rows {
             s += &format!(
-                "{:<18} {:<7} {:<34} {:>10} {:>10.3} {:>10.3} {:>10.1}\n",
+                "{:<18} {:<7} {:<34} {:>10} {:>10.3} {:>9.3} {:>9.3} {:>9.3} {:>5} {:>9.1}\n",
                 r.stage,
                 r.backend,
                 r.adapter,
                 format!("{}x{}", r.width, r.height),
                 r.ms_median,
+                r.ms_p10,
+                r.ms_p90,
                 r.ms_min,
+                r.runs,
                 r.fps
             );
         }
@@ -170,5 +183,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         }
     }
     pb.finish_and_clear();
-    ctx.emit(&BenchReport { rows })
+    ctx.emit(&BenchReport {
+        machine: bench::Machine::here(&backends),
+        rows,
+    })
 }
