@@ -276,9 +276,11 @@ impl VoxelWork {
         let edge = tolerance as f64 * VOXEL_FRACTION as f64;
         let inv = 1.0 / edge;
         let r2 = tolerance * tolerance;
-        let slots = (2 * n).next_power_of_two().max(16);
-        let mask = slots - 1;
-        self.table[..slots].fill(EMPTY);
+        // The table starts small and doubles while voxels fill half of it,
+        // so it stays in cache (a dense cloud has ~20 points a voxel).
+        let most = (2 * n).next_power_of_two().max(16);
+        let mut mask = most.min(4096) - 1;
+        self.table[..=mask].fill(EMPTY);
         self.keys.clear();
         self.count.clear();
         self.voxel_of.clear();
@@ -311,6 +313,17 @@ impl VoxelWork {
                     self.count[lv as usize] += 1;
                     self.voxel_of.push(lv);
                     continue;
+                }
+            }
+            if 2 * (self.keys.len() + 1) > mask + 1 && mask + 1 < most {
+                mask = 2 * mask + 1;
+                self.table[..=mask].fill(EMPTY);
+                for (v, &key) in self.keys.iter().enumerate() {
+                    let mut s = slot_of(key, mask);
+                    while self.table[s] != EMPTY {
+                        s = (s + 1) & mask;
+                    }
+                    self.table[s] = v as u32;
                 }
             }
             let mut s = slot_of(k, mask);
@@ -419,8 +432,10 @@ impl VoxelWork {
             }
             for k in FORWARD {
                 let o = offset(k);
-                let key = ([cell[0] + o[0], cell[1] + o[1], cell[2] + o[2]], w);
-                let Some(u) = this.find_voxel(key, mask) else { continue };
+                let nc = [cell[0] + o[0], cell[1] + o[1], cell[2] + o[2]];
+                let Some(u) = this.find_voxel((nc, w), mask) else {
+                    continue;
+                };
                 let u = u as usize;
                 if box_gap2(this.lo[v], this.hi[v], this.lo[u], this.hi[u]) > reach2 {
                     continue;
@@ -465,18 +480,36 @@ impl VoxelWork {
     }
 }
 
-/// Clusters from labels, filtered by size, largest first.
+/// Clusters from labels, filtered by size, largest first. Labels are point
+/// indices (each cluster's root) in an array as long as the points; any
+/// other label is grouped through a map.
 pub fn clusters_from_labels(labels: &[u32], min: usize, max: usize) -> Vec<Vec<u32>> {
-    let mut by_root: HashMap<u32, Vec<u32>> = HashMap::new();
-    for (i, &l) in labels.iter().enumerate() {
-        by_root.entry(l).or_default().push(i as u32);
+    let n = labels.len();
+    if labels.iter().any(|&l| l as usize >= n) {
+        let mut by_root: HashMap<u32, Vec<u32>> = HashMap::new();
+        for (i, &l) in labels.iter().enumerate() {
+            by_root.entry(l).or_default().push(i as u32);
+        }
+        let keep = by_root.into_values().filter(|c| c.len() >= min && c.len() <= max);
+        return sort_clusters(keep.collect());
     }
-    sort_clusters(
-        by_root
-            .into_values()
-            .filter(|c| c.len() >= min && c.len() <= max)
-            .collect(),
-    )
+    let mut size = vec![0u32; n];
+    for &l in labels {
+        size[l as usize] += 1;
+    }
+    let mut slot = vec![u32::MAX; n];
+    let mut clusters: Vec<Vec<u32>> = Vec::new();
+    for (i, &l) in labels.iter().enumerate() {
+        let l = l as usize;
+        if slot[l] == u32::MAX && (min..=max).contains(&(size[l] as usize)) {
+            slot[l] = clusters.len() as u32;
+            clusters.push(Vec::with_capacity(size[l] as usize));
+        }
+        if slot[l] != u32::MAX {
+            clusters[slot[l] as usize].push(i as u32);
+        }
+    }
+    sort_clusters(clusters)
 }
 
 /// Minimum corner of the points (the voxel origin), `[0; 3]` for none.
@@ -534,6 +567,21 @@ mod tests {
                 cluster_kdtree(&pts, 0.02, 1, usize::MAX)
             );
         }
+    }
+
+    /// Root labels and arbitrary labels give the same clusters.
+    #[test]
+    fn clusters_from_labels_groups_filters_and_orders() {
+        let roots = [0u32, 1, 0, 3, 1, 0, 3, 7];
+        let want = vec![vec![0, 2, 5], vec![1, 4], vec![3, 6]];
+        assert_eq!(clusters_from_labels(&roots, 2, 3), want);
+        assert_eq!(clusters_from_labels(&roots, 3, 3), vec![vec![0, 2, 5]]);
+        let other: Vec<u32> = roots.iter().map(|&l| l + 100).collect();
+        assert_eq!(clusters_from_labels(&other, 2, 3), want);
+        assert_eq!(
+            clusters_from_labels(&roots, 1, 2),
+            vec![vec![1, 4], vec![3, 6], vec![7]]
+        );
     }
 
     #[test]
