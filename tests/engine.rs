@@ -34,6 +34,19 @@ fn the_run_loop_is_a_library_function_and_takes_the_cloud_section() {
     assert!(r.detections > 20 && r.confirmed > 0, "{r:?}");
     assert_eq!(r.backend, "cpu");
     assert_eq!(r.source, "sim:field-nz");
+    // Where the time went: every frame timed, the detector (in the loop
+    // on the frames' clock) apart from the engine.
+    let t = &r.time_ms;
+    assert_eq!(
+        (t.engine.frames, t.source.frames, t.encoder.frames),
+        (12, 12, 12),
+        "{t:?}"
+    );
+    assert!(
+        t.engine.median > 0.0 && t.engine.median <= t.engine.p99 && t.engine.p99 <= t.engine.max,
+        "{t:?}"
+    );
+    assert_eq!(t.detector.map(|d| d.frames), Some(12), "{t:?}");
     // The same run again: the same report but for the clock.
     let again = run_in_process(&cfg, 12);
     assert_eq!(
@@ -42,6 +55,7 @@ fn the_run_loop_is_a_library_function_and_takes_the_cloud_section() {
             fps: 0.0,
             rss_mb: None,
             peak_rss_mb: None,
+            time_ms: Default::default(),
             ..again
         },
         RunReport {
@@ -49,6 +63,7 @@ fn the_run_loop_is_a_library_function_and_takes_the_cloud_section() {
             fps: 0.0,
             rss_mb: None,
             peak_rss_mb: None,
+            time_ms: Default::default(),
             ..r.clone()
         }
     );
@@ -119,7 +134,7 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
 /// A run's report without what the clock and the allocator decide.
 fn untimed(mut v: serde_json::Value) -> serde_json::Value {
     let o = v.as_object_mut().unwrap();
-    for k in ["seconds", "fps", "rss_mb", "peak_rss_mb"] {
+    for k in ["seconds", "fps", "rss_mb", "peak_rss_mb", "time_ms"] {
         o.remove(k);
     }
     v
@@ -602,4 +617,30 @@ fn a_long_run_counts_its_history_and_keeps_none() {
             assert_eq!(s.grips_forgotten as usize, r.harvested);
         }
     }
+}
+
+/// In real time a source that could give frames sooner than the camera's
+/// rate (a cycled one) waits for each to be due: the loop never runs ahead
+/// of a 30 frames/s camera (frames taken and skipped over the elapsed time);
+/// the report says where the time went, the source's own time apart from
+/// the engine's.
+#[test]
+fn a_fast_source_waits_for_the_camera_in_real_time() {
+    use asparagus_vision::io::galil::GalilSim;
+    let sim = GalilSim::start(0).unwrap();
+    let opts = RunOptions {
+        cycle: Some(5),
+        ..against(&sim, 15)
+    };
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    assert_eq!(r.frames, 15, "{r:?}");
+    let camera = (r.frames + r.skipped - 1) as f64 / 30.0;
+    assert!(r.seconds >= camera, "{} s for {camera} s of camera: {r:?}", r.seconds);
+    assert!(r.source.contains("cycled"), "{}", r.source);
+    let t = &r.time_ms;
+    assert!(
+        t.source.median < 1000.0 / 30.0 && t.engine.frames == 15 && t.detector.is_none(),
+        "{t:?}"
+    );
 }

@@ -63,6 +63,23 @@ impl Report for RunReport {
                 format!(" ({})", st.errors.join("; "))
             }
         );
+        let t = &self.time_ms;
+        let q = |q: &asparagus_vision::run::Quantiles| format!("{:.2} / {:.2}", q.median, q.p99);
+        s += &format!(
+            "per frame, median / p99 ms: engine {} (at most {:.0} frames/s), source {}, encoder {}{}\n",
+            q(&t.engine),
+            if t.engine.median > 0.0 {
+                1e3 / t.engine.median
+            } else {
+                0.0
+            },
+            q(&t.source),
+            q(&t.encoder),
+            t.detector
+                .as_ref()
+                .map(|d| format!(", detector {}", q(d)))
+                .unwrap_or_default()
+        );
         if let Some(f) = &self.gpu_fault {
             s += &format!("GPU fault at {f}\n");
         }
@@ -103,9 +120,10 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let report = asparagus_vision::run::run(&cfg, &opts, &halt, &mut |p: &Progress| {
         if live {
             eprintln!(
-                "t {:6.1} s  {:5.1} fps  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}{}",
+                "t {:6.1} s  {:5.1} fps (engine {:.1} ms a frame)  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}{}",
                 p.seconds,
                 p.frames as f64 / p.seconds,
+                p.engine_ms.median,
                 p.dropped,
                 p.skipped,
                 p.confirmed,

@@ -5,6 +5,7 @@
 //! does; [`drive`] is the loop itself, for programs that bring their own.
 
 mod odometry;
+mod timing;
 
 use std::collections::HashSet;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -14,6 +15,7 @@ use glam::{Vec2, Vec4};
 use serde::Serialize;
 
 pub use odometry::{Odometry, SimulatedQsb};
+pub use timing::{Histogram, LoopTimes, Quantiles, TimeReport};
 
 use crate::backend::{Backend, BackendChoice};
 use crate::config::Config;
@@ -99,6 +101,8 @@ pub struct Progress {
     pub harvested: usize,
     /// The process' resident memory, MB (Linux; None elsewhere).
     pub rss_mb: Option<f64>,
+    /// The engine's own time per frame so far (perception, register, arm).
+    pub engine_ms: Quantiles,
 }
 
 /// The detector's boxes over the run.
@@ -143,6 +147,9 @@ pub struct RunReport {
     pub interrupted: bool,
     /// The safe stop every run ends with: axes stopped, outputs cleared.
     pub stop: StopReport,
+    /// Where the time went, per frame: the source, the encoder, the detector
+    /// (in the loop) and the engine itself (perception, register, arm).
+    pub time_ms: TimeReport,
     /// The GPU fault that moved the run to the CPU backend, if one did (that
     /// frame dropped; `backend` then names both).
     pub gpu_fault: Option<String>,
@@ -385,6 +392,7 @@ pub fn drive<M: MotionController>(
         interrupted: counts.interrupted,
         stop,
         gpu_fault: s.gpu_fault.as_ref().map(|(k, e)| format!("frame {k}: {e}")),
+        time_ms: counts.times.report(),
         rss_mb: resident_mb().map(|m| m.0),
         peak_rss_mb: resident_mb().map(|m| m.1),
     })
@@ -396,6 +404,7 @@ struct Counts {
     done: usize,
     skipped: usize,
     interrupted: bool,
+    times: LoopTimes,
 }
 
 /// What the frame loop works on: [`drive`]'s arguments, borrowed.
@@ -426,15 +435,25 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
     let fps = source.fps().unwrap_or(30.0);
     let start = Instant::now();
     let (mut next, mut last_line) = (0usize, 0.0f64);
-    let (done, skipped) = (&mut counts.done, &mut counts.skipped);
+    let (done, skipped, times) = (&mut counts.done, &mut counts.skipped, &mut counts.times);
+    let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
     let mut enc_failures = 0;
     while *done < frames {
         if halt.load(Ordering::Relaxed) {
             counts.interrupted = true;
             break;
         }
-        let now = start.elapsed().as_secs_f64();
+        let mut now = start.elapsed().as_secs_f64();
+        let mut t_source = Instant::now();
         if clock == Clock::Realtime {
+            // A camera delivers its next frame when it is due: a source that
+            // could give it sooner (a cycled or prerendered one) waits.
+            let due = next as f64 / fps;
+            if due > now {
+                std::thread::sleep(std::time::Duration::from_secs_f64(due - now));
+                now = start.elapsed().as_secs_f64();
+                t_source = Instant::now();
+            }
             // The frame the camera would deliver now; the ones missed are skipped.
             let want = (now * fps) as usize;
             if want > next {
@@ -446,12 +465,16 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
         let Some(mut frame) = source.next_frame()? else {
             break;
         };
+        times.source.record(ms(t_source));
         next += 1;
         let t = match clock {
             Clock::Realtime => now,
             Clock::Frames => frame.depth.timestamp,
         };
-        let count = match odometry.count(&frame) {
+        let t_encoder = Instant::now();
+        let read = odometry.count(&frame);
+        times.encoder.record(ms(t_encoder));
+        let count = match read {
             Ok(c) => c,
             Err(e) => {
                 // The frame is dropped: no odometry for it.
@@ -467,7 +490,9 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
             }
         };
         enc_failures = 0;
-        if let Err(e) = perceive(engine, boxes, &mut frame, t, count) {
+        let t_engine = Instant::now();
+        let mut detector_ms = 0.0;
+        if let Err(e) = perceive(engine, boxes, &mut frame, t, count, &mut detector_ms) {
             tracing::warn!("frame {} dropped: {e}", frame.seq);
         }
         let t_arm = match clock {
@@ -475,6 +500,10 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
             Clock::Frames => t + 0.5 / fps,
         };
         engine.tick_arm(t_arm, set_clock)?;
+        times.engine.record(ms(t_engine) - detector_ms);
+        if matches!(boxes, BoxFeed::InLoop { .. }) {
+            times.detector.record(detector_ms);
+        }
         *done += 1;
         let el = start.elapsed().as_secs_f64();
         if el - last_line >= 1.0 {
@@ -488,19 +517,22 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
                 targets: engine.arm.targets,
                 harvested: engine.harvested(),
                 rss_mb: resident_mb().map(|m| m.0),
+                engine_ms: times.engine.quantiles(),
             });
         }
     }
     Ok(())
 }
 
-/// One frame through the engine under the feed's mask.
+/// One frame through the engine under the feed's mask; an in-loop
+/// detector's time is added to `detector_ms`.
 fn perceive<M: MotionController>(
     engine: &mut Engine<M>,
     boxes: &mut BoxFeed,
     frame: &mut DataFrame,
     t: f64,
     count: u32,
+    detector_ms: &mut f64,
 ) -> Result<()> {
     const MARGIN: f32 = 4.0;
     match boxes {
@@ -520,7 +552,10 @@ fn perceive<M: MotionController>(
                 .rgb
                 .as_ref()
                 .ok_or_else(|| Error::Frame(format!("frame {}: the detector needs an RGB image", frame.seq)))?;
-            let b: Vec<Vec4> = mask_boxes(detector.detect(rgb, frame.truth_boxes.as_ref())?, *confidence);
+            let t_detect = Instant::now();
+            let found = detector.detect(rgb, frame.truth_boxes.as_ref());
+            *detector_ms += t_detect.elapsed().as_secs_f64() * 1e3;
+            let b: Vec<Vec4> = mask_boxes(found?, *confidence);
             let mask = BoxMask::Boxes {
                 boxes: &b,
                 rgb_of,
