@@ -72,6 +72,17 @@ pub struct Mount {
     pub start_x: f64,
 }
 
+impl Mount {
+    /// The mount a simulated row's camera has.
+    pub fn of(p: &crate::sim::Profile) -> Self {
+        Mount {
+            height: p.camera_height,
+            tilt_deg: p.tilt_deg,
+            start_x: p.start_x,
+        }
+    }
+}
+
 /// Running counts.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct EngineStats {

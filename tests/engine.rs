@@ -550,10 +550,8 @@ fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
 /// Fed by a cycled source (`--cycle`), which carries time and counts on.
 #[test]
 fn a_long_run_counts_its_history_and_keeps_none() {
-    use asparagus_vision::engine::{Engine, Mount};
-    use asparagus_vision::io::source::{Cycle, DataFrame, SimFeed, SimSource};
+    use asparagus_vision::io::source::{Cycle, DataFrame};
     use asparagus_vision::run::{drive, BoxFeed, Clock, Odometry};
-    use asparagus_vision::sim::{Profile, Simulator, TofConfig};
     use asparagus_vision::track::arm::SimRails;
     struct Counts;
     impl Odometry for Counts {
@@ -565,28 +563,9 @@ fn a_long_run_counts_its_history_and_keeps_none() {
         }
     }
     for keep in [false, true] {
-        let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 1, 30).unwrap();
-        let p = simu.profile.clone();
-        let spears = simu.spear_labels();
-        let cfg = Config::default().engine();
-        let rails = SimRails::new(cfg.arm.rails.clone());
-        let mount = Mount {
-            height: p.camera_height,
-            tilt_deg: p.tilt_deg,
-            start_x: p.start_x,
-        };
-        let mut engine = Engine::new(
-            cfg,
-            asparagus_vision::Backend::Cpu,
-            asparagus_vision::sim::kinect_v2(),
-            mount,
-            1.0 / p.counts_per_metre,
-            1 << 24,
-            rails,
-        )
-        .unwrap();
+        let (mut engine, src, spears) = common::sim_engine(asparagus_vision::Backend::Cpu, 1, 30);
         engine.keep_history(keep);
-        let mut source = Cycle::new(Box::new(SimSource::from_simulator(simu, 30, SimFeed::Labels, 1)), 30).unwrap();
+        let mut source = Cycle::new(Box::new(src), 30).unwrap();
         let halt = std::sync::atomic::AtomicBool::new(false);
         let r = drive(
             &mut engine,

@@ -17,6 +17,8 @@ use asparagus_vision::perceive::PerceiveConfig;
 use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
 use asparagus_vision::spear::SpearObservation;
 
+mod common;
+
 fn gpu() -> Arc<GpuContext> {
     match GpuContext::new(&GpuOptions {
         adapter: None,
@@ -287,34 +289,12 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
 /// the GPU run's as the twins do).
 #[test]
 fn a_gpu_fault_drops_its_frame_and_the_engine_goes_on_on_the_cpu() {
-    use asparagus_vision::engine::{Engine, Mount};
-    use asparagus_vision::io::source::{FrameSource, SimFeed, SimSource};
-    use asparagus_vision::track::arm::SimRails;
+    use asparagus_vision::io::source::FrameSource;
     use asparagus_vision::{Backend, Error};
     const FRAMES: usize = 8;
     const K: usize = 4;
     let run = |backend: Backend, fault: Option<&Arc<GpuContext>>| {
-        let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, FRAMES).unwrap();
-        let p = simu.profile.clone();
-        let spears = simu.spear_labels();
-        let cfg = asparagus_vision::config::Config::default().engine();
-        let rails = SimRails::new(cfg.arm.rails.clone());
-        let mount = Mount {
-            height: p.camera_height,
-            tilt_deg: p.tilt_deg,
-            start_x: p.start_x,
-        };
-        let mut engine = Engine::new(
-            cfg,
-            backend,
-            sim::kinect_v2(),
-            mount,
-            1.0 / p.counts_per_metre,
-            1 << 24,
-            rails,
-        )
-        .unwrap();
-        let mut source = SimSource::from_simulator(simu, FRAMES, SimFeed::Labels, 3);
+        let (mut engine, mut source, spears) = common::sim_engine(backend, 3, FRAMES);
         let mut out = Vec::new();
         for k in 0..FRAMES {
             let f = source.next_frame().unwrap().unwrap();

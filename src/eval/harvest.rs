@@ -188,11 +188,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     ))?;
     let sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
     let p = &sim.profile;
-    let mount = Mount {
-        height: p.camera_height,
-        tilt_deg: p.tilt_deg,
-        start_x: p.start_x,
-    };
+    let mount = Mount::of(p);
     let modulus = 1u32 << 24;
     let rails = SimRails::new(cfg.arm.rails.clone());
     let mut engine = Engine::new(

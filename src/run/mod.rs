@@ -203,11 +203,7 @@ pub fn run(
     };
     let sim = Simulator::new(Profile::parse(profile)?, TofConfig::default(), opts.seed, scene_frames)?;
     let p = sim.profile.clone();
-    let mount = Mount {
-        height: p.camera_height,
-        tilt_deg: p.tilt_deg,
-        start_x: p.start_x,
-    };
+    let mount = Mount::of(&p);
     let calib = crate::sim::kinect_v2();
     let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, calib.width, calib.height)?;
     let (feed, mut boxes) = match opts.detector.as_str() {
