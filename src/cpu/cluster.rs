@@ -91,6 +91,12 @@ pub fn cluster_kdtree(points: &[Vec4], tolerance: f32, min: usize, max: usize) -
 /// without pair tests; neighbours lie up to two voxels away per axis.
 pub const VOXEL_FRACTION: f32 = 0.576_786_4; // (1/√3)·(1 − 2⁻¹⁰)
 
+/// Points per voxel of κr under which the CPU twin keeps those voxels (13
+/// forward neighbours, pair tests inside each) rather than narrow ones (62
+/// neighbours, none inside): a scattered cloud's few pair tests cost less
+/// than the narrow voxels' lookups. 13 of κr is 2.5 narrow voxels' worth.
+pub const SPARSE: f64 = 13.0;
+
 /// Voxel coordinates the CPU twin holds per axis (the cloud's extent over
 /// the voxel edge); a wider cloud, or a smaller κr, is an error naming both.
 pub const MAX_CPU_CELLS: f64 = (1u64 << 30) as f64;
@@ -104,6 +110,32 @@ pub fn offset(k: u32) -> [i32; 3] {
 
 /// The first forward offset (k = 63) and one past the last.
 pub const FORWARD: std::ops::Range<u32> = 63..125;
+
+/// The 62 forward offsets as a list.
+const ALL_FORWARD: [u32; 62] = {
+    let mut out = [0u32; 62];
+    let mut k = 63u32;
+    while k < 125 {
+        out[(k - 63) as usize] = k;
+        k += 1;
+    }
+    out
+};
+
+/// The 13 forward offsets within one voxel per axis (voxels of κr).
+const NEAR_FORWARD: [u32; 13] = {
+    let mut out = [0u32; 13];
+    let (mut k, mut n) = (63u32, 0);
+    while k < 125 {
+        let (x, y, z) = (k % 5, (k / 5) % 5, k / 25);
+        if x >= 1 && x <= 3 && y >= 1 && y <= 3 && z >= 1 && z <= 3 {
+            out[n] = k;
+            n += 1;
+        }
+        k += 1;
+    }
+    out
+};
 
 /// Root of `x`, halving the path on the way (any ancestor is a valid parent,
 /// so the racy store is safe; roots only move by `union`'s CAS).
@@ -183,6 +215,8 @@ pub struct VoxelWork {
     parent: Vec<AtomicU32>,
     /// Pair tests the last run made (the work bound the tests check).
     pair_tests: AtomicU64,
+    /// The voxel edge the last run used, metres.
+    edge: f64,
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
 }
@@ -220,6 +254,12 @@ impl VoxelWork {
     /// Pair tests (squared distances) the last run computed.
     pub fn pair_tests(&self) -> u64 {
         self.pair_tests.load(Ordering::Relaxed)
+    }
+
+    /// The voxel edge the last run used: κr·[`VOXEL_FRACTION`], or κr for a
+    /// scattered cloud ([`SPARSE`]).
+    pub fn edge(&self) -> f64 {
+        self.edge
     }
 
     fn reserve(&mut self, n: usize) {
@@ -264,18 +304,11 @@ impl VoxelWork {
         }
     }
 
-    /// Label the components of `points` into `self.labels`. An error when κr
-    /// is not a positive number, a point is not finite, or the cloud spans
-    /// more than [`MAX_CPU_CELLS`] voxels along an axis.
-    pub fn run(&mut self, points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Result<()> {
-        if !(tolerance > 0.0 && tolerance.is_finite()) {
-            return Err(Error::Config(format!("cluster tolerance {tolerance} must be positive")));
-        }
+    /// Number the voxels of edge `edge` in order of first appearance: each
+    /// point's voxel, each voxel's key and count; the table's mask.
+    fn bucket(&mut self, points: &[Vec4], origin: [f32; 3], edge: f64, tolerance: f32) -> Result<usize> {
         let n = points.len();
-        self.reserve(n);
-        let edge = tolerance as f64 * VOXEL_FRACTION as f64;
         let inv = 1.0 / edge;
-        let r2 = tolerance * tolerance;
         // The table starts small and doubles while voxels fill half of it,
         // so it stays in cache (a dense cloud has ~20 points a voxel).
         let most = (2 * n).next_power_of_two().max(16);
@@ -284,7 +317,6 @@ impl VoxelWork {
         self.keys.clear();
         self.count.clear();
         self.voxel_of.clear();
-        self.pair_tests.store(0, Ordering::Relaxed);
         // Bucket: number the voxels in order of first appearance. An
         // organised cloud's neighbours in order mostly share a voxel, so the
         // last voxel is tried before the table.
@@ -297,7 +329,7 @@ impl VoxelWork {
                     return Err(if c.is_finite() {
                         Error::Frame(format!(
                             "cluster: point {i} lies {t:.1e} voxels from the grid's origin along {}; the CPU grid \
-                             holds {MAX_CPU_CELLS:.0} voxels a side, each κr·{VOXEL_FRACTION} = {edge:.1e} m \
+                             holds {MAX_CPU_CELLS:.0} voxels a side, each {edge:.1e} m \
                              (κr = {tolerance:e} m): raise the tolerance",
                             ["x", "y", "z"][a]
                         ))
@@ -345,6 +377,32 @@ impl VoxelWork {
             self.voxel_of.push(v);
             last = Some((k, v));
         }
+        Ok(mask)
+    }
+
+    /// Label the components of `points` into `self.labels`. An error when κr
+    /// is not a positive number, a point is not finite, or the cloud spans
+    /// more than [`MAX_CPU_CELLS`] voxels along an axis.
+    pub fn run(&mut self, points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Result<()> {
+        if !(tolerance > 0.0 && tolerance.is_finite()) {
+            return Err(Error::Config(format!("cluster tolerance {tolerance} must be positive")));
+        }
+        let n = points.len();
+        self.reserve(n);
+        let r2 = tolerance * tolerance;
+        // Voxels of κr first; where they hold SPARSE points or more on
+        // average, voxels a hair under κr/√3 (no pair tests inside one).
+        // Both give the same labels.
+        let mut edge = tolerance as f64;
+        let mut mask = self.bucket(points, origin, edge, tolerance)?;
+        let narrow = n as f64 >= SPARSE * self.keys.len() as f64;
+        if narrow {
+            edge = tolerance as f64 * VOXEL_FRACTION as f64;
+            mask = self.bucket(points, origin, edge, tolerance)?;
+        }
+        let offsets: &[u32] = if narrow { &ALL_FORWARD } else { &NEAR_FORWARD };
+        self.edge = edge;
+        self.pair_tests.store(0, Ordering::Relaxed);
         // Counting sort by voxel (stable: ascending index inside a voxel).
         self.start.clear();
         let mut acc = 0u32;
@@ -413,12 +471,24 @@ impl VoxelWork {
         };
         // A box gap this far over κr² rules out a pair passing the f32 test.
         let reach2 = r2_64 * (1.0 + 1e-5);
+        // κr in voxel edges, squared, with room for the rounding of the gaps.
+        let reach_cells2 = reach2 / (edge * edge) * (1.0 + 1e-3);
         (0..this.keys.len()).into_par_iter().with_min_len(64).for_each(|v| {
             let (cell, w) = this.keys[v];
             let (s0, e0) = (this.start[v] as usize, (this.start[v] + this.count[v]) as usize);
             if f32::from_bits(w).is_nan() {
                 return; // a NaN tag matches nothing (close's w test)
             }
+            // The gap, in voxel edges, from this voxel's points to the cell
+            // `d` voxels away along each axis (d = −2..=2): a cell whose gaps
+            // add up to more than κr holds no neighbour, and is skipped
+            // before the table (cheap where most neighbour cells are empty).
+            let gaps = [0, 1, 2].map(|a| {
+                let base = origin[a] as f64 + cell[a] as f64 * edge;
+                let l = (this.lo[v][a] as f64 - base) / edge;
+                let h = (this.hi[v][a] as f64 - base) / edge;
+                [1.0 + l, l, 0.0, 1.0 - h, 2.0 - h].map(|g: f64| g.max(0.0).powi(2))
+            });
             let mut tests = 0u64;
             if !this.compact[v] {
                 for a in s0..e0 {
@@ -430,8 +500,12 @@ impl VoxelWork {
                     }
                 }
             }
-            for k in FORWARD {
+            for &k in offsets {
                 let o = offset(k);
+                let gap2 = gaps[0][(o[0] + 2) as usize] + gaps[1][(o[1] + 2) as usize] + gaps[2][(o[2] + 2) as usize];
+                if gap2 > reach_cells2 {
+                    continue;
+                }
                 let nc = [cell[0] + o[0], cell[1] + o[1], cell[2] + o[2]];
                 let Some(u) = this.find_voxel((nc, w), mask) else {
                     continue;
@@ -549,6 +623,10 @@ mod tests {
             assert!(per_point < 16.0, "κr {tol}: {per_point} pair tests per point");
             let roots = w.labels.iter().enumerate().filter(|&(i, &l)| i as u32 == l).count();
             assert_eq!(roots, 1, "κr {tol}: one connected grid");
+            // Dense: narrow voxels; about a point per voxel of κr: those.
+            let narrow = tol as f64 * VOXEL_FRACTION as f64;
+            let want = if tol < 0.002 { tol as f64 } else { narrow };
+            assert_eq!(w.edge(), want, "κr {tol}");
         }
     }
 
