@@ -356,6 +356,7 @@ pub fn drive<M: MotionController>(
         ));
     }
     let el = start.elapsed().as_secs_f64();
+    let memory = resident_mb();
     let s = &engine.stats;
     let (detected, detector_errors) = match boxes {
         BoxFeed::Worker { worker, .. } => (Some(worker.counts().0), Some(worker.counts().1)),
@@ -389,8 +390,8 @@ pub fn drive<M: MotionController>(
         stop,
         gpu_fault: s.gpu_fault.as_ref().map(|(k, e)| format!("frame {k}: {e}")),
         time_ms: counts.times.report(),
-        rss_mb: resident_mb().map(|m| m.0),
-        peak_rss_mb: resident_mb().map(|m| m.1),
+        rss_mb: memory.map(|m| m.0),
+        peak_rss_mb: memory.map(|m| m.1),
     })
 }
 
