@@ -40,6 +40,7 @@ fn camera(rng: &mut Rng, w: u32, h: u32, distorted: bool) -> CameraCalibration {
                 k3: rng.range(-0.05, 0.05),
                 p1: rng.range(-0.002, 0.002),
                 p2: rng.range(-0.002, 0.002),
+                ..Default::default()
             }
         } else {
             Distortion::default()

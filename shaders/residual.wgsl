@@ -69,7 +69,7 @@ fn mask_pixel(p: vec4<f32>, i: u32) -> u32 {
     let r2 = x * x + y * y;
     let k = params.dist_k;
     let t = params.dist_p;
-    let radial = 1.0 + r2 * (k.x + r2 * (k.y + r2 * k.z));
+    let radial = (1.0 + r2 * (k.x + r2 * (k.y + r2 * k.z))) / (1.0 + r2 * (k.w + r2 * (t.z + r2 * t.w)));
     let xd = x * radial + 2.0 * t.x * x * y + t.y * (r2 + 2.0 * x * x);
     let yd = y * radial + t.x * (r2 + 2.0 * y * y) + 2.0 * t.y * x * y;
     let u = floor(params.proj.x * xd + params.proj.z + 0.5);

@@ -16,8 +16,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 
-/// Brown-Conrady (OpenCV "plumb bob") distortion coefficients.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+/// Brown-Conrady distortion coefficients: OpenCV's (and ROS') "plumb bob"
+/// (k1, k2, k3, p1, p2), and its "rational polynomial" when any of k4, k5,
+/// k6 is set (the radial factor divided by 1 + k4 r² + k5 r⁴ + k6 r⁶).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct Distortion {
     pub k1: f64,
@@ -25,6 +27,9 @@ pub struct Distortion {
     pub k3: f64,
     pub p1: f64,
     pub p2: f64,
+    pub k4: f64,
+    pub k5: f64,
+    pub k6: f64,
 }
 
 impl Distortion {
@@ -36,10 +41,19 @@ impl Distortion {
     /// Distort an undistorted normalised coordinate (x, y) into (xd, yd).
     pub fn distort(&self, x: f64, y: f64) -> (f64, f64) {
         let r2 = x * x + y * y;
-        let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        let radial = self.radial(r2).0;
         let xd = x * radial + 2.0 * self.p1 * x * y + self.p2 * (r2 + 2.0 * x * x);
         let yd = y * radial + self.p1 * (r2 + 2.0 * y * y) + 2.0 * self.p2 * x * y;
         (xd, yd)
+    }
+
+    /// The radial factor at r² and its derivative by r².
+    fn radial(&self, r2: f64) -> (f64, f64) {
+        let a = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
+        let da = self.k1 + r2 * (2.0 * self.k2 + 3.0 * r2 * self.k3);
+        let b = 1.0 + r2 * (self.k4 + r2 * (self.k5 + r2 * self.k6));
+        let db = self.k4 + r2 * (2.0 * self.k5 + 3.0 * r2 * self.k6);
+        (a / b, (da * b - a * db) / (b * b))
     }
 
     /// Invert [`Distortion::distort`] by Newton's method. `None` when it does
@@ -57,8 +71,7 @@ impl Distortion {
             }
             // Jacobian of distort at (x, y).
             let r2 = x * x + y * y;
-            let radial = 1.0 + r2 * (self.k1 + r2 * (self.k2 + r2 * self.k3));
-            let dradial = self.k1 + r2 * (2.0 * self.k2 + 3.0 * r2 * self.k3); // d radial / d r2
+            let (radial, dradial) = self.radial(r2); // and d radial / d r2
             let j00 = radial + x * dradial * 2.0 * x + 2.0 * self.p1 * y + self.p2 * 6.0 * x;
             let j01 = x * dradial * 2.0 * y + 2.0 * self.p1 * x + self.p2 * 2.0 * y;
             let j10 = y * dradial * 2.0 * x + self.p1 * 2.0 * x + 2.0 * self.p2 * y;
@@ -79,7 +92,7 @@ impl Distortion {
 }
 
 /// Pinhole intrinsics of one camera, pixels.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CameraCalibration {
     /// Free text: which camera, and whether the values are nominal or measured.
@@ -151,7 +164,10 @@ impl CameraCalibration {
             }
         }
         let d = &self.distortion;
-        if ![d.k1, d.k2, d.k3, d.p1, d.p2].iter().all(|v| v.is_finite()) {
+        if ![d.k1, d.k2, d.k3, d.p1, d.p2, d.k4, d.k5, d.k6]
+            .iter()
+            .all(|v| v.is_finite())
+        {
             return Err("distortion coefficients must be finite".into());
         }
         Ok(())
@@ -203,6 +219,44 @@ mod tests {
             k3: 0.0950862,
             p1: 0.001,
             p2: -0.0005,
+            ..Default::default()
+        }
+    }
+
+    /// OpenCV's rational model as ROS' `rational_polynomial` gives it
+    /// (coefficients of the order a wide-angle lens has).
+    fn rational() -> Distortion {
+        Distortion {
+            k1: 0.8,
+            k2: -0.1,
+            k3: 0.01,
+            k4: 1.1,
+            k5: 0.2,
+            k6: -0.01,
+            ..kinect_like()
+        }
+    }
+
+    #[test]
+    fn the_rational_model_divides_the_radial_factor() {
+        let d = rational();
+        let (x, y) = (0.3, -0.2);
+        let r2: f64 = x * x + y * y;
+        let want =
+            (1.0 + 0.8 * r2 - 0.1 * r2 * r2 + 0.01 * r2.powi(3)) / (1.0 + 1.1 * r2 + 0.2 * r2 * r2 - 0.01 * r2.powi(3));
+        let plain = Distortion { p1: 0.0, p2: 0.0, ..d };
+        let (xd, yd) = plain.distort(x, y);
+        assert!((xd - x * want).abs() < 1e-15 && (yd - y * want).abs() < 1e-15);
+        for i in 0..=20 {
+            for j in 0..=20 {
+                let (x, y) = (-0.7 + 0.07 * i as f64, -0.6 + 0.06 * j as f64);
+                let (xd, yd) = d.distort(x, y);
+                let (ux, uy) = d.undistort(xd, yd).expect("converges");
+                assert!(
+                    (ux - x).abs() < 1e-9 && (uy - y).abs() < 1e-9,
+                    "({x},{y}) -> ({ux},{uy})"
+                );
+            }
         }
     }
 

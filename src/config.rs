@@ -15,9 +15,11 @@ use crate::cluster::ClusterConfig;
 use crate::engine::{EngineConfig, EngineSettings};
 use crate::error::{Error, Result};
 use crate::perceive::PerceiveConfig;
+use crate::rig::{CameraSection, EncoderSection, HomographySection, MountSection, RigSections};
 use crate::soil::SoilConfig;
 use crate::spear::{CpFilterConfig, SpearModelConfig, TopViewConfig};
 use crate::track::arm::ArmConfig;
+use crate::track::motion::{GalilConfig, Workspace};
 use crate::track::register::RegisterConfig;
 
 /// The whole configuration; every field has a default.
@@ -44,6 +46,21 @@ pub struct Config {
     pub engine: EngineSettings,
     /// The GPU backend's adapter.
     pub gpu: GpuConfig,
+    /// The depth camera's calibration (default: the source's, when it has one).
+    pub camera: Option<CameraSection>,
+    /// Where the depth camera sits (default: the source's, when it has one).
+    pub mount: Option<MountSection>,
+    /// RGB → depth homography (default: the source's, when it has one).
+    pub homography: Option<HomographySection>,
+    /// The wheel encoder.
+    pub encoder: EncoderSection,
+    /// The motion controller: address, units, speeds, the gripper's output.
+    pub galil: GalilConfig,
+    /// The box every motion target is checked against before anything is
+    /// sent, metres: `min = [x, y, z]`, `max = [x, y, z]`. Required with a
+    /// real controller; the simulator and the model default to x 0..1.2,
+    /// y -0.35..0.35, z 0..0.3.
+    pub workspace: Option<Workspace>,
 }
 
 impl Config {
@@ -71,8 +88,27 @@ impl Config {
         self.model.validate()?;
         self.top_view.validate()?;
         self.register.validate()?;
-        self.arm.validate()?;
+        self.engine().arm.validate()?;
+        if let Some(m) = &self.mount {
+            m.validate()?;
+        }
         self.engine.validate()
+    }
+
+    /// The rails the `[galil]` and `[workspace]` sections describe.
+    pub fn rails(&self) -> crate::track::motion::RailsConfig {
+        self.galil
+            .rails(self.workspace.clone().unwrap_or_else(Workspace::simulated))
+    }
+
+    /// The rig's sections, for [`crate::rig::Rig::resolve`].
+    pub fn rig_sections(&self) -> RigSections<'_> {
+        RigSections {
+            camera: self.camera.as_ref(),
+            mount: self.mount.as_ref(),
+            homography: self.homography.as_ref(),
+            encoder: &self.encoder,
+        }
     }
 
     /// The per-frame geometry's sections, as the perceivers take them (CP filter on).
@@ -86,13 +122,18 @@ impl Config {
         }
     }
 
-    /// The engine's sections, as `run` and `eval harvest` build it (field frames).
+    /// The engine's sections, as `run` and `eval harvest` build it (field
+    /// frames); the arm takes its rails from `[galil]` and `[workspace]`.
     pub fn engine(&self) -> EngineConfig {
+        let mut arm = self.arm.clone();
+        arm.rails = self.rails();
+        arm.grip_bit = self.galil.grip_bit;
+        arm.motion_timeout_s = self.galil.motion_timeout_s;
         EngineConfig {
             cloud: self.cloud.clone(),
             perceive: self.perceive().for_field(),
             register: self.register.clone(),
-            arm: self.arm.clone(),
+            arm,
             top_view: self.top_view.clone(),
             engine: self.engine.clone(),
         }
@@ -231,7 +272,8 @@ mod tests {
         for s in [
             "[cloud]",
             "[soil.ransac]",
-            "[arm.rails.workspace]",
+            "[galil]",
+            "[encoder]",
             "[engine]",
             "[register]",
             "[gpu]",
@@ -243,7 +285,10 @@ mod tests {
             "{text}"
         );
         assert!(
-            text.contains("# crop = (unset)") && text.contains("# adapter = (unset)"),
+            text.contains("# crop = (unset)")
+                && text.contains("# adapter = (unset)")
+                && text.contains("# workspace = (unset)")
+                && text.contains("# mount = (unset)"),
             "{text}"
         );
         // A changed value reads back changed.
@@ -274,11 +319,13 @@ mod tests {
             ("[cloud]\nz_max = inf\n", "[cloud] z_max"),
             ("[engine]\narm_rate_hz = 0.0\n", "[engine] arm_rate_hz = 0"),
             ("[register]\nd_t = -1.0\n", "[register] d_t"),
-            ("[arm.rails]\nspeed = [1.0, 0.0, 1.0]\n", "[arm.rails] speed[1] = 0"),
+            ("[galil]\nspeed = [1.0, 0.0, 1.0]\n", "[galil] speed[1] = 0"),
+            ("[galil]\ngrip_bit = 64\n", "[galil] grip_bit = 64"),
             (
-                "[arm.rails.workspace]\nmin = [0.0, 1.0, 0.0]\nmax = [1.0, 0.5, 1.0]\n",
-                "[arm.rails.workspace] min[1]",
+                "[workspace]\nmin = [0.0, 1.0, 0.0]\nmax = [1.0, 0.5, 1.0]\n",
+                "[workspace] min[1]",
             ),
+            ("[mount]\nheight = 0.0\ntilt_deg = 30.0\n", "[mount] height = 0"),
         ] {
             let e = Config::parse(toml).unwrap_err().to_string();
             assert!(e.contains(want), "{toml:?}: {e}");

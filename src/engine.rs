@@ -202,6 +202,16 @@ impl<M: MotionController> Engine<M> {
         self.perceiver.output()
     }
 
+    /// The last frame's residual points and cluster labels (CPU backend).
+    pub fn residual_cloud(&self) -> Option<Vec<([f32; 3], u32)>> {
+        self.perceiver.residual_cloud()
+    }
+
+    /// The rig's mount.
+    pub fn mount(&self) -> &Mount {
+        &self.mount
+    }
+
     /// The depth camera's pose in the World frame with the robot at `robot_x`
     /// (the mount's rotation, then the camera's position): camera → World.
     fn camera_to_world(&self, robot_x: f64) -> impl Fn(DVec3) -> DVec3 {

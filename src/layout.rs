@@ -296,7 +296,7 @@ pub struct ResidualParams {
     pub shift: [f32; 4],
     /// The depth camera: fx, fy, cx, cy (pixels).
     pub proj: [f32; 4],
-    /// Its Brown-Conrady distortion: k1, k2, k3, and p1, p2.
+    /// Its Brown-Conrady distortion: k1, k2, k3, k4 and p1, p2, k5, k6.
     pub dist_k: [f32; 4],
     pub dist_p: [f32; 4],
 }
@@ -317,8 +317,8 @@ impl ResidualParams {
         self.width = calib.width;
         self.height = calib.height;
         self.proj = [calib.fx as f32, calib.fy as f32, calib.cx as f32, calib.cy as f32];
-        self.dist_k = [d.k1 as f32, d.k2 as f32, d.k3 as f32, 0.0];
-        self.dist_p = [d.p1 as f32, d.p2 as f32, 0.0, 0.0];
+        self.dist_k = [d.k1 as f32, d.k2 as f32, d.k3 as f32, d.k4 as f32];
+        self.dist_p = [d.p1 as f32, d.p2 as f32, d.k5 as f32, d.k6 as f32];
         self
     }
 }

@@ -31,6 +31,7 @@ pub mod layout;
 pub mod mask;
 pub mod perceive;
 pub mod recent;
+pub mod rig;
 pub mod rng;
 pub mod run;
 pub mod sim;

@@ -2,19 +2,21 @@
 
 use std::path::PathBuf;
 
-use asparagus_vision::{io::depth_image, io::pcd, Backend, BackendChoice, CameraCalibration, CloudStage};
+use asparagus_vision::{io::pcd, Backend, BackendChoice, CloudStage};
 use serde::Serialize;
 
 use super::{Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Depth image: 16-bit PNG or TIFF, millimetres.
+    /// Depth image: 16-bit PNG or TIFF, millimetres; or the first frame of
+    /// `mcap:FILE` (a ROS 2 bag) or `dir:FOLDER`.
     #[arg(long)]
     depth: PathBuf,
-    /// Camera calibration (TOML, `calibration/*.toml`).
+    /// Camera calibration (TOML, `calibration/*.toml`); a bag's CameraInfo
+    /// or a folder's rig.toml serves when none is named.
     #[arg(long)]
-    calib: PathBuf,
+    calib: Option<PathBuf>,
     /// auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any adapter, lavapipe included).
     #[arg(long, value_enum, default_value = "auto")]
     backend: BackendChoice,
@@ -55,8 +57,7 @@ impl Report for CloudReport {
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
-    let calib = CameraCalibration::load(&a.calib)?;
-    let frame = depth_image::read_depth_for(&a.depth, &calib)?;
+    let (frame, calib) = super::read_depth(&a.depth, a.calib.as_deref(), &ctx.cfg)?;
     let mut cloud_cfg = ctx.cfg.cloud.clone();
     cloud_cfg.z_min = a.z_min.unwrap_or(cloud_cfg.z_min);
     cloud_cfg.z_max = a.z_max.unwrap_or(cloud_cfg.z_max);

@@ -62,7 +62,8 @@ impl Ctx {
 /// A cloud to read: a PCD file, or a depth image with its calibration.
 #[derive(clap::Args)]
 pub struct CloudInput {
-    /// A PCD file, or a 16-bit depth image (millimetres) with --calib.
+    /// A PCD file, a 16-bit depth image (millimetres) with --calib, or the
+    /// first frame of `mcap:FILE` or `dir:FOLDER`.
     #[arg(long)]
     pub input: PathBuf,
     /// Calibration of a depth-image input (TOML).
@@ -87,6 +88,40 @@ pub fn load_cloud(
     if input.extension().is_some_and(|e| e.eq_ignore_ascii_case("pcd")) || looks_like_pcd(input) {
         return Ok(pcd::read_pcd(input)?.into_cloud());
     }
+    let (frame, calib) = read_depth(input, calib, cfg)?;
+    Ok(CloudStage::new(backend, &calib, &cfg.cloud)?.run(&frame)?)
+}
+
+/// A depth frame and its camera: a depth image with its calibration file,
+/// or the first frame of a source URI (`mcap:FILE`, `dir:FOLDER`), whose
+/// calibration is `calib` when named, else `[camera]`, else the source's.
+pub fn read_depth(
+    input: &Path,
+    calib: Option<&Path>,
+    cfg: &Config,
+) -> anyhow::Result<(asparagus_vision::DepthFrame, CameraCalibration)> {
+    let uri = input.to_string_lossy();
+    if uri.starts_with("mcap:") || uri.starts_with("dir:") {
+        let mut cfg = cfg.clone();
+        if let Some(c) = calib {
+            cfg.camera = Some(asparagus_vision::rig::CameraSection {
+                file: Some(c.to_path_buf()),
+                intrinsics: None,
+            });
+        }
+        let opened = asparagus_vision::run::open_source(
+            &uri,
+            &cfg,
+            1,
+            1,
+            asparagus_vision::io::source::SimFeed::Labels,
+            &Default::default(),
+        )?;
+        let mut source = opened.source;
+        let camera = source.depth_calibration().clone();
+        let frame = source.next_frame()?.with_context(|| format!("{uri}: no frame"))?;
+        return Ok((frame.depth, camera));
+    }
     let calib = calib.with_context(|| {
         format!(
             "{}: not a PCD file (by its name or its first line), so a depth image, which needs --calib",
@@ -95,7 +130,7 @@ pub fn load_cloud(
     })?;
     let calib = CameraCalibration::load(calib)?;
     let frame = depth_image::read_depth_for(input, &calib)?;
-    Ok(CloudStage::new(backend, &calib, &cfg.cloud)?.run(&frame)?)
+    Ok((frame, calib))
 }
 
 /// Does the file begin as a PCD header does (a comment, VERSION or FIELDS)?

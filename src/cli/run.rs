@@ -10,24 +10,48 @@ use super::{Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Frame source: `sim:PROFILE[:overrides]`, e.g. `sim:field-nz:speed=0.5`.
+    /// Frame source: `sim:PROFILE[:overrides]` (e.g. `sim:field-nz:speed=0.5`),
+    /// `dir:FOLDER` (depth images, as `sim --out` writes them) or `mcap:FILE`
+    /// (a ROS 2 bag, or a recording of `run --record`).
     #[arg(long, default_value = "sim:field-nz")]
     source: String,
     /// Frames to process.
     #[arg(long, default_value_t = 300)]
     frames: usize,
     /// Motion controller: `sim` (the Galil simulator on loopback, real time),
-    /// `model` (the rails' kinematic model on the frames' clock), or HOST:PORT of a Galil DMC (a name or an IP address).
-    #[arg(long, default_value = "sim")]
-    galil: String,
+    /// `model` (the rails' kinematic model on the frames' clock), or HOST:PORT of a Galil DMC (a name or an IP address;
+    /// needs `[workspace]` in the configuration). Default: `[galil] address`, else sim.
+    #[arg(long)]
+    galil: Option<String>,
+    /// Wheel encoder: `sim` (the QSB-D simulator fed the source's counts) or
+    /// a QSB-D's serial port (`/dev/ttyUSB0`). Default: `[encoder] port`, else sim.
+    #[arg(long)]
+    encoder: Option<String>,
+    /// Record the run as ROS 2 MCAP (open it in Foxglove or rerun; replay it with `--source mcap:FILE`).
+    #[arg(long)]
+    record: Option<std::path::PathBuf>,
+    /// An MCAP source's depth image topic (default: the Image topic named *depth*).
+    #[arg(long)]
+    depth_topic: Option<String>,
+    /// An MCAP source's colour image topic (default: the other Image or CompressedImage topic).
+    #[arg(long)]
+    rgb_topic: Option<String>,
+    /// An MCAP source's CameraInfo topic (default: the one beside the depth topic).
+    #[arg(long)]
+    info_topic: Option<String>,
+    /// An MCAP source's nav_msgs/Odometry topic (counts from its x, when it has no encoder topic).
+    #[arg(long)]
+    odometry_topic: Option<String>,
     /// Target strategy, thesis or lookahead (default: `[arm] strategy`, thesis).
     #[arg(long)]
     strategy: Option<String>,
     /// auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any adapter, lavapipe included).
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
-    /// Detector: thesis or perfect (simulated boxes through the homography), or truth (the simulator's labels).
-    #[arg(long, default_value = "thesis")]
+    /// Detector: thesis or perfect (simulated boxes through the homography),
+    /// truth (the simulator's labels), recorded (a recording's boxes),
+    /// onnx:MODEL.onnx, or auto (recorded boxes when the source has them, else thesis on simulated sources).
+    #[arg(long, default_value = "auto")]
     detector: String,
     /// Seed of the simulated row.
     #[arg(long, default_value_t = 1)]
@@ -83,6 +107,18 @@ impl Report for RunReport {
         if let Some(f) = &self.gpu_fault {
             s += &format!("GPU fault at {f}\n");
         }
+        if self.unreadable > 0 {
+            s += &format!("{} frames unreadable (dropped; see the warnings)\n", self.unreadable);
+        }
+        if let Some(r) = &self.recorded {
+            s += &format!(
+                "recorded {} messages on {} topics, {:.1} MB, to {}\n",
+                r.messages,
+                r.topics.len(),
+                r.bytes as f64 / 1e6,
+                r.path.display()
+            );
+        }
         if let (Some(now), Some(peak)) = (self.rss_mb, self.peak_rss_mb) {
             s += &format!("resident memory: {now:.1} MB at the end, {peak:.1} MB at the peak\n");
         }
@@ -105,7 +141,15 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let opts = RunOptions {
         source: a.source,
         frames: a.frames,
-        galil: a.galil,
+        galil: a.galil.or(cfg.galil.address.clone()).unwrap_or_else(|| "sim".into()),
+        encoder: a.encoder.unwrap_or_else(|| cfg.encoder.port.clone()),
+        record: a.record,
+        topics: asparagus_vision::io::mcap_source::Topics {
+            depth: a.depth_topic,
+            rgb: a.rgb_topic,
+            camera_info: a.info_topic,
+            odometry: a.odometry_topic,
+        },
         detector: a.detector,
         seed: a.seed,
         backend: a.backend,

@@ -65,9 +65,16 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let pb = progress::bar(ctx.progress, a.frames as u64, &format!("sim {}", a.profile));
     let mut spears = 0;
+    // The rig and the frames' times and counts, so that `dir:OUT` replays
+    // the row as `sim:PROFILE` runs it.
+    let rig = asparagus_vision::io::source::sim_rig(&sim, a.seed).to_toml()?;
+    let rig_path = a.out.join("rig.toml");
+    std::fs::write(&rig_path, rig).with_context(|| format!("writing {}", rig_path.display()))?;
+    let mut times = Vec::with_capacity(a.frames);
     for k in 0..a.frames {
         let f = sim.frame(k);
         sim::truth::write_frame(&a.out, &f)?;
+        times.push((format!("frame_{k:05}"), f.truth.time, Some(f.truth.encoder_counts)));
         if a.preview && k == 0 {
             sim::truth::write_preview(&a.out.join("preview.png"), &f)?;
         }
@@ -75,6 +82,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         pb.inc(1);
     }
     pb.finish_and_clear();
+    asparagus_vision::io::dir_source::write_times(&a.out, &times)?;
     ctx.emit(&SimReport {
         frames: a.frames,
         out: a.out,

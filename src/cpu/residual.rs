@@ -72,7 +72,7 @@ pub fn mask_pixel(params: &ResidualParams, p: Vec4, i: usize) -> Option<usize> {
     let (x, y) = (q[0] / q[2], q[1] / q[2]);
     let r2 = x * x + y * y;
     let (k, t) = (params.dist_k, params.dist_p);
-    let radial = 1.0 + r2 * (k[0] + r2 * (k[1] + r2 * k[2]));
+    let radial = (1.0 + r2 * (k[0] + r2 * (k[1] + r2 * k[2]))) / (1.0 + r2 * (k[3] + r2 * (t[2] + r2 * t[3])));
     let xd = x * radial + 2.0 * t[0] * x * y + t[1] * (r2 + 2.0 * x * x);
     let yd = y * radial + t[0] * (r2 + 2.0 * y * y) + 2.0 * t[1] * x * y;
     let u = (params.proj[0] * xd + params.proj[2] + 0.5).floor();

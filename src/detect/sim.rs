@@ -107,23 +107,27 @@ pub fn detector_boxes(
 /// The truth a simulated frame offers: spear boxes as the VOC files have them
 /// (seen by at least [`MIN_BOX_PIXELS`] RGB pixels) and the distractors' boxes.
 pub fn truth_boxes(frame: &crate::sim::SimFrame, seed: u64) -> TruthBoxes {
-    let spears = frame
-        .truth
+    truth_boxes_of(&frame.truth, &frame.rgb_labels, frame.rgb.width, seed)
+}
+
+/// [`truth_boxes`] from a frame's truth and its RGB label image (`width`
+/// pixels a row), as a folder `sim --out` wrote holds them.
+pub fn truth_boxes_of(truth: &crate::sim::FrameTruth, rgb_labels: &[u16], width: u32, seed: u64) -> TruthBoxes {
+    let spears = truth
         .spears
         .iter()
         .filter(|s| s.rgb_pixels >= MIN_BOX_PIXELS)
         .filter_map(|s| s.rgb_box)
         .collect();
-    let distractor: std::collections::HashSet<u16> = frame
-        .truth
+    let distractor: std::collections::HashSet<u16> = truth
         .objects
         .iter()
         .filter(|o| matches!(o.class, ObjectClass::Weed | ObjectClass::Clod | ObjectClass::Stone))
         .map(|o| o.label)
         .collect();
-    let w = frame.rgb.width as usize;
+    let w = (width as usize).max(1);
     let mut boxes: std::collections::BTreeMap<u16, ([u32; 4], usize)> = Default::default();
-    for (i, &l) in frame.rgb_labels.iter().enumerate() {
+    for (i, &l) in rgb_labels.iter().enumerate() {
         if distractor.contains(&l) {
             let (u, v) = ((i % w) as u32, (i / w) as u32);
             let e = boxes.entry(l).or_insert(([u, v, u, v], 0));
@@ -138,7 +142,7 @@ pub fn truth_boxes(frame: &crate::sim::SimFrame, seed: u64) -> TruthBoxes {
             .filter(|(_, n)| *n >= MIN_BOX_PIXELS)
             .map(|(b, _)| b)
             .collect(),
-        seed: rng::hash64(seed, frame.truth.frame as u64),
+        seed: rng::hash64(seed, truth.frame as u64),
     }
 }
 

@@ -1,8 +1,13 @@
-//! Input and output: file formats, the QSB-D encoder interface and the Galil
-//! DMC motion controller (each with a simulator that speaks its protocol).
+//! Input and output: file formats, frame sources (the simulator, folders,
+//! ROS 2 MCAP bags), the QSB-D encoder interface and the Galil DMC motion
+//! controller (each with a simulator that speaks its protocol).
 
 pub mod depth_image;
+pub mod dir_source;
 pub mod galil;
+pub mod mcap_source;
 pub mod pcd;
 pub mod qsb;
+pub mod rgb_image;
+pub mod ros;
 pub mod source;

@@ -6,6 +6,7 @@ use crate::detect::sim::truth_boxes;
 use crate::detect::TruthBoxes;
 use crate::error::{Error, Result};
 use crate::frame::{DepthFrame, RgbFrame};
+use crate::rig::{MountSection, RigHints};
 use crate::sim::{FrameTruth, Profile, Simulator, TofConfig};
 
 /// One synchronised set of sensor data.
@@ -23,6 +24,12 @@ pub struct DataFrame {
     pub labels: Option<Vec<u16>>,
     /// The truth's boxes in the RGB image, for the simulated detector.
     pub truth_boxes: Option<TruthBoxes>,
+    /// The boxes (RGB pixels x0, y0, x1, y1) the recorded run masked this
+    /// frame with, when the source is a recording that has them.
+    pub boxes: Option<Vec<glam::Vec4>>,
+    /// Where the camera was when those boxes were made, in its frame now
+    /// (metres; zero for boxes of this very frame).
+    pub box_shift: [f32; 3],
 }
 
 /// A source of frames. `next_frame` returns `Ok(None)` at the end of the stream.
@@ -35,6 +42,13 @@ pub trait FrameSource: Send {
     /// The camera's nominal frame rate, when the source knows it.
     fn fps(&self) -> Option<f64> {
         None
+    }
+    /// What the source knows of its rig (by default its depth camera).
+    fn rig(&self) -> RigHints {
+        RigHints {
+            camera: Some(self.depth_calibration().clone()),
+            ..Default::default()
+        }
     }
     /// Pass over `n` frames (a real-time consumer that fell behind).
     fn skip(&mut self, n: usize) -> Result<()> {
@@ -78,7 +92,7 @@ impl SimSource {
     /// A source over `sim`'s first `frames` frames.
     pub fn from_simulator(sim: Simulator, frames: usize, feed: SimFeed, box_seed: u64) -> Self {
         SimSource {
-            calib: crate::sim::kinect_v2(),
+            calib: sim.depth_calibration().clone(),
             sim,
             next: 0,
             frames,
@@ -113,6 +127,8 @@ impl FrameSource for SimSource {
                     truth: None,
                     labels: Some(labels),
                     truth_boxes: None,
+                    boxes: None,
+                    box_shift: [0.0; 3],
                 }
             }
             SimFeed::Full => {
@@ -126,6 +142,8 @@ impl FrameSource for SimSource {
                     labels: Some(f.depth_labels),
                     truth: Some(Box::new(f.truth)),
                     truth_boxes: Some(boxes),
+                    boxes: None,
+                    box_shift: [0.0; 3],
                 }
             }
         }))
@@ -143,9 +161,30 @@ impl FrameSource for SimSource {
         Some(self.sim.profile.fps)
     }
 
+    fn rig(&self) -> RigHints {
+        sim_rig(&self.sim, self.box_seed)
+    }
+
     fn skip(&mut self, n: usize) -> Result<()> {
         self.next = self.next.saturating_add(n);
         Ok(())
+    }
+}
+
+/// The rig of a simulated row: its cameras, mount, homography and encoder.
+pub fn sim_rig(sim: &Simulator, seed: u64) -> RigHints {
+    let p = &sim.profile;
+    RigHints {
+        camera: Some(sim.depth_calibration().clone()),
+        mount: Some(MountSection {
+            height: p.camera_height,
+            tilt_deg: p.tilt_deg,
+            start_x: p.start_x,
+        }),
+        homography: Some(sim.homography),
+        metres_per_count: Some(1.0 / p.counts_per_metre),
+        modulus: Some(1 << 24),
+        seed: Some(seed),
     }
 }
 
@@ -157,6 +196,7 @@ impl FrameSource for SimSource {
 pub struct Cycle {
     frames: Vec<DataFrame>,
     calib: CameraCalibration,
+    rig: RigHints,
     name: String,
     fps: Option<f64>,
     next: u64,
@@ -194,6 +234,7 @@ impl Cycle {
         };
         Ok(Cycle {
             calib: source.depth_calibration().clone(),
+            rig: source.rig(),
             name: format!("{} (its first {period} frames, cycled)", source.name()),
             fps: source.fps(),
             frames,
@@ -229,6 +270,10 @@ impl FrameSource for Cycle {
 
     fn fps(&self) -> Option<f64> {
         self.fps
+    }
+
+    fn rig(&self) -> RigHints {
+        self.rig.clone()
     }
 
     fn skip(&mut self, n: usize) -> Result<()> {

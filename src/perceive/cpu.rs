@@ -69,6 +69,26 @@ impl FramePipeline {
         })
     }
 
+    /// The last frame's residual points (camera frame, metres), each with
+    /// its cluster: 1 + its index in cluster order, 0 outside every kept one.
+    pub fn residual_cloud(&self) -> Vec<([f32; 3], u32)> {
+        let labels = &self.voxels.labels;
+        self.rest
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let slot = labels.get(i).and_then(|&l| self.slot.get(l as usize)).map_or(0, |&s| {
+                    if s == u32::MAX {
+                        0
+                    } else {
+                        s + 1
+                    }
+                });
+                ([p.x, p.y, p.z], slot)
+            })
+            .collect()
+    }
+
     /// What the last frame gave.
     pub fn output(&self) -> &FrameOutput {
         &self.out

@@ -117,6 +117,15 @@ impl Perceiver {
         }
     }
 
+    /// The last frame's residual points with their cluster labels (the CPU
+    /// backend keeps them; the GPU backends read back only the models).
+    pub fn residual_cloud(&self) -> Option<Vec<([f32; 3], u32)>> {
+        match self {
+            Perceiver::Cpu(p) => Some(p.residual_cloud()),
+            _ => None,
+        }
+    }
+
     /// Does this perceiver run on a GPU?
     pub fn on_gpu(&self) -> bool {
         !matches!(self, Perceiver::Cpu(_))

@@ -4,7 +4,9 @@
 //! the configuration and a [`RunOptions`] the way `asparagus-vision run`
 //! does; [`drive`] is the loop itself, for programs that bring their own.
 
+mod build;
 mod odometry;
+mod record;
 mod timing;
 
 use std::collections::HashSet;
@@ -14,37 +16,43 @@ use std::time::Instant;
 use glam::{Vec2, Vec4};
 use serde::Serialize;
 
-pub use odometry::{Odometry, SimulatedQsb};
+pub use build::{open_source, run, Opened};
+pub use odometry::{Odometry, SerialQsb, SimulatedQsb};
+pub use record::{RecordReport, Recorder};
 pub use timing::{Histogram, LoopTimes, Quantiles, TimeReport};
 
-use crate::backend::{Backend, BackendChoice};
-use crate::config::Config;
+use crate::backend::BackendChoice;
 use crate::detect::mask_boxes;
-use crate::detect::sim::SimDetector;
 use crate::detect::worker::{DetectorJob, DetectorWorker};
 use crate::detect::BoxSource;
-use crate::engine::{Engine, Mount};
+use crate::engine::Engine;
 use crate::error::{Error, Result};
-use crate::io::galil::{GalilClient, GalilSim};
-use crate::io::source::{Cycle, DataFrame, FrameSource, SimFeed, SimSource};
+use crate::io::mcap_source::Topics;
+use crate::io::source::{DataFrame, FrameSource};
 use crate::mask::BoxMask;
-use crate::sim::{Profile, Simulator, TofConfig};
-use crate::track::arm::SimRails;
 use crate::track::motion::{safe_stop, MotionController, StopReport};
 
 /// What `asparagus-vision run` is asked for.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunOptions {
-    /// `sim:PROFILE[:overrides]`.
+    /// `sim:PROFILE[:overrides]`, `dir:PATH` or `mcap:FILE`.
     pub source: String,
     /// Frames to process.
     pub frames: usize,
     /// `sim` (the Galil simulator on loopback, real time), `model` (the
     /// rails' kinematic model on the frames' clock) or the HOST:PORT of a Galil DMC.
     pub galil: String,
-    /// `thesis` or `perfect` (the simulated detector), or `truth` (the
-    /// simulator's labels, no detector).
+    /// `thesis` or `perfect` (the simulated detector), `truth` (the
+    /// simulator's labels, no detector), `recorded` (a recording's boxes),
+    /// `onnx:MODEL.onnx`, or `auto`: recorded boxes when the source has
+    /// them, else the simulated detector when the source is simulated.
     pub detector: String,
+    /// `sim` (the QSB-D simulator fed the source's counts) or a serial port.
+    pub encoder: String,
+    /// Record the run as ROS 2 MCAP here.
+    pub record: Option<std::path::PathBuf>,
+    /// An MCAP source's topics.
+    pub topics: Topics,
     pub seed: u64,
     pub backend: BackendChoice,
     /// Replay the source's first N frames without end, its time and encoder
@@ -58,7 +66,10 @@ impl Default for RunOptions {
             source: "sim:field-nz".into(),
             frames: 300,
             galil: "sim".into(),
-            detector: "thesis".into(),
+            detector: "auto".into(),
+            encoder: "sim".into(),
+            record: None,
+            topics: Topics::default(),
             seed: 1,
             backend: BackendChoice::Auto,
             cycle: None,
@@ -78,6 +89,8 @@ pub enum BoxFeed {
     },
     /// A detector on its own thread: each frame takes its newest boxes.
     Worker { worker: DetectorWorker, rgb_of: Vec<Vec2> },
+    /// The boxes a recording carries with each frame.
+    Recorded { rgb_of: Vec<Vec2> },
 }
 
 /// Whose clock the loop runs on.
@@ -156,6 +169,11 @@ pub struct RunReport {
     /// The process' resident memory at the end and at its peak, MB (Linux).
     pub rss_mb: Option<f64>,
     pub peak_rss_mb: Option<f64>,
+    /// Frames the source could not read (a corrupt file or message):
+    /// dropped and counted, the run went on.
+    pub unreadable: u64,
+    /// What the recording holds, when the run was recorded.
+    pub recorded: Option<RecordReport>,
 }
 
 /// The process' resident memory now and at its peak (VmRSS, VmHWM), MB.
@@ -171,143 +189,6 @@ pub fn resident_mb() -> Option<(f64, f64)> {
             .ok()
     };
     Some((kb("VmRSS:")? / 1024.0, kb("VmHWM:")? / 1024.0))
-}
-
-/// The engine on `opts.source` as `asparagus-vision run` runs it: the
-/// configuration's sections, the simulated wheel encoder read through the
-/// QSB-D client, the detector (on its own thread in real time), and the
-/// controller `opts.galil` names. `progress` hears once a second; setting
-/// `halt` ends the run after the frame in hand (then the safe stop).
-pub fn run(
-    cfg: &Config,
-    opts: &RunOptions,
-    halt: &AtomicBool,
-    progress: &mut dyn FnMut(&Progress),
-) -> Result<RunReport> {
-    let profile = opts.source.strip_prefix("sim:").ok_or_else(|| {
-        Error::Config(format!(
-            "source {:?}: only sim:PROFILE sources exist so far",
-            opts.source
-        ))
-    })?;
-    if opts.frames == 0 {
-        return Err(Error::Config("--frames must be at least 1".into()));
-    }
-    let realtime = opts.galil != "model";
-    let backend = Backend::select(opts.backend, &cfg.gpu)?;
-    // Four times the frames' row, so a real-time run that skips stays on it
-    // (a cycled run needs only the frames it replays).
-    let scene_frames = match opts.cycle {
-        Some(n) => n,
-        None => opts.frames.saturating_mul(4).saturating_add(1),
-    };
-    let sim = Simulator::new(Profile::parse(profile)?, TofConfig::default(), opts.seed, scene_frames)?;
-    let p = sim.profile.clone();
-    let mount = Mount::of(&p);
-    let calib = crate::sim::kinect_v2();
-    let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, calib.width, calib.height)?;
-    let (feed, mut boxes) = match opts.detector.as_str() {
-        "truth" => (
-            SimFeed::Labels,
-            BoxFeed::Truth {
-                spears: sim.spear_labels(),
-            },
-        ),
-        name => {
-            let detector = SimDetector::new(name)?;
-            let boxes = if realtime {
-                BoxFeed::Worker {
-                    worker: DetectorWorker::spawn(Box::new(detector), 0.94)?,
-                    rgb_of,
-                }
-            } else {
-                BoxFeed::InLoop {
-                    detector: Box::new(detector),
-                    confidence: 0.94,
-                    rgb_of,
-                }
-            };
-            (SimFeed::Full, boxes)
-        }
-    };
-    let mut source: Box<dyn FrameSource> = match opts.cycle {
-        Some(n) => Box::new(Cycle::new(
-            Box::new(SimSource::from_simulator(sim, n, feed, opts.seed)),
-            n,
-        )?),
-        None => Box::new(SimSource::from_simulator(sim, usize::MAX, feed, opts.seed)),
-    };
-    let mut odometry = SimulatedQsb::start()?;
-    let ecfg = cfg.engine();
-    let (lambda, modulus) = (1.0 / p.counts_per_metre, 1u32 << 24);
-    let backend_name = match &backend {
-        Backend::Cpu => "cpu".to_string(),
-        Backend::Gpu(ctx) => format!("gpu ({})", ctx.adapter_name()),
-    };
-    let mut report = match opts.galil.as_str() {
-        "model" => {
-            let rails = SimRails::new(ecfg.arm.rails.clone());
-            let mut engine = Engine::new(ecfg, backend, calib, mount, lambda, modulus, rails)?;
-            let set_clock = &mut |r: &mut SimRails, t| r.now = t;
-            drive(
-                &mut engine,
-                source.as_mut(),
-                &mut odometry,
-                &mut boxes,
-                Clock::Frames,
-                opts.frames,
-                set_clock,
-                halt,
-                progress,
-            )?
-        }
-        other => {
-            let (_sim, addr) = if other == "sim" {
-                let g = GalilSim::start(0)?;
-                let a = g.addr;
-                (Some(g), a)
-            } else {
-                let a = galil_address(other)?;
-                (None, a)
-            };
-            let client = GalilClient::connect(addr, ecfg.arm.rails.clone())?;
-            let mut engine = Engine::new(ecfg, backend, calib, mount, lambda, modulus, client)?;
-            let set_clock = &mut |_: &mut GalilClient<std::net::TcpStream>, _| {};
-            drive(
-                &mut engine,
-                source.as_mut(),
-                &mut odometry,
-                &mut boxes,
-                Clock::Realtime,
-                opts.frames,
-                set_clock,
-                halt,
-                progress,
-            )?
-        }
-    };
-    report.backend = match &report.gpu_fault {
-        Some(_) => format!("{backend_name}, then cpu after a GPU fault"),
-        None => backend_name,
-    };
-    Ok(report)
-}
-
-/// The controller's address from `HOST:PORT` (a name such as `localhost`
-/// or `dmc.local`, or an IP address; the first address it resolves to).
-fn galil_address(spec: &str) -> Result<std::net::SocketAddr> {
-    use std::net::ToSocketAddrs;
-    let bad = |why: String| Error::Config(format!("--galil {spec:?}: {why}; expected sim, model or HOST:PORT"));
-    if !spec
-        .rsplit_once(':')
-        .is_some_and(|(h, p)| !h.is_empty() && p.parse::<u16>().is_ok())
-    {
-        return Err(bad("not HOST:PORT".into()));
-    }
-    spec.to_socket_addrs()
-        .map_err(|e| bad(format!("does not resolve ({e})")))?
-        .next()
-        .ok_or_else(|| bad("resolves to no address".into()))
 }
 
 /// The loop: up to `frames` frames of `source` through `engine`, each with
@@ -328,6 +209,7 @@ pub fn drive<M: MotionController>(
     set_clock: &mut dyn FnMut(&mut M, f64),
     halt: &AtomicBool,
     progress: &mut dyn FnMut(&Progress),
+    recorder: Option<&mut Recorder>,
 ) -> Result<RunReport> {
     let start = Instant::now();
     let mut counts = Counts::default();
@@ -342,6 +224,7 @@ pub fn drive<M: MotionController>(
             set_clock,
             halt,
             progress,
+            recorder,
         },
         &mut counts,
     );
@@ -392,6 +275,8 @@ pub fn drive<M: MotionController>(
         time_ms: counts.times.report(),
         rss_mb: memory.map(|m| m.0),
         peak_rss_mb: memory.map(|m| m.1),
+        unreadable: counts.unreadable,
+        recorded: None,
     })
 }
 
@@ -400,6 +285,7 @@ pub fn drive<M: MotionController>(
 struct Counts {
     done: usize,
     skipped: usize,
+    unreadable: u64,
     interrupted: bool,
     times: LoopTimes,
 }
@@ -415,6 +301,7 @@ struct Loop<'a, M: MotionController> {
     set_clock: &'a mut dyn FnMut(&mut M, f64),
     halt: &'a AtomicBool,
     progress: &'a mut dyn FnMut(&Progress),
+    recorder: Option<&'a mut Recorder>,
 }
 
 fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Result<()> {
@@ -428,13 +315,14 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
         set_clock,
         halt,
         progress,
+        mut recorder,
     } = l;
     let fps = source.fps().unwrap_or(30.0);
     let start = Instant::now();
     let (mut next, mut last_line) = (0usize, 0.0f64);
     let (done, skipped, times) = (&mut counts.done, &mut counts.skipped, &mut counts.times);
     let ms = |t: Instant| t.elapsed().as_secs_f64() * 1e3;
-    let mut enc_failures = 0;
+    let (mut enc_failures, mut read_failures) = (0, 0);
     while *done < frames {
         if halt.load(Ordering::Relaxed) {
             counts.interrupted = true;
@@ -459,14 +347,33 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
                 next = want;
             }
         }
-        let Some(mut frame) = source.next_frame()? else {
-            break;
+        let mut frame = match source.next_frame() {
+            Ok(Some(f)) => f,
+            Ok(None) => break,
+            Err(e) => {
+                // An unreadable frame (a corrupt file or message) is dropped
+                // and counted; a source that fails 100 times in a row has gone.
+                tracing::warn!("{}: frame {next} unreadable: {e}", source.name());
+                next += 1;
+                counts.unreadable += 1;
+                read_failures += 1;
+                if read_failures > 100 {
+                    return Err(Error::device(
+                        source.name(),
+                        format!("100 unreadable frames in a row; last: {e}"),
+                    ));
+                }
+                continue;
+            }
         };
+        read_failures = 0;
         times.source.record(ms(t_source));
         next += 1;
+        // Frame time in whole nanoseconds, as a ROS stamp carries it: a
+        // recording replays on exactly the clock the recorded run had.
         let t = match clock {
             Clock::Realtime => now,
-            Clock::Frames => frame.depth.timestamp,
+            Clock::Frames => stamp_seconds(frame.depth.timestamp),
         };
         let t_encoder = Instant::now();
         let read = odometry.count(&frame);
@@ -487,16 +394,27 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
             }
         };
         enc_failures = 0;
+        if let Some(r) = recorder.as_deref_mut() {
+            r.input(&frame, t, count)?;
+        }
         let t_engine = Instant::now();
         let mut detector_ms = 0.0;
-        if let Err(e) = perceive(engine, boxes, &mut frame, t, count, &mut detector_ms) {
-            tracing::warn!("frame {} dropped: {e}", frame.seq);
-        }
+        let mut used = None;
+        let ok = match perceive(engine, boxes, &mut frame, t, count, &mut detector_ms, &mut used) {
+            Ok(()) => true,
+            Err(e) => {
+                tracing::warn!("frame {} dropped: {e}", frame.seq);
+                false
+            }
+        };
         let t_arm = match clock {
             Clock::Realtime => start.elapsed().as_secs_f64(),
             Clock::Frames => t + 0.5 / fps,
         };
         engine.tick_arm(t_arm, set_clock)?;
+        if let Some(r) = recorder.as_deref_mut() {
+            r.output(engine, t, t_arm, &used, ok)?;
+        }
         times.engine.record(ms(t_engine) - detector_ms);
         if matches!(boxes, BoxFeed::InLoop { .. }) {
             times.detector.record(detector_ms);
@@ -521,8 +439,17 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
     Ok(())
 }
 
+/// Seconds rounded to whole nanoseconds (a ROS stamp's resolution).
+pub fn stamp_seconds(t: f64) -> f64 {
+    (t * 1e9).round() / 1e9
+}
+
+/// The boxes a frame was masked with and their shift (camera frame,
+/// metres); `None` when no boxes masked it (the truth labels did).
+pub type UsedBoxes = Option<(Vec<Vec4>, [f32; 3])>;
+
 /// One frame through the engine under the feed's mask; an in-loop
-/// detector's time is added to `detector_ms`.
+/// detector's time is added to `detector_ms`, the boxes that masked it to `used`.
 fn perceive<M: MotionController>(
     engine: &mut Engine<M>,
     boxes: &mut BoxFeed,
@@ -530,10 +457,22 @@ fn perceive<M: MotionController>(
     t: f64,
     count: u32,
     detector_ms: &mut f64,
+    used: &mut UsedBoxes,
 ) -> Result<()> {
     const MARGIN: f32 = 4.0;
     match boxes {
         BoxFeed::Truth { spears } => {
+            // A simulated folder's frames name their spears (the set grows
+            // as the row goes by).
+            if let Some(truth) = &frame.truth {
+                spears.extend(
+                    truth
+                        .objects
+                        .iter()
+                        .filter(|o| o.class == crate::sim::ObjectClass::Spear)
+                        .map(|o| o.label),
+                );
+            }
             let labels = frame
                 .labels
                 .as_deref()
@@ -559,13 +498,35 @@ fn perceive<M: MotionController>(
                 margin: MARGIN,
                 shift: [0.0; 3],
             };
-            engine.frame(t, &frame.depth, count, mask)
+            let r = engine.frame(t, &frame.depth, count, mask);
+            *used = Some((b, [0.0; 3]));
+            r
+        }
+        BoxFeed::Recorded { rgb_of } => {
+            let b = frame
+                .boxes
+                .take()
+                .ok_or_else(|| Error::Frame(format!("frame {}: the recording has no boxes for it", frame.seq)))?;
+            let shift = frame.box_shift;
+            let mask = BoxMask::Boxes {
+                boxes: &b,
+                rgb_of,
+                margin: MARGIN,
+                shift,
+            };
+            let r = engine.frame(t, &frame.depth, count, mask);
+            *used = Some((b, shift));
+            r
         }
         BoxFeed::Worker { worker, rgb_of } => {
             // The newest boxes, wherever the detector has got to; this frame
             // is offered to it afterwards (taken only when it is idle).
             let latest = worker.latest();
             let r = engine.frame_with_boxes(t, &frame.depth, count, frame.seq, latest.as_ref(), rgb_of, MARGIN);
+            *used = Some(match &latest {
+                Some(l) => (l.boxes.clone(), engine.shift_since(l.robot_x, engine.robot_x)),
+                None => (Vec::new(), [0.0; 3]),
+            });
             if let Some(rgb) = frame.rgb.take() {
                 worker.offer(DetectorJob {
                     frame: frame.seq,

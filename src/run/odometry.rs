@@ -1,11 +1,12 @@
-//! Where the run loop's encoder counts come from: the [`Odometry`] trait, and
-//! the QSB-D client reading the encoder simulator on a pseudo-terminal (as a
-//! real QSB-D is read).
+//! Where the run loop's encoder counts come from: the [`Odometry`] trait, the
+//! QSB-D client reading the encoder simulator on a pseudo-terminal (fed the
+//! source's own counts), and the same client on a serial port (a real QSB-D,
+//! or a simulator another process serves on a pseudo-terminal).
 
 use std::sync::{Arc, Mutex};
 
 use crate::error::{Error, Result};
-use crate::io::qsb::{QsbClient, QsbSim};
+use crate::io::qsb::{QsbClient, QsbConfig, QsbSim};
 use crate::io::source::DataFrame;
 
 /// The wheel encoder's count for a frame.
@@ -21,23 +22,29 @@ pub trait Odometry {
 pub struct SimulatedQsb {
     client: QsbClient,
     sims: Arc<Mutex<Vec<QsbSim>>>,
+    modulus: u32,
 }
 
 impl SimulatedQsb {
     /// Start the simulator and open the client on it (reopened if it vanishes).
-    pub fn start() -> Result<Self> {
+    /// Start the simulator with a modulo-`modulus` counter and open the
+    /// client on it (reopened if it vanishes).
+    pub fn start(modulus: u32) -> Result<Self> {
         let sims = Arc::new(Mutex::new(Vec::new()));
         let s2 = sims.clone();
         let client = QsbClient::with_opener(
             "sim",
-            Default::default(),
+            QsbConfig {
+                modulus,
+                ..Default::default()
+            },
             Box::new(move || {
                 let (s, port) = QsbSim::start(80.0)?;
                 s2.lock().unwrap_or_else(|e| e.into_inner()).push(s);
                 Ok(port)
             }),
         )?;
-        Ok(SimulatedQsb { client, sims })
+        Ok(SimulatedQsb { client, sims, modulus })
     }
 }
 
@@ -47,8 +54,39 @@ impl Odometry for SimulatedQsb {
             .encoder_counts
             .ok_or_else(|| Error::Frame(format!("frame {}: no encoder count to simulate", frame.seq)))?;
         if let Some(s) = self.sims.lock().unwrap_or_else(|e| e.into_inner()).last() {
-            s.state.lock().unwrap_or_else(|e| e.into_inner()).count = counts.rem_euclid(1i64 << 24) as u32;
+            s.state.lock().unwrap_or_else(|e| e.into_inner()).count = counts.rem_euclid(self.modulus as i64) as u32;
         }
+        Ok(self.client.read_count()?.count)
+    }
+
+    fn report(&self) -> serde_json::Value {
+        serde_json::to_value(&self.client.stats).unwrap_or_default()
+    }
+}
+
+/// A QSB-D on a serial port: the count it reads now (the frame's own count,
+/// if it has one, is not used).
+pub struct SerialQsb {
+    client: QsbClient,
+}
+
+impl SerialQsb {
+    /// Open `port` (`/dev/ttyUSB0`, or a pseudo-terminal's path) at `baud`,
+    /// counting modulo `modulus`.
+    pub fn open(port: &str, baud: u32, modulus: u32) -> Result<Self> {
+        let cfg = QsbConfig {
+            baud,
+            modulus,
+            ..Default::default()
+        };
+        Ok(SerialQsb {
+            client: QsbClient::open_path(port, cfg)?,
+        })
+    }
+}
+
+impl Odometry for SerialQsb {
+    fn count(&mut self, _: &DataFrame) -> Result<u32> {
         Ok(self.client.read_count()?.count)
     }
 

@@ -23,7 +23,7 @@ use crate::error::{Error, Result};
 use crate::frame::{DepthFrame, RgbFrame};
 pub use profile::Profile;
 use render::{Binned, PosedCamera};
-pub use scene::Scene;
+pub use scene::{ObjectClass, Scene};
 pub use tof::TofConfig;
 pub use truth::FrameTruth;
 
@@ -143,6 +143,11 @@ impl Simulator {
             ray_len,
             homography,
         }
+    }
+
+    /// The depth camera's calibration.
+    pub fn depth_calibration(&self) -> &CameraCalibration {
+        &self.depth_cam.calib
     }
 
     /// Robot (depth camera) x at frame k.

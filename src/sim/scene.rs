@@ -7,7 +7,7 @@
 //! stones are partly buried spheres; dowels are cylinders.
 
 use glam::DVec3;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::rng;
 
@@ -170,7 +170,7 @@ impl BedSpec {
 }
 
 /// What an object is; `label()` maps it to the ground-truth class name.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ObjectClass {
     Spear,

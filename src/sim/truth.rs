@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::render::PosedCamera;
 use super::scene::ObjectClass;
@@ -12,7 +12,7 @@ use super::{SimFrame, Simulator};
 use crate::error::{Error, Result};
 
 /// One spear in view.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct SpearTruth {
     pub label: u16,
     pub base_world: [f64; 3],
@@ -38,14 +38,14 @@ pub struct SpearTruth {
 }
 
 /// An object's class, by label.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ObjectTruth {
     pub label: u16,
     pub class: ObjectClass,
 }
 
 /// Everything known about frame k.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct FrameTruth {
     pub profile: String,
     pub seed: u64,

@@ -22,7 +22,10 @@ use crate::error::Result;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(deny_unknown_fields, default)]
 pub struct ArmConfig {
-    /// The rails: speeds, accelerations and the workspace (x 0..1.2 m, y ±0.35 m, z 0..0.3 m).
+    /// The rails: speeds, accelerations and the workspace. Read from the
+    /// file's `[galil]` and `[workspace]` sections ([`crate::config::GalilConfig`]).
+    #[serde(skip)]
+    #[schemars(skip)]
     pub rails: RailsConfig,
     /// Camera mount ahead of the arm's home along x, metres (assumed 1.2).
     pub camera_ahead: f64,
@@ -37,7 +40,9 @@ pub struct ArmConfig {
     pub z_down: f64,
     /// Drop-off time after the lift, seconds (assumed 0.4).
     pub t_drop: f64,
-    /// Output bit of the gripper (default 1).
+    /// Output bit of the gripper (from `[galil] grip_bit`).
+    #[serde(skip)]
+    #[schemars(skip)]
     pub grip_bit: u8,
     /// Cycle time T_cy of the exclusion zone (eq. 4.6), seconds (assumed 1.5).
     pub t_cy: f64,
@@ -47,13 +52,15 @@ pub struct ArmConfig {
     /// exclusion zone) or "lookahead" (default "thesis").
     pub strategy: Strategy,
     /// A move still running this long past its trapezoid's own duration is
-    /// a fault (an axis that never settles): the arm stops with an error and
-    /// the run's safe stop follows, seconds (default 3).
+    /// a fault, seconds (from `[galil] motion_timeout_s`).
+    #[serde(skip)]
+    #[schemars(skip)]
     pub motion_timeout_s: f64,
 }
 
 impl ArmConfig {
-    /// Every field in range (section `[arm]` and `[arm.rails]`).
+    /// Every field in range (section `[arm]`, and the `[galil]` and
+    /// `[workspace]` values copied in).
     pub fn validate(&self) -> Result<()> {
         use crate::check;
         for (field, v) in [
@@ -72,8 +79,8 @@ impl ArmConfig {
         ] {
             check::non_negative("arm", field, v)?;
         }
-        check::range("arm", "grip_bit", self.grip_bit, 0, 63)?;
-        check::positive("arm", "motion_timeout_s", self.motion_timeout_s)?;
+        check::range("galil", "grip_bit", self.grip_bit, 0, 63)?;
+        check::positive("galil", "motion_timeout_s", self.motion_timeout_s)?;
         self.rails.validate()
     }
 

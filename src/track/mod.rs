@@ -5,6 +5,7 @@
 
 pub mod arm;
 pub mod coords;
+pub mod logged;
 pub mod motion;
 pub mod register;
 pub mod schedule;

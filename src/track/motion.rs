@@ -26,6 +26,11 @@ pub trait MotionController {
     fn abort(&mut self) -> Result<()> {
         self.stop()
     }
+    /// The commands sent and their replies since the last call, for a
+    /// recording (only a [`crate::track::logged::Logged`] controller keeps them).
+    fn take_log(&mut self) -> Vec<(String, String)> {
+        Vec::new()
+    }
 }
 
 /// What a safe stop did, for the run's report.
@@ -76,6 +81,15 @@ pub struct Workspace {
 }
 
 impl Workspace {
+    /// The simulated rails' box (x 0..1.2 m, y ±0.35 m, z 0..0.3 m): the
+    /// default for the simulator and the model, never for a real controller.
+    pub fn simulated() -> Self {
+        Workspace {
+            min: [0.0, -0.35, 0.0],
+            max: [1.2, 0.35, 0.30],
+        }
+    }
+
     /// `Ok` when `p` lies inside (boundary included) and is finite.
     pub fn check(&self, p: [f64; 3]) -> Result<()> {
         for (i, axis) in ["x", "y", "z"].iter().enumerate() {
@@ -117,10 +131,63 @@ impl Default for RailsConfig {
             speed: [1.1, 1.5, 1.5],
             accel: [4.0, 10.0, 10.0],
             timeout_ms: 500,
-            workspace: Workspace {
-                min: [0.0, -0.35, 0.0],
-                max: [1.2, 0.35, 0.30],
-            },
+            workspace: Workspace::simulated(),
+        }
+    }
+}
+
+/// The `[galil]` section: which controller, its units and speeds, the
+/// gripper's output and the motion timeout (the rails' workspace is its own
+/// `[workspace]` section).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
+#[serde(deny_unknown_fields, default)]
+pub struct GalilConfig {
+    /// `sim` (the Galil simulator on loopback), `model` (the rails' kinematic
+    /// model on the frames' clock) or the HOST:PORT of a DMC; `run --galil`
+    /// overrides it (default sim). A real controller needs `[workspace]`.
+    pub address: Option<String>,
+    /// Encoder counts per metre of the A (x), B (y) and C (z) axes.
+    pub counts_per_m: [f64; 3],
+    /// Axis speeds, m/s. RHS-2: the x axis "a little over 1 m/s" (thesis line
+    /// ~7083); y and z have "much higher acceleration and maximum speed"
+    /// (same place), assumed 1.5 m/s.
+    pub speed: [f64; 3],
+    /// Accelerations and decelerations, m/s² (assumed: x 4, y and z 10).
+    pub accel: [f64; 3],
+    /// Per-command reply timeout, milliseconds (default 500).
+    pub timeout_ms: u64,
+    /// Digital output bit of the gripper's valve (`SB`/`CB`; default 1).
+    pub grip_bit: u8,
+    /// A move still running this long past its trapezoid's own duration is
+    /// a fault (an axis that never settles): the arm stops with an error and
+    /// the run's safe stop follows, seconds (default 3).
+    pub motion_timeout_s: f64,
+}
+
+impl Default for GalilConfig {
+    fn default() -> Self {
+        let r = RailsConfig::default();
+        GalilConfig {
+            address: None,
+            counts_per_m: r.counts_per_m,
+            speed: r.speed,
+            accel: r.accel,
+            timeout_ms: r.timeout_ms,
+            grip_bit: 1,
+            motion_timeout_s: 3.0,
+        }
+    }
+}
+
+impl GalilConfig {
+    /// The rails these settings and `workspace` describe.
+    pub fn rails(&self, workspace: Workspace) -> RailsConfig {
+        RailsConfig {
+            counts_per_m: self.counts_per_m,
+            speed: self.speed,
+            accel: self.accel,
+            timeout_ms: self.timeout_ms,
+            workspace,
         }
     }
 }
@@ -130,16 +197,16 @@ impl RailsConfig {
     /// workspace a box (min <= max); a timeout.
     pub fn validate(&self) -> Result<()> {
         use crate::check;
-        const S: &str = "arm.rails";
+        const S: &str = "galil";
         for i in 0..3 {
             check::positive(S, &format!("speed[{i}]"), self.speed[i])?;
             check::positive(S, &format!("accel[{i}]"), self.accel[i])?;
             check::positive(S, &format!("counts_per_m[{i}]"), self.counts_per_m[i])?;
             let w = &self.workspace;
-            check::finite("arm.rails.workspace", &format!("min[{i}]"), w.min[i])?;
-            check::finite("arm.rails.workspace", &format!("max[{i}]"), w.max[i])?;
+            check::finite("workspace", &format!("min[{i}]"), w.min[i])?;
+            check::finite("workspace", &format!("max[{i}]"), w.max[i])?;
             check::ordered(
-                "arm.rails.workspace",
+                "workspace",
                 &format!("min[{i}]"),
                 w.min[i],
                 &format!("max[{i}]"),
