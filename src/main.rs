@@ -53,6 +53,8 @@ enum Cmd {
     Bench(cli::bench::Args),
     /// A Galil DMC simulator on 127.0.0.1:PORT (runs until stopped).
     GalilSim(cli::galil_sim::Args),
+    /// A QSB-D encoder simulator on a pseudo-terminal (its path printed first).
+    QsbSim(cli::qsb_sim::Args),
     /// Calibrations from measurements.
     Calibrate {
         #[command(subcommand)]
@@ -113,6 +115,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::Eval { what } => cli::eval::run(what, &ctx),
         Cmd::Bench(a) => cli::bench::run(a, &ctx),
         Cmd::GalilSim(a) => cli::galil_sim::run(a),
+        Cmd::QsbSim(a) => cli::qsb_sim::run(a),
         Cmd::Calibrate { what } => cli::calibrate::run(what, &ctx),
         Cmd::Adapters => cli::adapters::run(&ctx),
         Cmd::Config(a) => cli::config::run(a, &ctx),

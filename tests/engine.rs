@@ -384,6 +384,15 @@ fn eval_detector_through_onnx_runtime() {
     );
 }
 
+/// A configuration for a controller named by address: the rails'
+/// workspace set, as a real controller requires.
+fn rig_config() -> Config {
+    Config {
+        workspace: Some(asparagus_vision::track::motion::Workspace::simulated()),
+        ..Default::default()
+    }
+}
+
 /// `frames` frames in real time against `sim`, the truth mask, the CPU backend.
 fn against(sim: &asparagus_vision::io::galil::GalilSim, frames: usize) -> RunOptions {
     RunOptions {
@@ -407,7 +416,7 @@ fn every_run_ends_with_a_safe_stop_the_controller_sees_last() {
     let sim = GalilSim::start(0).unwrap();
     let opts = against(&sim, 20);
     let halt = std::sync::atomic::AtomicBool::new(false);
-    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    let r = asparagus_vision::run::run(&rig_config(), &opts, &halt, &mut |_| {}).unwrap();
     assert!(r.stop.stopped && !r.stop.aborted && r.stop.errors.is_empty(), "{r:?}");
     assert_eq!(r.stop.outputs_cleared, vec![1]);
     let log = sim.state.lock().unwrap().log.clone();
@@ -423,14 +432,14 @@ fn every_run_ends_with_a_safe_stop_the_controller_sees_last() {
         galil: format!("localhost:{}", sim.addr.port()),
         ..opts.clone()
     };
-    let r = asparagus_vision::run::run(&Config::default(), &by_name, &halt, &mut |_| {}).unwrap();
+    let r = asparagus_vision::run::run(&rig_config(), &by_name, &halt, &mut |_| {}).unwrap();
     assert!(r.interrupted && r.frames == 0 && r.stop.stopped, "{r:?}");
     for bad in ["localhost", "localhost:70000", ":23", "no-such-host.invalid:23"] {
         let o = RunOptions {
             galil: bad.into(),
             ..opts.clone()
         };
-        let e = asparagus_vision::run::run(&Config::default(), &o, &halt, &mut |_| {})
+        let e = asparagus_vision::run::run(&rig_config(), &o, &halt, &mut |_| {})
             .unwrap_err()
             .to_string();
         assert!(
@@ -524,7 +533,7 @@ fn a_controller_fault_mid_move_ends_in_a_safe_stop() {
         let sim = GalilSim::with_faults(0, faults.clone()).unwrap();
         let opts = against(&sim, 3000);
         let halt = std::sync::atomic::AtomicBool::new(false);
-        let e = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {})
+        let e = asparagus_vision::run::run(&rig_config(), &opts, &halt, &mut |_| {})
             .expect_err("the fault ends the run")
             .to_string();
         let named = want.split('|').any(|w| e.contains(w));
@@ -577,6 +586,7 @@ fn a_long_run_counts_its_history_and_keeps_none() {
             &mut |r: &mut SimRails, t| r.now = t,
             &halt,
             &mut |_| {},
+            None,
         )
         .unwrap();
         let s = &engine.stats;
@@ -612,7 +622,7 @@ fn a_fast_source_waits_for_the_camera_in_real_time() {
         ..against(&sim, 15)
     };
     let halt = std::sync::atomic::AtomicBool::new(false);
-    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    let r = asparagus_vision::run::run(&rig_config(), &opts, &halt, &mut |_| {}).unwrap();
     assert_eq!(r.frames, 15, "{r:?}");
     let camera = (r.frames + r.skipped - 1) as f64 / 30.0;
     assert!(r.seconds >= camera, "{} s for {camera} s of camera: {r:?}", r.seconds);

@@ -35,6 +35,10 @@ pub struct Args {
     /// Use the kd-tree oracle (the thesis' algorithm) instead of the backend.
     #[arg(long)]
     oracle: bool,
+    /// Write the clustered points with a `label` field (1 = the first
+    /// cluster of the report, the largest) as binary PCD or PLY, by extension.
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Serialize)]
@@ -44,6 +48,7 @@ struct ClusterReport {
     points_in: usize,
     points_after_plane: usize,
     clusters: Vec<usize>,
+    out: Option<PathBuf>,
     ms: f64,
     backend: &'static str,
     adapter: String,
@@ -124,7 +129,22 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         cluster::extract(&backend, &ccfg, &rest)?
     };
     let ms = t0.elapsed().as_secs_f64() * 1e3;
+    if let Some(out) = &a.out {
+        let labelled: Vec<([f32; 3], u32)> = clusters
+            .iter()
+            .enumerate()
+            .flat_map(|(k, c)| {
+                let rest = &rest;
+                c.iter().map(move |&i| {
+                    let p = rest[i as usize];
+                    ([p.x, p.y, p.z], k as u32 + 1)
+                })
+            })
+            .collect();
+        asparagus_vision::io::labelled::write_labelled(out, &labelled)?;
+    }
     ctx.emit(&ClusterReport {
+        out: a.out.clone(),
         input: a.src.input,
         plane,
         points_in: valid.len(),

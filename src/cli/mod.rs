@@ -11,6 +11,7 @@ pub mod eval;
 pub mod galil_sim;
 pub mod plane;
 pub mod progress;
+pub mod qsb_sim;
 pub mod run;
 pub mod sim;
 

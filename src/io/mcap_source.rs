@@ -7,9 +7,10 @@
 //! calibration is the configuration's, else the rig a recording carries
 //! (`/asparagus/rig`), else the first `sensor_msgs/msg/CameraInfo`.
 //!
-//! The file is read twice, streaming: once at open to list its topics (and
-//! check it reads to the end), then frame by frame; no message is held
-//! longer than its frame needs it.
+//! The file is read twice, streaming: once at open to list its topics,
+//! then frame by frame; no message is held longer than its frame needs it.
+//! A file cut short (its recorder lost power) gives the frames before the
+//! cut, then one unreadable frame saying where it ended.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -115,10 +116,26 @@ fn resolve(path: &Path) -> Result<PathBuf> {
 
 /// Every topic of an MCAP file with its type and message count.
 pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>> {
-    let path = resolve(path)?;
+    let (topics, cut) = scan(&resolve(path)?)?;
+    match cut {
+        Some(e) => Err(e),
+        None => Ok(topics),
+    }
+}
+
+/// The topics of the messages that read, and the error that stopped the
+/// reading early (a file cut short: a recorder that lost power), if one did.
+fn scan(path: &Path) -> Result<(Vec<TopicInfo>, Option<Error>)> {
     let mut t: BTreeMap<String, TopicInfo> = BTreeMap::new();
-    for m in open_reader(&path)? {
-        let m = m.map_err(|e| mcap_err(&path, e))?;
+    let mut cut = None;
+    for m in open_reader(path)? {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                cut = Some(mcap_err(path, e));
+                break;
+            }
+        };
         let e = t.entry(m.channel.topic.clone()).or_insert_with(|| TopicInfo {
             topic: m.channel.topic.clone(),
             schema: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
@@ -126,14 +143,20 @@ pub fn list_topics(path: &Path) -> Result<Vec<TopicInfo>> {
         });
         e.messages += 1;
     }
-    Ok(t.into_values().collect())
+    Ok((t.into_values().collect(), cut))
 }
 
 impl McapSource {
     /// Open a bag. `calib` (the configuration's camera) wins over what the bag has.
     pub fn open(path: &Path, want: &Topics, calib: Option<CameraCalibration>) -> Result<Self> {
         let path = resolve(path)?;
-        let topics = list_topics(&path)?;
+        let (topics, cut) = scan(&path)?;
+        if topics.is_empty() {
+            return Err(cut.unwrap_or_else(|| Error::format(&path, "no messages")));
+        }
+        if let Some(e) = cut {
+            tracing::warn!("{e}: the frames before it are read");
+        }
         let listing = || {
             topics
                 .iter()
@@ -260,7 +283,7 @@ impl McapSource {
             return Ok(RigHints::default());
         }
         for m in open_reader(&self.path)? {
-            let m = m.map_err(|e| mcap_err(&self.path, e))?;
+            let Ok(m) = m else { break };
             if m.channel.topic == topic::RIG {
                 let text = msgs::decode_string(&m.data).map_err(|e| Error::format(&self.path, e.to_string()))?;
                 return RigHints::parse(&text, &self.path);
@@ -278,7 +301,7 @@ impl McapSource {
             )));
         };
         for m in open_reader(&self.path)? {
-            let m = m.map_err(|e| mcap_err(&self.path, e))?;
+            let Ok(m) = m else { break };
             if &m.channel.topic == info {
                 return msgs::decode_camera_info(&m.data, 0.001)
                     .map_err(|e| Error::format(&self.path, format!("{info}: {e}")));

@@ -325,7 +325,7 @@ pub fn decode_camera_info(b: &[u8], depth_scale: f64) -> Result<CameraCalibratio
         depth_scale,
         distortion,
     };
-    c.validate().map_err(|e| bad(e))?;
+    c.validate().map_err(bad)?;
     Ok(c)
 }
 
