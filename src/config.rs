@@ -61,6 +61,8 @@ pub struct Config {
     /// real controller; the simulator and the model default to x 0..1.2,
     /// y -0.35..0.35, z 0..0.3.
     pub workspace: Option<Workspace>,
+    /// A ROS 2 bag source's topics (`run --source mcap:FILE`).
+    pub mcap: crate::io::mcap_source::Topics,
 }
 
 impl Config {

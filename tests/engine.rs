@@ -127,7 +127,10 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
     let (ok, _, err) = run(&["run", "--frames", "5", "--galil", "nonsense"]);
     assert!(!ok && err.contains("expected sim, model or HOST:PORT"), "{err}");
     let (ok, _, err) = run(&["run", "--frames", "5", "--source", "camera:0"]);
-    assert!(!ok && err.contains("only sim:PROFILE"), "{err}");
+    assert!(
+        !ok && err.contains("expected sim:PROFILE, dir:PATH or mcap:FILE"),
+        "{err}"
+    );
 }
 
 /// Everything but the wall clock.
@@ -146,7 +149,10 @@ fn the_printed_defaults_read_back_to_the_same_run() {
     let d = dir.path().join("d.toml");
     let (ok, text, err) = run(&["config", "--defaults"]);
     assert!(ok, "{err}");
-    assert!(text.contains("[arm.rails.workspace]") && text.contains("# "), "{text}");
+    assert!(
+        text.contains("[galil]") && text.contains("# workspace = (unset)") && text.contains("# "),
+        "{text}"
+    );
     std::fs::write(&d, &text).unwrap();
     let args = [
         "run",
@@ -454,8 +460,14 @@ fn sigint_stops_the_axes_and_clears_the_outputs() {
     use asparagus_vision::io::galil::GalilSim;
     let sim = GalilSim::start(0).unwrap();
     let addr = sim.addr.to_string();
+    // A real controller's address needs the rails' workspace from the file.
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("rig.toml");
+    std::fs::write(&cfg, "[workspace]\nmin = [0.0, -0.35, 0.0]\nmax = [1.2, 0.35, 0.3]\n").unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
         .args([
+            "--config",
+            cfg.to_str().unwrap(),
             "run",
             "--frames",
             "5000",

@@ -116,7 +116,7 @@ pub fn read_depth(
             1,
             1,
             asparagus_vision::io::source::SimFeed::Labels,
-            &Default::default(),
+            &cfg.mcap,
         )?;
         let mut source = opened.source;
         let camera = source.depth_calibration().clone();

@@ -17,7 +17,7 @@ use std::fs::File;
 use std::io::BufReader;
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::ros::msgs::{self, CompressedImage, Image};
 use super::source::{DataFrame, FrameSource};
@@ -29,12 +29,18 @@ use crate::rig::RigHints;
 /// The largest MCAP record read (a 4096 x 4096 RGB image is 48 MiB).
 const MAX_RECORD: usize = 256 << 20;
 
-/// Which topics feed a frame; `None`: found by type (and `depth` in the name).
-#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+/// `[mcap]`: which topics of a bag feed a frame; unset, each is found by
+/// its type (and *depth* in the name); `run --depth-topic` etc. override.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(deny_unknown_fields, default)]
 pub struct Topics {
+    /// The depth `sensor_msgs/msg/Image` topic (16UC1 mm or 32FC1 m).
     pub depth: Option<String>,
+    /// The colour Image or CompressedImage topic.
     pub rgb: Option<String>,
+    /// The depth camera's `sensor_msgs/msg/CameraInfo` topic.
     pub camera_info: Option<String>,
+    /// A `nav_msgs/msg/Odometry` topic (counts from its x when the bag has no encoder topic).
     pub odometry: Option<String>,
 }
 
