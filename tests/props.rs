@@ -194,11 +194,76 @@ proptest! {
     }
 
     #[test]
+    fn mutated_ros_messages_never_panic(k in 0usize..4, (flips, cut, at, splice) in mutation()) {
+        use asparagus_vision::io::ros::msgs;
+        let b = mutate(&ros_messages()[k], &flips, cut, at, &splice);
+        let (_, used) = peak(|| {
+            let _ = msgs::Image::decode(&b);
+            let _ = msgs::decode_camera_info(&b, 0.001);
+            let _ = msgs::decode_box_array(&b);
+            let _ = msgs::decode_encoder_count(&b);
+            let _ = msgs::decode_odometry(&b);
+            let _ = msgs::CompressedImage::decode(&b);
+            let _ = msgs::decode_string(&b);
+        });
+        prop_assert!(used <= 4 * b.len() + 4096, "{used} bytes for {} input bytes", b.len());
+    }
+
+    #[test]
+    fn mutated_bags_never_panic(k in 0usize..2, (flips, cut, at, splice) in mutation()) {
+        use asparagus_vision::io::source::FrameSource;
+        // A colour image is as large as its header says, up to the pixel
+        // limit: a smaller limit here (the depth images' property is
+        // bounded by its calibration, and no other property reads images).
+        std::env::set_var("ASPARAGUS_MAX_PIXELS", "1048576");
+        let name = ["depth16.mcap", "depth32.mcap"][k];
+        let good = std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/ros").join(name)).unwrap();
+        let b = mutate(&good, &flips, cut, at, &splice);
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mutant.mcap");
+        std::fs::write(&path, &b).unwrap();
+        let (_, used) = peak(|| {
+            if let Ok(mut s) = asparagus_vision::io::mcap_source::McapSource::open(&path, &Default::default(), None) {
+                for _ in 0..4 {
+                    if let Ok(None) = s.next_frame() {
+                        break;
+                    }
+                }
+            }
+        });
+        // The reader's record limit (64 x the file + 1 MiB) and a frame's
+        // images (a colour image of at most 2^20 pixels, decoded and converted).
+        prop_assert!(used <= 80 * b.len() + (12 << 20), "{used} bytes for {} input bytes", b.len());
+    }
+
+    #[test]
     fn qsb_lines_never_panic(line in "[ -~]{0,40}", raw in prop::collection::vec(any::<u8>(), 0..40)) {
         let _ = qsb::parse_reply(&line);
         let (_, used) = peak(|| qsb::parse_reply(&String::from_utf8_lossy(&raw)));
         prop_assert!(used <= 4096, "{used} bytes");
     }
+}
+
+/// Valid messages of the types a bag source decodes, to mutate.
+fn ros_messages() -> Vec<Vec<u8>> {
+    use asparagus_vision::io::ros::msgs::{self, Header, Image};
+    let h = Header::new(12.5, "camera");
+    let data: Vec<u8> = (0..=255).collect();
+    vec![
+        Image {
+            header: h.clone(),
+            height: 8,
+            width: 16,
+            encoding: "16UC1".into(),
+            big_endian: false,
+            step: 32,
+            data: &data,
+        }
+        .encode(),
+        msgs::camera_info(&h, &asparagus_vision::sim::kinect_v2()),
+        msgs::box_array(&h, &[glam::Vec4::new(1.0, 2.0, 30.0, 40.0)], [0.0, 0.01, 0.0]),
+        msgs::encoder_count(&h, 12345, 1 << 24, 1e-4),
+    ]
 }
 
 /// The bound above means something: the counter sees an allocation.

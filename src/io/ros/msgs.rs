@@ -203,6 +203,24 @@ impl<'a> Image<'a> {
         Ok(img)
     }
 
+    /// The image holds `width * height` pixels of `bytes_per_pixel` bytes:
+    /// rows of at least `width * bytes_per_pixel` and the data for them all
+    /// (checked before a caller sizes anything by `width * height`).
+    pub fn check_pixels(&self, bytes_per_pixel: usize) -> Result<()> {
+        let row = self.width as u64 * bytes_per_pixel as u64;
+        if (self.step as u64) < row || (self.data.len() as u64) < self.step as u64 * self.height as u64 {
+            return Err(Error::Frame(format!(
+                "sensor_msgs/msg/Image {} {}x{}: step {} and {} data bytes do not hold {bytes_per_pixel}-byte pixels",
+                self.encoding,
+                self.width,
+                self.height,
+                self.step,
+                self.data.len()
+            )));
+        }
+        Ok(())
+    }
+
     /// Row `v`'s bytes (`width * bytes_per_pixel` of them), checked.
     pub fn row(&self, v: u32, bytes_per_pixel: usize) -> Result<&'a [u8]> {
         let start = v as usize * self.step as usize;
