@@ -17,6 +17,7 @@ use crate::frame::DepthFrame;
 use crate::io::qsb::Odometer;
 use crate::mask::BoxMask;
 use crate::perceive::{PerceiveConfig, Perceiver};
+pub use crate::rig::Mount;
 use crate::sim::render::mount_rotation;
 use crate::spear::{SpearObservation, TopView, TopViewConfig};
 use crate::track::arm::{Arm, ArmConfig};
@@ -61,26 +62,6 @@ pub struct EngineConfig {
     /// When a detection's top may be hidden, its length is not averaged.
     pub top_view: TopViewConfig,
     pub engine: EngineSettings,
-}
-
-/// Where the depth camera sits on the robot (the AHR-1 mount).
-#[derive(Clone, Debug, PartialEq)]
-pub struct Mount {
-    pub height: f64,
-    pub tilt_deg: f64,
-    /// World x of the camera when the encoder reads its first count.
-    pub start_x: f64,
-}
-
-impl Mount {
-    /// The mount a simulated row's camera has.
-    pub fn of(p: &crate::sim::Profile) -> Self {
-        Mount {
-            height: p.camera_height,
-            tilt_deg: p.tilt_deg,
-            start_x: p.start_x,
-        }
-    }
 }
 
 /// Running counts.

@@ -11,9 +11,28 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::calib::CameraCalibration;
-use crate::engine::Mount;
 use crate::error::{Error, Result};
 use crate::homography::H;
+
+/// Where the depth camera sits on the robot (the AHR-1 mount).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mount {
+    pub height: f64,
+    pub tilt_deg: f64,
+    /// World x of the camera when the encoder reads its first count.
+    pub start_x: f64,
+}
+
+impl Mount {
+    /// The mount a simulated row's camera has.
+    pub fn of(p: &crate::sim::Profile) -> Self {
+        Mount {
+            height: p.camera_height,
+            tilt_deg: p.tilt_deg,
+            start_x: p.start_x,
+        }
+    }
+}
 
 /// `[camera]`: the depth camera, from a calibration file (its `[depth]`
 /// table, as in `calibration/*.toml`) or inline (`[camera.intrinsics]`).

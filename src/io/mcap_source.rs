@@ -13,22 +13,17 @@
 //! cut, then one unreadable frame saying where it ended.
 
 use std::collections::BTreeMap;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use super::mcap_read::{messages, next_message, open_reader, Messages};
 use super::ros::msgs::{self, CompressedImage, Image};
 use super::source::{DataFrame, FrameSource};
 use crate::calib::CameraCalibration;
 use crate::error::{Error, Result};
 use crate::frame::{DepthFrame, RgbFrame};
 use crate::rig::RigHints;
-
-/// The largest MCAP record read (a 4096 x 4096 RGB image is 48 MiB), and at
-/// most 64 times the file's size plus 1 MiB (a chunk's records decompressed):
-/// a garbled length in a small file cannot make the reader allocate more.
-const MAX_RECORD: usize = 256 << 20;
 
 /// `[mcap]`: which topics of a bag feed a frame; unset, each is found by
 /// its type (and *depth* in the name); `run --depth-topic` etc. override.
@@ -69,116 +64,6 @@ pub mod topic {
     pub const TF: &str = "/tf";
 }
 
-/// An MCAP file's messages, streaming, through the `mcap` crate's
-/// sans-io reader. Two guards the crate does not give: a read request is met
-/// with at most the bytes the file has left (the reader sizes its buffer by
-/// the request), and a schema or channel record's string and map lengths
-/// are checked against the record before the crate parses it (its parser
-/// reserves a claimed length first: a garbled one could ask for 4 GiB). The
-/// summary section is not parsed: reading ends at the data end record.
-struct Messages {
-    reader: mcap::sans_io::LinearReader,
-    channels: mcap::read::ChannelAccumulator<'static>,
-    file: File,
-    left: u64,
-}
-
-/// Do the length-prefixed fields of a schema (id, name, encoding, data) or
-/// channel (id, schema id, topic, encoding, metadata map) record fit in it?
-fn fields_fit(opcode: u8, body: &[u8]) -> bool {
-    let mut pos: usize = if opcode == mcap::records::op::SCHEMA { 2 } else { 4 };
-    let field = |pos: &mut usize, end: usize| -> Option<(usize, usize)> {
-        let len = u32::from_le_bytes(body.get(*pos..*pos + 4)?.try_into().ok()?) as usize;
-        let start = *pos + 4;
-        let stop = start.checked_add(len).filter(|&e| e <= end)?;
-        *pos = stop;
-        Some((start, stop))
-    };
-    let n = body.len();
-    if field(&mut pos, n).is_none() || field(&mut pos, n).is_none() {
-        return false;
-    }
-    let Some((start, stop)) = field(&mut pos, n) else {
-        return false;
-    };
-    if opcode == mcap::records::op::CHANNEL {
-        // The metadata map: key and value strings, each inside the map.
-        let mut p = start;
-        while p < stop {
-            if field(&mut p, stop).is_none() || field(&mut p, stop).is_none() {
-                return false;
-            }
-        }
-    }
-    true
-}
-
-impl Messages {
-    fn next(&mut self) -> Option<mcap::McapResult<mcap::Message<'static>>> {
-        use mcap::records::{op, Record};
-        use mcap::sans_io::LinearReadEvent;
-        use std::io::Read;
-        loop {
-            let event = match self.reader.next_event()? {
-                Ok(e) => e,
-                Err(e) => return Some(Err(e)),
-            };
-            match event {
-                LinearReadEvent::ReadRequest(need) => {
-                    let n = (need as u64).min(self.left).min(1 << 20) as usize;
-                    let buf = self.reader.insert(n);
-                    let got = loop {
-                        match self.file.read(buf) {
-                            Ok(k) => break k,
-                            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                            Err(e) => return Some(Err(e.into())),
-                        }
-                    };
-                    self.left = self.left.saturating_sub(got as u64);
-                    self.reader.notify_read(got);
-                }
-                LinearReadEvent::Record {
-                    opcode: op::DATA_END, ..
-                } => return None,
-                LinearReadEvent::Record { opcode, data } => {
-                    if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
-                        continue;
-                    }
-                    if opcode != op::MESSAGE && !fields_fit(opcode, data) {
-                        return Some(Err(mcap::McapError::UnexpectedEoc));
-                    }
-                    let record = match mcap::parse_record(opcode, data) {
-                        Ok(r) => r,
-                        Err(e) => return Some(Err(e)),
-                    };
-                    let r = match record {
-                        Record::Schema { header, data } => self
-                            .channels
-                            .add_schema(header, std::borrow::Cow::Owned(data.into_owned())),
-                        Record::Channel(c) => self.channels.add_channel(c),
-                        Record::Message { header, data } => {
-                            let Some(channel) = self.channels.get(header.channel_id) else {
-                                return Some(Err(mcap::McapError::UnknownChannel(header.sequence, header.channel_id)));
-                            };
-                            return Some(Ok(mcap::Message {
-                                channel,
-                                sequence: header.sequence,
-                                log_time: header.log_time,
-                                publish_time: header.publish_time,
-                                data: std::borrow::Cow::Owned(data.into_owned()),
-                            }));
-                        }
-                        _ => Ok(()),
-                    };
-                    if let Err(e) = r {
-                        return Some(Err(e));
-                    }
-                }
-            }
-        }
-    }
-}
-
 /// A bag's frames.
 pub struct McapSource {
     path: PathBuf,
@@ -201,58 +86,6 @@ pub struct McapSource {
     next: u64,
     /// The reader failed: the file ends there.
     broken: bool,
-}
-
-fn open_reader(path: &Path) -> Result<Messages> {
-    let f = File::open(path).map_err(|e| Error::io(path, e))?;
-    let len = f.metadata().map_err(|e| Error::io(path, e))?.len();
-    let limit = (len.saturating_mul(64).saturating_add(1 << 20)).min(MAX_RECORD as u64) as usize;
-    let opts = mcap::sans_io::LinearReaderOptions::default().with_record_length_limit(limit);
-    Ok(Messages {
-        reader: mcap::sans_io::LinearReader::new_with_options(opts),
-        channels: Default::default(),
-        file: f,
-        left: len,
-    })
-}
-
-fn mcap_err(path: &Path, e: mcap::McapError) -> Error {
-    Error::format(path, format!("MCAP: {e}"))
-}
-
-/// The reader's next message. The `mcap` crate (0.26) can panic on a
-/// garbled chunk (an inner record overrunning it underflows a length): that
-/// is caught and reported as the file's corruption, and the reader is not
-/// used again.
-fn next_message(reader: &mut Messages, path: &Path) -> Result<Option<mcap::Message<'static>>> {
-    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.next())) {
-        Ok(None) => Ok(None),
-        Ok(Some(m)) => m.map(Some).map_err(|e| mcap_err(path, e)),
-        Err(_) => Err(Error::format(path, "MCAP: a corrupt chunk (the reader gave up on it)")),
-    }
-}
-
-/// Every message that reads, then the error that ended the reading, if any.
-fn messages(path: &Path) -> Result<impl Iterator<Item = Result<mcap::Message<'static>>>> {
-    let mut r = open_reader(path)?;
-    let p = path.to_path_buf();
-    let mut done = false;
-    Ok(std::iter::from_fn(move || {
-        if done {
-            return None;
-        }
-        match next_message(&mut r, &p) {
-            Ok(Some(m)) => Some(Ok(m)),
-            Ok(None) => {
-                done = true;
-                None
-            }
-            Err(e) => {
-                done = true;
-                Some(Err(e))
-            }
-        }
-    }))
 }
 
 /// The `.mcap` file of a path (a rosbag2 folder holds one).

@@ -6,6 +6,7 @@ pub mod depth_image;
 pub mod dir_source;
 pub mod galil;
 pub mod labelled;
+pub mod mcap_read;
 pub mod mcap_source;
 pub mod pcd;
 pub mod qsb;

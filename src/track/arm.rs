@@ -23,7 +23,7 @@ use crate::error::Result;
 #[serde(deny_unknown_fields, default)]
 pub struct ArmConfig {
     /// The rails: speeds, accelerations and the workspace. Read from the
-    /// file's `[galil]` and `[workspace]` sections ([`crate::config::GalilConfig`]).
+    /// file's `[galil]` and `[workspace]` sections ([`crate::track::motion::GalilConfig`]).
     #[serde(skip)]
     #[schemars(skip)]
     pub rails: RailsConfig,
