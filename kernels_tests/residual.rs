@@ -64,9 +64,16 @@ fn gpu_residual_matches_cpu() {
             margin: 4.0,
             ..Default::default()
         };
-        if n == 217_088 {
+        if n >= 70_001 {
             // Boxes made 5-15 cm of travel ago: looked up where each point was then.
-            params = params.with_camera(&asparagus_vision::sim::kinect_v2());
+            // Every other case with ROS' rational model (k4..k6) on top.
+            let mut calib = asparagus_vision::sim::kinect_v2();
+            if case % 2 == 1 {
+                calib.distortion.k4 = 0.1;
+                calib.distortion.k5 = 0.02;
+                calib.distortion.k6 = 0.01;
+            }
+            params = params.with_camera(&calib);
             let d = rng.range(0.05, 0.15) as f32;
             params.shift = [0.0, -0.7 * d, 0.7 * d, 1.0];
             params.mask = 1;

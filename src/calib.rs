@@ -247,6 +247,11 @@ mod tests {
         let plain = Distortion { p1: 0.0, p2: 0.0, ..d };
         let (xd, yd) = plain.distort(x, y);
         assert!((xd - x * want).abs() < 1e-15 && (yd - y * want).abs() < 1e-15);
+        assert_undistort_inverts(&d);
+    }
+
+    /// Over a grid of normalised points out to the image's corners.
+    fn assert_undistort_inverts(d: &Distortion) {
         for i in 0..=20 {
             for j in 0..=20 {
                 let (x, y) = (-0.7 + 0.07 * i as f64, -0.6 + 0.06 * j as f64);
@@ -262,18 +267,7 @@ mod tests {
 
     #[test]
     fn undistort_inverts_distort() {
-        let d = kinect_like();
-        for i in 0..=20 {
-            for j in 0..=20 {
-                let (x, y) = (-0.7 + 0.07 * i as f64, -0.6 + 0.06 * j as f64);
-                let (xd, yd) = d.distort(x, y);
-                let (ux, uy) = d.undistort(xd, yd).expect("converges");
-                assert!(
-                    (ux - x).abs() < 1e-9 && (uy - y).abs() < 1e-9,
-                    "({x},{y}) -> ({ux},{uy})"
-                );
-            }
-        }
+        assert_undistort_inverts(&kinect_like());
     }
 
     #[test]

@@ -117,12 +117,22 @@ mod tests {
 
     /// A point seen now at some pixel, moved by `shift`, reprojects to the
     /// pixel whose ray (the calibration's inverse distortion) passes through
-    /// it: the shift's projection and the ray table agree.
+    /// it: the shift's projection and the ray table agree, for plumb bob and
+    /// for the rational model (k4..k6) alike.
     #[test]
     fn shifted_points_reproject_through_the_ray_table() {
-        let calib = crate::sim::kinect_v2();
+        let mut rational = crate::sim::kinect_v2();
+        rational.distortion.k4 = 0.1;
+        rational.distortion.k5 = 0.02;
+        rational.distortion.k6 = 0.01;
+        for calib in [crate::sim::kinect_v2(), rational] {
+            reproject_through_the_ray_table(&calib);
+        }
+    }
+
+    fn reproject_through_the_ray_table(calib: &crate::calib::CameraCalibration) {
         let rays = calib.ray_table();
-        let mut params = ResidualParams::default().with_camera(&calib);
+        let mut params = ResidualParams::default().with_camera(calib);
         let shift = [0.01f32, -0.05, 0.07];
         params.shift = [shift[0], shift[1], shift[2], 1.0];
         let w = calib.width as usize;
