@@ -5,6 +5,8 @@
 pub mod depth_image;
 pub mod dir_source;
 pub mod galil;
+#[cfg(feature = "kinect2")]
+pub mod kinect2;
 pub mod labelled;
 pub mod mcap_read;
 pub mod mcap_source;

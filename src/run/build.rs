@@ -70,6 +70,15 @@ pub fn open_source(
             recorded_boxes,
         });
     }
+    if let Some(serial) = uri.strip_prefix("kinect2:") {
+        #[cfg(feature = "kinect2")]
+        match crate::io::kinect2::open(serial)? {};
+        #[cfg(not(feature = "kinect2"))]
+        return Err(Error::Config(format!(
+            "source {uri:?}: this build has no Kinect v2 support (serial {serial:?}): build with --features kinect2 \
+             after scripts/install-libfreenect2"
+        )));
+    }
     Err(Error::Config(format!(
         "source {uri:?}: expected sim:PROFILE, dir:PATH or mcap:FILE"
     )))
