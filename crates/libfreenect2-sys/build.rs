@@ -16,6 +16,9 @@ fn main() {
         b.include(p);
     }
     b.compile("freenect2_shim");
-    // A prefix off the system's path is found at run time through
-    // LD_LIBRARY_PATH (`scripts/install-libfreenect2` prints it).
+    // For the crates that link it (`DEP_FREENECT2_LIBDIR` in their build
+    // scripts): where the library is, so they can find it at run time.
+    if let Some(dir) = lib.link_paths.first() {
+        println!("cargo:libdir={}", dir.display());
+    }
 }
