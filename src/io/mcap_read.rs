@@ -130,13 +130,15 @@ impl Messages {
                     let len = u64::from_le_bytes(h[1..9].try_into().ok()?);
                     Some((h[0], usize::try_from(len).ok()?))
                 });
-                let Some((opcode, body)) =
-                    head.and_then(|(op, len)| Some((op, rest.get(9..9usize.checked_add(len)?)?.to_vec())))
-                else {
+                let Some((opcode, end)) = head.and_then(|(op, len)| {
+                    let end = self.at.checked_add(9)?.checked_add(len)?;
+                    (end <= self.chunk.len()).then_some((op, end))
+                }) else {
                     return Some(Err(mcap::McapError::UnexpectedEoc));
                 };
-                self.at += 9 + body.len();
-                match self.record(opcode, &body) {
+                let body = &self.chunk[self.at + 9..end];
+                self.at = end;
+                match record(&mut self.channels, opcode, body) {
                     Ok(Some(m)) => return Some(Ok(m)),
                     Ok(None) => {}
                     Err(e) => return Some(Err(e)),
@@ -161,18 +163,18 @@ impl Messages {
                     self.reader.notify_read(got);
                     continue;
                 }
-                LinearReadEvent::Record { opcode, data } => (opcode, data.to_vec()),
+                LinearReadEvent::Record { opcode, data } => (opcode, data),
             };
             match opcode {
                 op::DATA_END => return None,
-                op::CHUNK => match chunk_records(&data, self.limit) {
+                op::CHUNK => match chunk_records(data, self.limit) {
                     Ok(records) => {
                         self.chunk = records;
                         self.at = 0;
                     }
                     Err(e) => return Some(Err(e)),
                 },
-                _ => match self.record(opcode, &data) {
+                _ => match record(&mut self.channels, opcode, data) {
                     Ok(Some(m)) => return Some(Ok(m)),
                     Ok(None) => {}
                     Err(e) => return Some(Err(e)),
@@ -180,39 +182,41 @@ impl Messages {
             }
         }
     }
+}
 
-    /// Take in one record: a schema or a channel is remembered, a message
-    /// returned, anything else (indexes, attachments, metadata) passed over.
-    fn record(&mut self, opcode: u8, data: &[u8]) -> mcap::McapResult<Option<mcap::Message<'static>>> {
-        use mcap::records::{op, Record};
-        if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
-            return Ok(None);
-        }
-        if opcode != op::MESSAGE && !fields_fit(opcode, data) {
-            return Err(mcap::McapError::UnexpectedEoc);
-        }
-        match mcap::parse_record(opcode, data)? {
-            Record::Schema { header, data } => self
-                .channels
-                .add_schema(header, std::borrow::Cow::Owned(data.into_owned()))?,
-            Record::Channel(c) => self.channels.add_channel(c)?,
-            Record::Message { header, data } => {
-                let channel = self
-                    .channels
-                    .get(header.channel_id)
-                    .ok_or(mcap::McapError::UnknownChannel(header.sequence, header.channel_id))?;
-                return Ok(Some(mcap::Message {
-                    channel,
-                    sequence: header.sequence,
-                    log_time: header.log_time,
-                    publish_time: header.publish_time,
-                    data: std::borrow::Cow::Owned(data.into_owned()),
-                }));
-            }
-            _ => {}
-        }
-        Ok(None)
+/// Take in one record: a schema or a channel is remembered in `channels`, a
+/// message returned (its data copied once, out of the reader's buffer),
+/// anything else (indexes, attachments, metadata) passed over.
+fn record(
+    channels: &mut mcap::read::ChannelAccumulator<'static>,
+    opcode: u8,
+    data: &[u8],
+) -> mcap::McapResult<Option<mcap::Message<'static>>> {
+    use mcap::records::{op, Record};
+    if !matches!(opcode, op::SCHEMA | op::CHANNEL | op::MESSAGE) {
+        return Ok(None);
     }
+    if opcode != op::MESSAGE && !fields_fit(opcode, data) {
+        return Err(mcap::McapError::UnexpectedEoc);
+    }
+    match mcap::parse_record(opcode, data)? {
+        Record::Schema { header, data } => channels.add_schema(header, std::borrow::Cow::Owned(data.into_owned()))?,
+        Record::Channel(c) => channels.add_channel(c)?,
+        Record::Message { header, data } => {
+            let channel = channels
+                .get(header.channel_id)
+                .ok_or(mcap::McapError::UnknownChannel(header.sequence, header.channel_id))?;
+            return Ok(Some(mcap::Message {
+                channel,
+                sequence: header.sequence,
+                log_time: header.log_time,
+                publish_time: header.publish_time,
+                data: std::borrow::Cow::Owned(data.into_owned()),
+            }));
+        }
+        _ => {}
+    }
+    Ok(None)
 }
 
 pub fn open_reader(path: &Path) -> Result<Messages> {

@@ -129,11 +129,10 @@ impl Recorder {
     /// A frame's input, at its time `t`, with the encoder's `count`.
     pub fn input(&mut self, f: &DataFrame, t: f64, count: u32) -> Result<()> {
         let d = &f.depth;
-        let bytes: Vec<u8> = d.data.iter().flat_map(|v| v.to_le_bytes()).collect();
         // The depth image in millimetres, as 16UC1 is defined (our unit may differ).
         let mm = self.rig.camera.depth_scale / 0.001;
-        let bytes = if mm == 1.0 {
-            bytes
+        let bytes: Vec<u8> = if mm == 1.0 {
+            d.data.iter().flat_map(|v| v.to_le_bytes()).collect()
         } else {
             d.data
                 .iter()
