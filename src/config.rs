@@ -63,6 +63,8 @@ pub struct Config {
     pub workspace: Option<Workspace>,
     /// A ROS 2 bag source's topics (`run --source mcap:FILE`).
     pub mcap: crate::io::mcap_source::Topics,
+    /// A GenICam camera's set-up (`run --source genicam:ID`).
+    pub genicam: crate::io::genicam::GenicamConfig,
 }
 
 impl Config {
@@ -91,6 +93,7 @@ impl Config {
         self.top_view.validate()?;
         self.register.validate()?;
         self.engine().arm.validate()?;
+        self.genicam.validate()?;
         if let Some(m) = &self.mount {
             m.validate()?;
         }

@@ -62,6 +62,8 @@ enum Cmd {
     },
     /// List the GPU adapters wgpu can see.
     Adapters,
+    /// List the cameras each camera source of this build finds.
+    Cameras,
     /// The configuration tree as documented TOML.
     Config(cli::config::Args),
 }
@@ -118,6 +120,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Cmd::QsbSim(a) => cli::qsb_sim::run(a),
         Cmd::Calibrate { what } => cli::calibrate::run(what, &ctx),
         Cmd::Adapters => cli::adapters::run(&ctx),
+        Cmd::Cameras => cli::cameras::run(&ctx),
         Cmd::Config(a) => cli::config::run(a, &ctx),
     }
 }

@@ -4,6 +4,7 @@
 pub mod adapters;
 pub mod bench;
 pub mod calibrate;
+pub mod cameras;
 pub mod cloud;
 pub mod cluster;
 pub mod config;

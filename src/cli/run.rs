@@ -12,7 +12,9 @@ use super::{Ctx, Report};
 pub struct Args {
     /// Frame source: `sim:PROFILE[:overrides]` (e.g. `sim:field-nz:speed=0.5`),
     /// `dir:FOLDER` (depth images, as `sim --out` writes them) or `mcap:FILE`
-    /// (a ROS 2 bag, or a recording of `run --record`).
+    /// (a ROS 2 bag, or a recording of `run --record`); with the cargo
+    /// features, `genicam:[DEVICE_ID]` (a GenICam ToF camera, `[genicam]`)
+    /// and `kinect2:[SERIAL]`.
     #[arg(long, default_value = "sim:field-nz")]
     source: String,
     /// Frames to process.
@@ -109,6 +111,29 @@ impl Report for RunReport {
         }
         if self.unreadable > 0 {
             s += &format!("{} frames unreadable (dropped; see the warnings)\n", self.unreadable);
+        }
+        if self.source_errors > 0 {
+            s += &format!(
+                "{} source errors (the source kept trying); last: {}\n",
+                self.source_errors,
+                self.source_error.as_deref().unwrap_or("")
+            );
+        }
+        if let Some(c) = &self.camera {
+            let n = |k: &str| c[k].as_u64().unwrap_or(0);
+            s += &format!(
+                "camera {}: {} delivered; stream {} completed, {} failed, {} underruns; {} stale, {} lost, {} wrong format; {} disconnects, {} reconnects\n",
+                c["device"].as_str().unwrap_or(""),
+                n("delivered"),
+                n("completed"),
+                n("failed"),
+                n("underruns"),
+                n("stale"),
+                n("lost"),
+                n("wrong_format"),
+                n("disconnects"),
+                n("reconnects")
+            );
         }
         if let Some(r) = &self.recorded {
             s += &format!(

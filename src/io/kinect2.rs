@@ -24,6 +24,22 @@ pub fn device_count() -> Result<usize> {
     usize::try_from(n).map_err(|_| Error::device("kinect2", "libfreenect2 could not enumerate the USB bus"))
 }
 
+/// The serial numbers of the Kinect v2 devices on the bus.
+pub fn serials() -> Result<Vec<String>> {
+    let n = device_count()?;
+    let mut out = Vec::with_capacity(n.min(16));
+    for i in 0..n.min(16) {
+        let mut buf = [0 as std::os::raw::c_char; 64];
+        // SAFETY: the shim writes at most `buf.len()` bytes, NUL included.
+        let len = unsafe { libfreenect2_sys::av_fn2_device_serial(i as i32, buf.as_mut_ptr(), buf.len() as i32) };
+        if len >= 0 {
+            let bytes: Vec<u8> = buf[..len as usize].iter().map(|&c| c as u8).collect();
+            out.push(String::from_utf8_lossy(&bytes).into_owned());
+        }
+    }
+    Ok(out)
+}
+
 /// Open `kinect2:[SERIAL]`: with no device, the error saying so at once.
 /// Streaming from a device is not built yet (no Kinect here to test it
 /// with), so with one this is an error too.

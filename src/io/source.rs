@@ -50,6 +50,19 @@ pub trait FrameSource: Send {
             ..Default::default()
         }
     }
+    /// A camera streaming in real time: it paces itself and passes over what
+    /// the consumer has no time for (the run loop neither waits nor skips).
+    fn live(&self) -> bool {
+        false
+    }
+    /// The source can give RGB images (a detector's input).
+    fn has_rgb(&self) -> bool {
+        true
+    }
+    /// The source's own counters (a camera's stream statistics), for the run's report.
+    fn report(&self) -> Option<serde_json::Value> {
+        None
+    }
     /// Pass over `n` frames (a real-time consumer that fell behind).
     fn skip(&mut self, n: usize) -> Result<()> {
         for _ in 0..n {

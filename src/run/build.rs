@@ -33,7 +33,8 @@ pub struct Opened {
     pub recorded_boxes: bool,
 }
 
-/// Open `sim:PROFILE[:overrides]`, `dir:PATH` or `mcap:FILE`. A simulated
+/// Open `sim:PROFILE[:overrides]`, `dir:PATH`, `mcap:FILE`, `genicam:[ID]`
+/// or `kinect2:[SERIAL]` (the cameras with their cargo features). A simulated
 /// row is built for `scene_frames` frames with `seed`, rendering what `feed` asks.
 pub fn open_source(
     uri: &str,
@@ -70,6 +71,19 @@ pub fn open_source(
             recorded_boxes,
         });
     }
+    if let Some(id) = uri.strip_prefix("genicam:") {
+        #[cfg(feature = "genicam")]
+        return Ok(Opened {
+            source: Box::new(crate::io::genicam::GenicamSource::open(id, &cfg.genicam, camera)?),
+            spears: None,
+            recorded_boxes: false,
+        });
+        #[cfg(not(feature = "genicam"))]
+        return Err(Error::Config(format!(
+            "source {uri:?}: this build has no GenICam support (device {id:?}): build with --features genicam \
+             (needs Debian's libaravis-dev)"
+        )));
+    }
     if let Some(serial) = uri.strip_prefix("kinect2:") {
         #[cfg(feature = "kinect2")]
         match crate::io::kinect2::open(serial)? {};
@@ -80,7 +94,7 @@ pub fn open_source(
         )));
     }
     Err(Error::Config(format!(
-        "source {uri:?}: expected sim:PROFILE, dir:PATH or mcap:FILE"
+        "source {uri:?}: expected sim:PROFILE, dir:PATH, mcap:FILE, genicam:[DEVICE_ID] or kinect2:[SERIAL]"
     )))
 }
 
@@ -146,6 +160,8 @@ pub fn run(
     let detector = match opts.detector.as_str() {
         "auto" if opened.recorded_boxes => "recorded",
         "auto" if hints.seed.is_some() => "thesis",
+        // A depth camera alone: no boxes, every cluster a candidate.
+        "auto" if !source.has_rgb() => "none",
         "auto" => {
             return Err(Error::Config(format!(
                 "{}: no detector: the source has neither the simulator's truth nor recorded boxes; \
@@ -156,6 +172,7 @@ pub fn run(
         d => d,
     };
     let mut boxes = match detector {
+        "none" => BoxFeed::None,
         "truth" => BoxFeed::Truth {
             spears: opened.spears.unwrap_or_default(),
         },

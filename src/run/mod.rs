@@ -44,8 +44,10 @@ pub struct RunOptions {
     pub galil: String,
     /// `thesis` or `perfect` (the simulated detector), `truth` (the
     /// simulator's labels, no detector), `recorded` (a recording's boxes),
-    /// `onnx:MODEL.onnx`, or `auto`: recorded boxes when the source has
-    /// them, else the simulated detector when the source is simulated.
+    /// `onnx:MODEL.onnx`, `none` (no mask: every cluster a candidate), or
+    /// `auto`: recorded boxes when the source has them, else the simulated
+    /// detector when the source is simulated, else `none` for a source with
+    /// no RGB camera.
     pub detector: String,
     /// `sim` (the QSB-D simulator fed the source's counts) or a serial port.
     pub encoder: String,
@@ -79,6 +81,8 @@ impl Default for RunOptions {
 
 /// The boxes that mask each frame.
 pub enum BoxFeed {
+    /// No mask: every residual cluster is a candidate (a depth camera alone).
+    None,
     /// The simulator's truth labels of these spears.
     Truth { spears: HashSet<u16> },
     /// A detector in the frame loop (deterministic): boxes above `confidence`.
@@ -172,6 +176,13 @@ pub struct RunReport {
     /// Frames the source could not read (a corrupt file or message):
     /// dropped and counted, the run went on.
     pub unreadable: u64,
+    /// Errors of the source's device (a camera lost, a reopening that
+    /// failed): reported, the source kept trying; the last one's words.
+    pub source_errors: u64,
+    pub source_error: Option<String>,
+    /// The source's own counters (a camera's stream statistics, lost
+    /// frames, reconnections), when it keeps them.
+    pub camera: Option<serde_json::Value>,
     /// What the recording holds, when the run was recorded.
     pub recorded: Option<RecordReport>,
 }
@@ -276,6 +287,9 @@ pub fn drive<M: MotionController>(
         rss_mb: memory.map(|m| m.0),
         peak_rss_mb: memory.map(|m| m.1),
         unreadable: counts.unreadable,
+        source_errors: counts.source_errors,
+        source_error: counts.source_error.take(),
+        camera: source.report(),
         recorded: None,
     })
 }
@@ -286,6 +300,8 @@ struct Counts {
     done: usize,
     skipped: usize,
     unreadable: u64,
+    source_errors: u64,
+    source_error: Option<String>,
     interrupted: bool,
     times: LoopTimes,
 }
@@ -318,6 +334,8 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
         mut recorder,
     } = l;
     let fps = source.fps().unwrap_or(30.0);
+    // A live camera paces itself and passes over what the engine has no time for.
+    let live = source.live();
     let start = Instant::now();
     let (mut next, mut last_line) = (0usize, 0.0f64);
     let (done, skipped, times) = (&mut counts.done, &mut counts.skipped, &mut counts.times);
@@ -330,7 +348,7 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
         }
         let mut now = start.elapsed().as_secs_f64();
         let mut t_source = Instant::now();
-        if clock == Clock::Realtime {
+        if clock == Clock::Realtime && !live {
             // A camera delivers its next frame when it is due: a source that
             // could give it sooner (a cycled or prerendered one) waits.
             let due = next as f64 / fps;
@@ -351,11 +369,19 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
             Ok(Some(f)) => f,
             Ok(None) => break,
             Err(e) => {
-                // An unreadable frame (a corrupt file or message) is dropped
-                // and counted; a source that fails 100 times in a row has gone.
-                tracing::warn!("{}: frame {next} unreadable: {e}", source.name());
-                next += 1;
-                counts.unreadable += 1;
+                // An unreadable frame (a corrupt file or message, a camera's
+                // frame of the wrong size) is dropped and counted; a device's
+                // error (a camera lost) is reported while the source tries
+                // again; a source that fails 100 times in a row has gone.
+                if matches!(e, Error::Device { .. }) {
+                    tracing::warn!("{e}");
+                    counts.source_errors += 1;
+                    counts.source_error = Some(e.to_string());
+                } else {
+                    tracing::warn!("{}: frame {next} unreadable: {e}", source.name());
+                    next += 1;
+                    counts.unreadable += 1;
+                }
                 read_failures += 1;
                 if read_failures > 100 {
                     return Err(Error::device(
@@ -461,6 +487,7 @@ fn perceive<M: MotionController>(
 ) -> Result<()> {
     const MARGIN: f32 = 4.0;
     match boxes {
+        BoxFeed::None => engine.frame(t, &frame.depth, count, BoxMask::None),
         BoxFeed::Truth { spears } => {
             // A simulated folder's frames name their spears (the set grows
             // as the row goes by).

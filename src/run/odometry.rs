@@ -5,7 +5,7 @@
 
 use std::sync::{Arc, Mutex};
 
-use crate::error::{Error, Result};
+use crate::error::Result;
 use crate::io::qsb::{QsbClient, QsbConfig, QsbSim};
 use crate::io::source::DataFrame;
 
@@ -18,11 +18,14 @@ pub trait Odometry {
 }
 
 /// The QSB-D simulator on a pseudo-terminal, read through the real client:
-/// the simulator holds the count the wheel has turned to (the frame's).
+/// the simulator holds the count the wheel has turned to (the frame's). A
+/// frame without a count (a camera on a bench) leaves the wheel where it
+/// was: the vehicle stands still, and the report counts those frames.
 pub struct SimulatedQsb {
     client: QsbClient,
     sims: Arc<Mutex<Vec<QsbSim>>>,
     modulus: u32,
+    standing: u64,
 }
 
 impl SimulatedQsb {
@@ -44,23 +47,35 @@ impl SimulatedQsb {
                 Ok(port)
             }),
         )?;
-        Ok(SimulatedQsb { client, sims, modulus })
+        Ok(SimulatedQsb {
+            client,
+            sims,
+            modulus,
+            standing: 0,
+        })
     }
 }
 
 impl Odometry for SimulatedQsb {
     fn count(&mut self, frame: &DataFrame) -> Result<u32> {
-        let counts = frame
-            .encoder_counts
-            .ok_or_else(|| Error::Frame(format!("frame {}: no encoder count to simulate", frame.seq)))?;
-        if let Some(s) = self.sims.lock().unwrap_or_else(|e| e.into_inner()).last() {
-            s.state.lock().unwrap_or_else(|e| e.into_inner()).count = counts.rem_euclid(self.modulus as i64) as u32;
+        match frame.encoder_counts {
+            Some(counts) => {
+                if let Some(s) = self.sims.lock().unwrap_or_else(|e| e.into_inner()).last() {
+                    s.state.lock().unwrap_or_else(|e| e.into_inner()).count =
+                        counts.rem_euclid(self.modulus as i64) as u32;
+                }
+            }
+            None => self.standing += 1,
         }
         Ok(self.client.read_count()?.count)
     }
 
     fn report(&self) -> serde_json::Value {
-        serde_json::to_value(&self.client.stats).unwrap_or_default()
+        let mut v = serde_json::to_value(&self.client.stats).unwrap_or_default();
+        if let Some(m) = v.as_object_mut() {
+            m.insert("frames_without_counts".into(), self.standing.into());
+        }
+        v
     }
 }
 

@@ -31,6 +31,22 @@ int av_fn2_device_count(void) {
     }
 }
 
+// The serial number of device `idx` into `out` (NUL-terminated, at most
+// `len` bytes with the NUL); its length, or -1 when there is no such device.
+int av_fn2_device_serial(int idx, char* out, int len) {
+    try {
+        libfreenect2::Freenect2 f;
+        if (idx < 0 || idx >= f.enumerateDevices() || out == nullptr || len < 1) return -1;
+        std::string s = f.getDeviceSerialNumber(idx);
+        int n = (int)s.size() < len - 1 ? (int)s.size() : len - 1;
+        memcpy(out, s.data(), n);
+        out[n] = 0;
+        return n;
+    } catch (...) {
+        return -1;
+    }
+}
+
 static libfreenect2::Freenect2Device::IrCameraParams ir_of(const av_ir_params* p) {
     libfreenect2::Freenect2Device::IrCameraParams d;
     d.fx = p->fx; d.fy = p->fy; d.cx = p->cx; d.cy = p->cy;

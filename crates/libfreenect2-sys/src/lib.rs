@@ -40,6 +40,7 @@ pub struct av_color_params {
 extern "C" {
     pub fn av_fn2_quiet();
     pub fn av_fn2_device_count() -> c_int;
+    pub fn av_fn2_device_serial(idx: c_int, out: *mut std::os::raw::c_char, len: c_int) -> c_int;
     pub fn av_fn2_registration_new(ir: *const av_ir_params, color: *const av_color_params) -> *mut c_void;
     pub fn av_fn2_registration_free(r: *mut c_void);
     pub fn av_fn2_undistort_depth(r: *const c_void, depth: *const c_float, out: *mut c_float) -> c_int;

@@ -1,0 +1,190 @@
+//! The GenICam source (feature `genicam`) against aravis' fake GigE Vision
+//! camera (`arv-fake-gv-camera-0.8`, Debian's aravis-tools) on loopback:
+//! listed, its depth pixel for pixel, a run of it, and a camera killed and
+//! restarted mid-stream.
+
+#![cfg(feature = "genicam")]
+
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use asparagus_vision::config::Config;
+use asparagus_vision::io::genicam::{self, GenicamSource};
+use asparagus_vision::io::source::FrameSource;
+
+const FAKE: &str = "arv-fake-gv-camera-0.8";
+
+/// Fake cameras share 127.0.0.1's GigE Vision control port: one test at a time.
+static ONE_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial_lock() -> std::sync::MutexGuard<'static, ()> {
+    ONE_AT_A_TIME.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The fake camera with serial `serial` on 127.0.0.1, killed when dropped.
+struct FakeCamera(Child);
+
+impl FakeCamera {
+    fn start(serial: &str) -> FakeCamera {
+        let child = Command::new(FAKE)
+            .args(["-i", "127.0.0.1", "-s", serial])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("{FAKE}: {e}: install it with `apt-get install aravis-tools` (scripts/test does)")
+            });
+        // It answers discovery once its socket is bound.
+        let t = Instant::now();
+        let id = format!("Aravis-Fake-{serial}");
+        while !genicam::discover().contains(&id) {
+            assert!(
+                t.elapsed() < Duration::from_secs(10),
+                "{FAKE} -s {serial} did not come up"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        FakeCamera(child)
+    }
+}
+
+impl Drop for FakeCamera {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn rig() -> Config {
+    Config::load(std::path::Path::new("tests/data/genicam/fake-camera.toml")).unwrap()
+}
+
+/// aravis' fake camera's Mono16 diagonal ramp at gain 0 and 10 ms exposure
+/// (arvfakecamera.c, arv_fake_camera_diagonal_ramp).
+fn ramp(x: u64, y: u64, frame_id: u64) -> u16 {
+    ((256 * x + 256 * frame_id + 256 * y) % 65535) as u16
+}
+
+#[test]
+fn genicam_fake_camera_is_listed_and_its_depth_is_its_pattern() {
+    let _one = serial_lock();
+    let _cam = FakeCamera::start("AVT1");
+    let found = genicam::list();
+    let d = found.iter().find(|d| d.id == "Aravis-Fake-AVT1").expect("listed");
+    assert_eq!((d.model.as_str(), d.serial.as_str()), ("Fake", "AVT1"));
+    assert!(d.pixel_formats.iter().any(|f| f == "Mono16"), "{:?}", d.pixel_formats);
+
+    let cfg = rig();
+    let camera = cfg.camera.as_ref().unwrap().load().unwrap();
+    let mut src = GenicamSource::open("Aravis-Fake-AVT1", &cfg.genicam, Some(camera)).unwrap();
+    let mut last = None;
+    for _ in 0..10 {
+        let f = src.next_frame().unwrap().unwrap();
+        assert_eq!((f.depth.width, f.depth.height), (512, 424));
+        // The sequence number unwraps the camera's 16-bit block id.
+        let id = (f.seq - 1) % 65535 + 1;
+        for y in 0..424u64 {
+            for x in 0..512u64 {
+                let got = f.depth.data[(y * 512 + x) as usize];
+                assert_eq!(got, ramp(x, y, id), "pixel ({x}, {y}) of frame {id}");
+            }
+        }
+        if let Some(t) = last {
+            assert!(f.depth.timestamp > t, "timestamps increase");
+        }
+        last = Some(f.depth.timestamp);
+    }
+    let r = src.camera_report();
+    assert_eq!(r.delivered, 10);
+    assert_eq!((r.width, r.height, r.pixel_format.as_str()), (512, 424, "Mono16"));
+    assert!(r.completed >= 10, "{r:?}");
+}
+
+#[test]
+fn genicam_run_processes_the_fake_cameras_frames() {
+    let _one = serial_lock();
+    let _cam = FakeCamera::start("AVT2");
+    let cfg = rig();
+    let opts = asparagus_vision::run::RunOptions {
+        source: "genicam:Aravis-Fake-AVT2".into(),
+        frames: 60,
+        galil: "model".into(),
+        backend: asparagus_vision::BackendChoice::Cpu,
+        ..Default::default()
+    };
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let r = asparagus_vision::run::run(&cfg, &opts, &halt, &mut |_| {}).unwrap();
+    assert_eq!(r.frames, 60, "{r:?}");
+    assert_eq!(r.source_errors, 0, "{:?}", r.source_error);
+    let c = r.camera.unwrap();
+    assert_eq!(c["delivered"], 60);
+}
+
+#[test]
+fn genicam_camera_killed_mid_run_is_reported_reopened_and_its_frames_counted_lost() {
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter("asparagus_vision=debug")
+        .with_test_writer()
+        .try_init();
+    let _one = serial_lock();
+    let mut cfg = rig();
+    cfg.genicam.lost_after_s = 0.5;
+    cfg.genicam.reconnect_min_s = 0.1;
+    cfg.genicam.reconnect_max_s = 0.4;
+    let cam = FakeCamera::start("AVT3");
+    let opts = asparagus_vision::run::RunOptions {
+        source: "genicam:Aravis-Fake-AVT3".into(),
+        frames: 120,
+        galil: "model".into(),
+        backend: asparagus_vision::BackendChoice::Cpu,
+        ..Default::default()
+    };
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let (outage_tx, outage_rx) = std::sync::mpsc::channel();
+    let (streaming_tx, streaming_rx) = std::sync::mpsc::channel();
+    let report = std::thread::scope(|s| {
+        let run = s.spawn(move || {
+            asparagus_vision::run::run(&cfg, &opts, &halt, &mut |p| {
+                let _ = streaming_tx.send(p.frames);
+            })
+        });
+        // Kill the camera once the run has streamed for a second (its first
+        // progress line), bring it back 4 s later (reopening fails meanwhile).
+        let frames = streaming_rx.recv_timeout(Duration::from_secs(30)).unwrap();
+        assert!(frames > 0);
+        drop(cam);
+        tracing::info!("test: camera killed");
+        let t = Instant::now();
+        std::thread::sleep(Duration::from_secs(4));
+        tracing::info!("test: restarting the camera");
+        let again = FakeCamera::start("AVT3");
+        tracing::info!("test: camera discovered");
+        outage_tx.send(t.elapsed().as_secs_f64()).unwrap();
+        let r = run.join().unwrap();
+        drop(again);
+        r
+    });
+    let r = report.unwrap();
+    let outage = outage_rx.recv().unwrap();
+    assert_eq!(r.frames, 120, "the stream resumed: {r:?}");
+    assert!(
+        r.source_errors >= 2,
+        "the loss and the failed reopenings reported: {r:?}"
+    );
+    let e = r.source_error.as_deref().unwrap();
+    assert!(e.contains("genicam:Aravis-Fake-AVT3"), "{e}");
+    let c = r.camera.unwrap();
+    assert!(c["disconnects"].as_u64().unwrap() >= 1, "{c}");
+    assert!(c["reconnects"].as_u64().unwrap() >= 1, "{c}");
+    assert!(c["reconnect_failures"].as_u64().unwrap() >= 1, "{c}");
+    // At 30 frames/s the camera was gone at least `outage` seconds.
+    let lost = c["lost"].as_u64().unwrap();
+    assert!(
+        lost as f64 >= 30.0 * outage - 2.0,
+        "lost {lost} over {outage:.2} s: {c}"
+    );
+    assert!(
+        (lost as f64) < 30.0 * (outage + 3.0),
+        "lost {lost} over {outage:.2} s: {c}"
+    );
+}
