@@ -595,6 +595,7 @@ fn a_long_run_counts_its_history_and_keeps_none() {
             &mut BoxFeed::Truth { spears },
             Clock::Frames,
             400,
+            None,
             &mut |r: &mut SimRails, t| r.now = t,
             &halt,
             &mut |_| {},

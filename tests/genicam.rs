@@ -26,8 +26,12 @@ struct FakeCamera(Child);
 
 impl FakeCamera {
     fn start(serial: &str) -> FakeCamera {
+        Self::start_on("127.0.0.1", serial)
+    }
+
+    fn start_on(addr: &str, serial: &str) -> FakeCamera {
         let child = Command::new(FAKE)
-            .args(["-i", "127.0.0.1", "-s", serial])
+            .args(["-i", addr, "-s", serial])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -73,6 +77,22 @@ fn genicam_fake_camera_is_listed_and_its_depth_is_its_pattern() {
     let d = found.iter().find(|d| d.id == "Aravis-Fake-AVT1").expect("listed");
     assert_eq!((d.model.as_str(), d.serial.as_str()), ("Fake", "AVT1"));
     assert!(d.pixel_formats.iter().any(|f| f == "Mono16"), "{:?}", d.pixel_formats);
+    // `cameras --json` lists it too.
+    let out = Command::new(env!("CARGO_BIN_EXE_asparagus-vision"))
+        .args(["cameras", "--json"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let listed = v["genicam"].as_array().unwrap();
+    let cam = listed
+        .iter()
+        .find(|c| c["id"] == "Aravis-Fake-AVT1")
+        .unwrap_or_else(|| panic!("{v}"));
+    assert_eq!(
+        (cam["serial"].as_str(), cam["model"].as_str()),
+        (Some("AVT1"), Some("Fake"))
+    );
 
     let cfg = rig();
     let camera = cfg.camera.as_ref().unwrap().load().unwrap();
@@ -104,20 +124,38 @@ fn genicam_fake_camera_is_listed_and_its_depth_is_its_pattern() {
 fn genicam_run_processes_the_fake_cameras_frames() {
     let _one = serial_lock();
     let _cam = FakeCamera::start("AVT2");
-    let cfg = rig();
+    // 100 frames/s, the ramp scaled to 6.5 mm of relief 1.3 m away (a flat
+    // field: the run is paced by the camera, not by the engine).
+    let mut cfg = rig();
+    cfg.genicam.frame_rate = Some(100.0);
+    cfg.genicam.scale_m = Some(1e-7);
+    cfg.genicam.offset_m = 1.3;
     let opts = asparagus_vision::run::RunOptions {
         source: "genicam:Aravis-Fake-AVT2".into(),
-        frames: 60,
+        frames: 300,
         galil: "model".into(),
         backend: asparagus_vision::BackendChoice::Cpu,
         ..Default::default()
     };
     let halt = std::sync::atomic::AtomicBool::new(false);
     let r = asparagus_vision::run::run(&cfg, &opts, &halt, &mut |_| {}).unwrap();
-    assert_eq!(r.frames, 60, "{r:?}");
+    assert_eq!(r.frames, 300, "{r:?}");
+    assert_eq!((r.dropped, r.unreadable), (0, 0));
     assert_eq!(r.source_errors, 0, "{:?}", r.source_error);
     let c = r.camera.unwrap();
-    assert_eq!(c["delivered"], 60);
+    assert_eq!(c["delivered"], 300);
+    assert_eq!(
+        (c["lost"].as_u64(), c["wrong_format"].as_u64()),
+        (Some(0), Some(0)),
+        "{c}"
+    );
+    // Every numbered frame was delivered or passed over for a newer one.
+    assert_eq!(
+        c["numbered"].as_u64().unwrap(),
+        300 + c["stale"].as_u64().unwrap(),
+        "{c}"
+    );
+    assert!((c["frame_rate"].as_f64().unwrap() - 100.0).abs() < 0.5, "{c}");
 }
 
 #[test]
@@ -153,12 +191,9 @@ fn genicam_camera_killed_mid_run_is_reported_reopened_and_its_frames_counted_los
         let frames = streaming_rx.recv_timeout(Duration::from_secs(30)).unwrap();
         assert!(frames > 0);
         drop(cam);
-        tracing::info!("test: camera killed");
         let t = Instant::now();
         std::thread::sleep(Duration::from_secs(4));
-        tracing::info!("test: restarting the camera");
         let again = FakeCamera::start("AVT3");
-        tracing::info!("test: camera discovered");
         outage_tx.send(t.elapsed().as_secs_f64()).unwrap();
         let r = run.join().unwrap();
         drop(again);
@@ -187,4 +222,44 @@ fn genicam_camera_killed_mid_run_is_reported_reopened_and_its_frames_counted_los
         (lost as f64) < 30.0 * (outage + 3.0),
         "lost {lost} over {outage:.2} s: {c}"
     );
+}
+
+/// A depth camera and an RGB camera (a second fake camera, on 127.0.0.2:
+/// each needs its own address for the control port; `scripts/test` adds it
+/// to the loopback): every depth frame comes with the RGB image the thesis'
+/// synchroniser matched to it, within t_max on the cameras' clocks.
+#[test]
+fn genicam_rgb_camera_is_matched_to_each_depth_frame_by_the_frame_sync() {
+    let _one = serial_lock();
+    let lo = String::from_utf8(
+        Command::new("ip")
+            .args(["-br", "addr", "show", "lo"])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
+    assert!(
+        lo.contains("127.0.0.2/"),
+        "the loopback has no 127.0.0.2 for the second fake camera: `ip addr add 127.0.0.2/8 dev lo` (as root; scripts/test does): {lo}"
+    );
+    let _depth = FakeCamera::start_on("127.0.0.1", "AVD");
+    let _rgb = FakeCamera::start_on("127.0.0.2", "AVC");
+    let mut cfg = rig();
+    cfg.genicam.rgb = Some("Aravis-Fake-AVC".into());
+    let camera = cfg.camera.as_ref().unwrap().load().unwrap();
+    let mut src = GenicamSource::open("Aravis-Fake-AVD", &cfg.genicam, Some(camera)).unwrap();
+    assert!(src.has_rgb());
+    for _ in 0..20 {
+        let f = src.next_frame().unwrap().unwrap();
+        let rgb = f.rgb.expect("matched");
+        assert_eq!(rgb.data.len(), 3 * rgb.width as usize * rgb.height as usize);
+        assert!(rgb.width > 0 && rgb.height > 0);
+        let dt = (rgb.timestamp - f.depth.timestamp).abs();
+        assert!(dt <= cfg.genicam.sync_t_max_ms * 1e-3, "{dt} s apart");
+    }
+    let r = src.camera_report();
+    let sync = r.sync.unwrap();
+    assert_eq!(sync.matched, 20, "{sync:?}");
+    assert_eq!(r.delivered, 20);
 }

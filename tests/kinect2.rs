@@ -6,6 +6,7 @@
 #![cfg(feature = "kinect2")]
 
 use asparagus_vision::io::kinect2::{self, ColorParams, IrParams, Registration, HEIGHT, WIDTH};
+use asparagus_vision::io::kinect2_model::ColourModel;
 
 /// The nominal Kinect v2 IR parameters of `calibration/kinect_v2.toml`.
 fn ir() -> IrParams {
@@ -107,4 +108,121 @@ fn kinect2_undistortion_agrees_with_ours_within_half_a_pixel() {
         .unwrap()
         .undistort_depth(&[0.0; 5])
         .is_err());
+}
+
+/// Colour parameters of the form a Kinect v2 reports (`getColorCameraParams`):
+/// values libfreenect2 users have posted from a device (an assumption: no
+/// Kinect here to read its own).
+fn colour() -> ColorParams {
+    ColorParams {
+        fx: 1081.372,
+        fy: 1081.372,
+        cx: 959.5,
+        cy: 539.5,
+        shift_d: 863.0,
+        shift_m: 52.0,
+        mx: [
+            0.000449294,
+            1.91656e-05,
+            4.82909e-05,
+            0.000353673,
+            -2.44043e-05,
+            -1.19426e-05,
+            0.000988431,
+            0.642474,
+            0.00500649,
+            0.142021,
+        ],
+        my: [
+            4.42793e-06,
+            0.000724863,
+            0.000398557,
+            4.90383e-05,
+            0.000136024,
+            0.00107291,
+            -1.75609e-05,
+            -0.00554287,
+            0.641834,
+            0.0100612,
+        ],
+    }
+}
+
+fn model(ir: &IrParams, c: &ColorParams) -> ColourModel {
+    let f = |a: [f32; 10]| a.map(|v| v as f64);
+    ColourModel {
+        ir_cx: ir.cx as f64,
+        ir_cy: ir.cy as f64,
+        fx: c.fx as f64,
+        cx: c.cx as f64,
+        cy: c.cy as f64,
+        shift_d: c.shift_d as f64,
+        shift_m: c.shift_m as f64,
+        mx: f(c.mx),
+        my: f(c.my),
+    }
+}
+
+/// The working depth range (thesis: the camera 1.3-1.5 m above the soil;
+/// the 0.8-3 m), mm.
+const DEPTHS_MM: [f32; 8] = [800.0, 1000.0, 1200.0, 1400.0, 1600.0, 2000.0, 2500.0, 3000.0];
+
+/// Our depth → colour model against `Registration::apply` over the whole
+/// frame and 0.8-3 m: the same pixel within 0.01 px (libfreenect2 computes in
+/// single precision). And the thesis' homography H_p, fitted as `calibrate
+/// homography` fits it to apply's pairs at 1.4 m, holds there to a pixel but
+/// not over the range: a plane's homography has no parallax, and the colour
+/// camera's 52 mm offset moves a point by f_x s_m |1/z − 1/1400| colour
+/// pixels away from 1.4 m (tens of pixels at 0.8 m); the test states it.
+#[test]
+fn kinect2_depth_to_colour_agrees_with_registration_apply() {
+    let (ir, c) = (ir(), colour());
+    let reg = Registration::new(&ir, &c).unwrap();
+    let ours = model(&ir, &c);
+    let mut worst = 0f64;
+    let mut n = 0;
+    for y in (0..HEIGHT).step_by(3) {
+        for x in (0..WIDTH).step_by(3) {
+            for z in DEPTHS_MM {
+                let (u, v) = reg.apply(x, y, z).unwrap();
+                let (mu, mv) = ours.colour_pixel(x as f64, y as f64, z as f64).unwrap();
+                worst = worst.max((mu - u as f64).abs().max((mv - v as f64).abs()));
+                n += 1;
+            }
+        }
+    }
+    eprintln!("ours vs Registration::apply: {n} points, worst {worst:.5} colour px");
+    assert!(worst < 0.01, "{worst} px");
+
+    // H_p: RGB pixel -> depth pixel, fitted at 1.4 m on a grid.
+    let at = |z: f32| -> Vec<asparagus_vision::homography::Pair> {
+        let mut p = Vec::new();
+        for y in (10..HEIGHT - 10).step_by(20) {
+            for x in (10..WIDTH - 10).step_by(20) {
+                let (u, v) = reg.apply(x, y, z).unwrap();
+                if (0.0..1920.0).contains(&u) && (0.0..1080.0).contains(&v) {
+                    p.push(((u as f64, v as f64), (x as f64, y as f64)));
+                }
+            }
+        }
+        p
+    };
+    let fit = at(1400.0);
+    let h = asparagus_vision::homography::fit(&fit).unwrap();
+    let at_fit = asparagus_vision::homography::rmse(&h, &fit);
+    eprintln!("H_p fitted at 1.4 m: {} pairs, rmse {at_fit:.3} depth px", fit.len());
+    assert!(at_fit < 1.0, "{at_fit}");
+    // Away from 1.4 m the error is the parallax, in depth pixels: the colour
+    // shift f_x s_m |1/z − 1/1400| over the colour/depth scale (about 2.97).
+    for z in DEPTHS_MM {
+        let pairs = at(z);
+        let e = asparagus_vision::homography::rmse(&h, &pairs);
+        let parallax = c.fx as f64 * c.shift_m as f64 * (1.0 / z as f64 - 1.0 / 1400.0).abs();
+        let bound = at_fit + parallax / (1081.372 / 365.456) * 1.2;
+        eprintln!(
+            "  at {:.1} m: rmse {e:.2} depth px (parallax bound {bound:.2})",
+            z / 1000.0
+        );
+        assert!(e <= bound + 0.05, "{z} mm: {e} > {bound}");
+    }
 }

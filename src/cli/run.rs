@@ -52,7 +52,9 @@ pub struct Args {
     backend: BackendChoice,
     /// Detector: thesis or perfect (simulated boxes through the homography),
     /// truth (the simulator's labels), recorded (a recording's boxes),
-    /// onnx:MODEL.onnx, or auto (recorded boxes when the source has them, else thesis on simulated sources).
+    /// onnx:MODEL.onnx, none (no mask: every cluster a candidate), or auto
+    /// (recorded boxes when the source has them, else thesis on simulated
+    /// sources, else none on a source with no RGB camera).
     #[arg(long, default_value = "auto")]
     detector: String,
     /// Seed of the simulated row.
@@ -62,6 +64,9 @@ pub struct Args {
     /// counts running on: a long run fed for free (`scripts/soak`).
     #[arg(long)]
     cycle: Option<usize>,
+    /// End the run after this many seconds, if --frames has not ended it.
+    #[arg(long)]
+    seconds: Option<f64>,
 }
 
 impl Report for RunReport {
@@ -179,6 +184,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         seed: a.seed,
         backend: a.backend,
         cycle: a.cycle,
+        seconds: a.seconds,
     };
     let live = ctx.progress && !ctx.json;
     // SIGINT and SIGTERM end the run after the frame in hand; the run's safe

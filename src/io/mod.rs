@@ -9,6 +9,7 @@ pub mod galil;
 pub mod genicam;
 #[cfg(feature = "kinect2")]
 pub mod kinect2;
+pub mod kinect2_model;
 pub mod labelled;
 pub mod mcap_read;
 pub mod mcap_source;

@@ -60,6 +60,8 @@ pub struct RunOptions {
     /// Replay the source's first N frames without end, its time and encoder
     /// counts running on ([`Cycle`]): a long run fed for free (a soak test).
     pub cycle: Option<usize>,
+    /// End the run after this many seconds (wall clock), if `frames` has not ended it.
+    pub seconds: Option<f64>,
 }
 
 impl Default for RunOptions {
@@ -75,6 +77,7 @@ impl Default for RunOptions {
             seed: 1,
             backend: BackendChoice::Auto,
             cycle: None,
+            seconds: None,
         }
     }
 }
@@ -202,7 +205,8 @@ pub fn resident_mb() -> Option<(f64, f64)> {
     Some((kb("VmRSS:")? / 1024.0, kb("VmHWM:")? / 1024.0))
 }
 
-/// The loop: up to `frames` frames of `source` through `engine`, each with
+/// The loop: up to `frames` frames of `source` (for at most `seconds`, when
+/// given) through `engine`, each with
 /// the encoder count `odometry` reads and the mask `boxes` gives, the arm
 /// ticked after each, until `halt` is set. A frame the engine cannot process
 /// is dropped and counted; an encoder that fails 100 times in a row or a
@@ -217,6 +221,7 @@ pub fn drive<M: MotionController>(
     boxes: &mut BoxFeed,
     clock: Clock,
     frames: usize,
+    seconds: Option<f64>,
     set_clock: &mut dyn FnMut(&mut M, f64),
     halt: &AtomicBool,
     progress: &mut dyn FnMut(&Progress),
@@ -232,6 +237,7 @@ pub fn drive<M: MotionController>(
             boxes,
             clock,
             frames,
+            seconds,
             set_clock,
             halt,
             progress,
@@ -314,6 +320,7 @@ struct Loop<'a, M: MotionController> {
     boxes: &'a mut BoxFeed,
     clock: Clock,
     frames: usize,
+    seconds: Option<f64>,
     set_clock: &'a mut dyn FnMut(&mut M, f64),
     halt: &'a AtomicBool,
     progress: &'a mut dyn FnMut(&Progress),
@@ -328,6 +335,7 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
         boxes,
         clock,
         frames,
+        seconds,
         set_clock,
         halt,
         progress,
@@ -344,6 +352,9 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
     while *done < frames {
         if halt.load(Ordering::Relaxed) {
             counts.interrupted = true;
+            break;
+        }
+        if seconds.is_some_and(|s| start.elapsed().as_secs_f64() >= s) {
             break;
         }
         let mut now = start.elapsed().as_secs_f64();

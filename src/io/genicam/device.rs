@@ -113,11 +113,15 @@ pub struct CameraReport {
     pub frame_rate: Option<f64>,
     pub exposure_us: Option<f64>,
     pub trigger: String,
+    /// Frames the camera numbered while the source ran (its frame ids, and
+    /// its outages at their length): each was delivered, passed over (`stale`) or `lost`.
+    pub numbered: u64,
     /// Frames handed to the engine.
     pub delivered: u64,
     /// aravis' stream statistics over every connection: buffers completed,
-    /// failed (missing packets, timeouts) and underruns (a frame arrived
-    /// with no free buffer: the consumer fell behind).
+    /// failed (missing packets, timeouts) and underruns (GigE Vision: each
+    /// packet of a frame that found no free buffer, so the consumer fell
+    /// behind; the frame itself is a gap in `lost`).
     pub completed: u64,
     pub failed: u64,
     pub underruns: u64,
@@ -126,8 +130,9 @@ pub struct CameraReport {
     pub stale: u64,
     /// Frames of the wrong size or pixel format, dropped.
     pub wrong_format: u64,
-    /// Frames the camera sent that never arrived: gaps in its frame ids,
-    /// and the frames of its outages (their length at its frame rate).
+    /// Frames the camera sent that never reached the engine whole: gaps in
+    /// its frame ids (failed buffers and underruns leave gaps too), and the
+    /// frames of its outages (their length at its frame rate).
     pub lost: u64,
     /// Times the camera was lost, and reopened.
     pub disconnects: u64,
@@ -434,6 +439,7 @@ impl GenicamSource {
         }
         (r.completed, r.failed, r.underruns) = (a, b, u);
         r.lost = self.ids.lost;
+        r.numbered = self.ids.numbered();
         r.sync = self.sync.as_ref().map(|s| s.stats.clone());
         r
     }

@@ -7,8 +7,8 @@
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct FrameIds {
     last_id: Option<u64>,
-    /// A frame has been seen (the first one's id starts the sequence).
-    started: bool,
+    /// The first frame's sequence number (its id), once one has been seen.
+    first: Option<u64>,
     /// The sequence number of the last frame (gaps included).
     pub seq: u64,
     /// Frames missing between consecutive ids, and across reconnections.
@@ -27,8 +27,8 @@ impl FrameIds {
     /// Take the next frame's id; returns its sequence number.
     pub fn see(&mut self, id: u64) -> u64 {
         let gap = match self.last_id {
-            None if !self.started => {
-                self.started = true;
+            None if self.first.is_none() => {
+                self.first = Some(id);
                 self.seq = id;
                 self.last_id = Some(id);
                 return id;
@@ -48,6 +48,12 @@ impl FrameIds {
         self.seq += gap + 1;
         self.last_id = Some(id);
         self.seq
+    }
+
+    /// Frames the camera numbered from the first one seen to the last
+    /// (outages at their estimated length included): delivered, passed over or lost.
+    pub fn numbered(&self) -> u64 {
+        self.first.map_or(0, |f| self.seq - f + 1)
     }
 
     /// The camera went away for `gone_s` seconds at `fps` frames a second:
@@ -78,6 +84,7 @@ mod tests {
         assert_eq!(f.lost, 0);
         assert_eq!(f.see(11), 11);
         assert_eq!(f.lost, 2);
+        assert_eq!(f.numbered(), 5);
     }
 
     #[test]
@@ -112,6 +119,7 @@ mod tests {
         assert_eq!(f.see(5), 130);
         assert_eq!(f.lost, 29);
         assert_eq!(f.see(6), 131);
+        assert_eq!(f.numbered(), 32);
         f.reconnected(f64::NAN, 30.0);
         assert_eq!(f.lost, 29);
     }
