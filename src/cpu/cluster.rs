@@ -305,8 +305,9 @@ impl VoxelWork {
     }
 
     /// Number the voxels of edge `edge` in order of first appearance: each
-    /// point's voxel, each voxel's key and count; the table's mask.
-    fn bucket(&mut self, points: &[Vec4], origin: [f32; 3], edge: f64, tolerance: f32) -> Result<usize> {
+    /// point's voxel, each voxel's key and count; the table's mask. Every
+    /// `stride`-th point only (from the first) when probing the density.
+    fn bucket(&mut self, points: &[Vec4], origin: [f32; 3], edge: f64, tolerance: f32, stride: usize) -> Result<usize> {
         let n = points.len();
         let inv = 1.0 / edge;
         // The table starts small and doubles while voxels fill half of it,
@@ -321,10 +322,12 @@ impl VoxelWork {
         // organised cloud's neighbours in order mostly share a voxel, so the
         // last voxel is tried before the table.
         let mut last: Option<(Key, u32)> = None;
-        for (i, p) in points.iter().enumerate() {
+        for (i, p) in points.iter().enumerate().step_by(stride.max(1)) {
             let mut cell = [0i32; 3];
             for (a, (c, o)) in [p.x, p.y, p.z].into_iter().zip(origin).enumerate() {
-                let t = ((c as f64 - o as f64) * inv).floor();
+                // floor(t) lies in [0, MAX) exactly when t does, and there
+                // truncation is the floor (no call to libm's floor per axis).
+                let t = (c as f64 - o as f64) * inv;
                 if !(0.0..MAX_CPU_CELLS).contains(&t) {
                     return Err(if c.is_finite() {
                         Error::Frame(format!(
@@ -390,16 +393,20 @@ impl VoxelWork {
         let n = points.len();
         self.reserve(n);
         let r2 = tolerance * tolerance;
-        // Voxels of κr first; where they hold SPARSE points or more on
-        // average, voxels a hair under κr/√3 (no pair tests inside one).
-        // Both give the same labels.
-        let mut edge = tolerance as f64;
-        let mut mask = self.bucket(points, origin, edge, tolerance)?;
+        // Voxels of κr where they would hold fewer than SPARSE points on
+        // average, else voxels a hair under κr/√3 (no pair tests inside
+        // one); both give the same labels. The density is probed on every
+        // PROBE-th point: a dense cloud's sample still finds (nearly) every
+        // voxel of κr, a scattered one's finds a voxel per sampled point.
+        const PROBE: usize = 8;
+        self.bucket(points, origin, tolerance as f64, tolerance, PROBE)?;
         let narrow = n as f64 >= SPARSE * self.keys.len() as f64;
-        if narrow {
-            edge = tolerance as f64 * VOXEL_FRACTION as f64;
-            mask = self.bucket(points, origin, edge, tolerance)?;
-        }
+        let edge = if narrow {
+            tolerance as f64 * VOXEL_FRACTION as f64
+        } else {
+            tolerance as f64
+        };
+        let mask = self.bucket(points, origin, edge, tolerance, 1)?;
         let offsets: &[u32] = if narrow { &ALL_FORWARD } else { &NEAR_FORWARD };
         self.edge = edge;
         self.pair_tests.store(0, Ordering::Relaxed);
@@ -421,17 +428,12 @@ impl VoxelWork {
         for (s, &c) in self.start.iter_mut().zip(&self.count) {
             *s -= c;
         }
+        // Coordinates in voxel order, each voxel's bounds, compactness, and
+        // the compact voxels' unions (every member under the first, the
+        // voxel's smallest index), in one pass over the voxels.
         self.xs.clear();
         self.ys.clear();
         self.zs.clear();
-        for &i in &self.order {
-            let p = points[i as usize];
-            self.xs.push(p.x);
-            self.ys.push(p.y);
-            self.zs.push(p.z);
-        }
-        // Bounds, compactness, and the compact voxels' unions (every member
-        // under the first, the voxel's smallest index).
         self.lo.clear();
         self.hi.clear();
         self.compact.clear();
@@ -440,8 +442,12 @@ impl VoxelWork {
             let (s0, e0) = (self.start[v] as usize, (self.start[v] + self.count[v]) as usize);
             let mut lo = [f32::INFINITY; 3];
             let mut hi = [f32::NEG_INFINITY; 3];
-            for a in s0..e0 {
-                for (k, c) in [self.xs[a], self.ys[a], self.zs[a]].into_iter().enumerate() {
+            for &i in &self.order[s0..e0] {
+                let p = points[i as usize];
+                self.xs.push(p.x);
+                self.ys.push(p.y);
+                self.zs.push(p.z);
+                for (k, c) in [p.x, p.y, p.z].into_iter().enumerate() {
                     lo[k] = lo[k].min(c);
                     hi[k] = hi[k].max(c);
                 }

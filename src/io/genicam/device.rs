@@ -224,7 +224,7 @@ impl GenicamSource {
             trigger: cfg.trigger.clone(),
             ..Default::default()
         };
-        let (conn, setup) = connect(id, cfg, &trigger, &mut report, camera.as_ref())?;
+        let (conn, setup) = connect(id, cfg, &trigger, &mut report, camera.as_ref(), 3)?;
         let mut src = GenicamSource {
             id: id.to_string(),
             cfg: cfg.clone(),
@@ -286,7 +286,7 @@ impl GenicamSource {
         std::thread::sleep(wait);
         let calib = self.calib.clone();
         let t = Instant::now();
-        let result = connect(&self.id, &self.cfg, &self.trigger, &mut self.report, Some(&calib));
+        let result = connect(&self.id, &self.cfg, &self.trigger, &mut self.report, Some(&calib), 1);
         tracing::debug!(
             "{}: reopening took {:.2} s: {}",
             self.dev(),
@@ -505,13 +505,15 @@ impl FrameSource for GenicamSource {
     }
 }
 
-/// Open and set up the camera, start its stream.
+/// Open and set up the camera, start its stream; the opening is tried
+/// `tries` times (a reopening tries once: its back-off is the retry).
 fn connect(
     id: &str,
     cfg: &GenicamConfig,
     trigger: &Trigger,
     report: &mut CameraReport,
     camera: Option<&CameraCalibration>,
+    tries: u32,
 ) -> Result<(Conn, Setup)> {
     let dev = format!("genicam:{id}");
     let err = |what: &str, e: aravis::glib::Error| Error::device(&dev, gerr(what, e));
@@ -524,13 +526,13 @@ fn connect(
         unsafe { aravis_sys::arv_update_device_list() };
         let id = (!id.is_empty()).then_some(id);
         // The control channel is UDP: a camera that has just come up may
-        // miss a request, so the opening is tried three times.
-        let mut tries = 0;
+        // miss a request, so the first opening is tried three times.
+        let mut tried = 1;
         loop {
             match Camera::new(id) {
                 Ok(c) => break c,
-                Err(_) if tries < 2 => {
-                    tries += 1;
+                Err(_) if tried < tries => {
+                    tried += 1;
                     std::thread::sleep(Duration::from_millis(200));
                 }
                 Err(e) => {
