@@ -128,7 +128,7 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
     assert!(!ok && err.contains("expected sim, model or HOST:PORT"), "{err}");
     let (ok, _, err) = run(&["run", "--frames", "5", "--source", "camera:0"]);
     assert!(
-        !ok && err.contains("expected sim:PROFILE, dir:PATH or mcap:FILE"),
+        !ok && err.contains("expected sim:PROFILE, dir:PATH, mcap:FILE, genicam:[DEVICE_ID] or kinect2:[SERIAL]"),
         "{err}"
     );
 }
