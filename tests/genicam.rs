@@ -254,3 +254,31 @@ fn genicam_rgb_camera_is_matched_to_each_depth_frame_by_the_frame_sync() {
     assert_eq!(sync.matched, 20, "{sync:?}");
     assert_eq!(r.delivered, 20);
 }
+
+/// `trigger = "software"`: the camera exposes when the source asks, one
+/// frame each time; the source hands over each triggered frame.
+#[test]
+fn genicam_software_trigger_gives_a_frame_per_request() {
+    let _one = serial_lock();
+    let _cam = FakeCamera::start("AVS");
+    let mut cfg = rig();
+    cfg.genicam.trigger = "software".into();
+    // Free running, the camera would send 30 frames a second.
+    let camera = cfg.camera.as_ref().unwrap().load().unwrap();
+    let mut src = GenicamSource::open("Aravis-Fake-AVS", &cfg.genicam, Some(camera)).unwrap();
+    let mut last = None;
+    for _ in 0..5 {
+        let f = src.next_frame().unwrap().unwrap();
+        // One frame per trigger: consecutive ids, none passed over.
+        if let Some(s) = last {
+            assert_eq!(f.seq, s + 1);
+        }
+        last = Some(f.seq);
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    let r = src.camera_report();
+    assert_eq!((r.delivered, r.stale, r.lost), (5, 0, 0), "{r:?}");
+    assert_eq!(r.trigger, "software");
+    // Over 1 s of waiting, a free-running camera would have numbered ~30.
+    assert_eq!(r.numbered, 5, "{r:?}");
+}
