@@ -26,6 +26,26 @@ fn run_in_process(cfg: &Config, frames: usize) -> RunReport {
     r
 }
 
+/// `--seconds` ends a run that `--frames` would not have ended yet, and not
+/// before its time.
+#[test]
+fn a_run_ends_after_its_seconds() {
+    let opts = RunOptions {
+        frames: 1_000_000,
+        seconds: Some(1.5),
+        galil: "model".into(),
+        detector: "truth".into(),
+        backend: BackendChoice::Cpu,
+        cycle: Some(10),
+        ..Default::default()
+    };
+    let halt = std::sync::atomic::AtomicBool::new(false);
+    let r = asparagus_vision::run::run(&Config::default(), &opts, &halt, &mut |_| {}).unwrap();
+    assert!(r.frames > 0 && r.frames < 1_000_000, "{}", r.frames);
+    assert!((1.5..4.0).contains(&r.seconds), "{} s", r.seconds);
+    assert!(!r.interrupted);
+}
+
 #[test]
 fn the_run_loop_is_a_library_function_and_takes_the_cloud_section() {
     let cfg = Config::default();
