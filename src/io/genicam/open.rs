@@ -39,7 +39,6 @@ impl Drop for Conn {
 pub(super) struct RgbConn {
     pub(super) camera: Camera,
     pub(super) stream: Stream,
-    pub(super) t0: Option<(u64, f64)>,
 }
 
 impl Drop for RgbConn {
@@ -275,11 +274,7 @@ pub(super) fn open_rgb(id: &str, cfg: &GenicamConfig) -> Result<RgbConn> {
         stream.push_buffer(Buffer::new_allocate(payload));
     }
     cam.start_acquisition().map_err(|e| err("start the acquisition", e))?;
-    Ok(RgbConn {
-        camera: cam,
-        stream,
-        t0: None,
-    })
+    Ok(RgbConn { camera: cam, stream })
 }
 
 /// The camera has the feature `name`.

@@ -40,10 +40,22 @@ pub struct GenicamSource {
     /// Stream totals of the connections already closed.
     closed: (u64, u64, u64),
     start: Instant,
+    /// The wall clock (Unix seconds) at `start`: aravis stamps each buffer's
+    /// arrival on it (`system_timestamp`).
+    epoch: f64,
+    /// When the last RGB image arrived (the run's seconds).
+    rgb_last: f64,
     /// Host time (run seconds) of the last frame, and when the camera was lost.
     last_frame: Option<f64>,
     lost_at: Option<f64>,
     fps: Option<f64>,
+}
+
+/// The wall clock, Unix seconds.
+fn wall_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
 }
 
 fn run_s(start: Instant) -> f64 {
@@ -85,6 +97,8 @@ impl GenicamSource {
             report,
             closed: (0, 0, 0),
             start: Instant::now(),
+            epoch: wall_s(),
+            rgb_last: 0.0,
             last_frame: None,
             lost_at: None,
             fps: setup.fps,
@@ -235,7 +249,8 @@ impl GenicamSource {
                     return Err(Error::Frame(format!("{dev}: frame {seq} dropped: {e}")));
                 }
             };
-            let t = frame_time(&self.cfg.clock, &mut conn.t0, ts, sys, host);
+            let arrived = arrival(sys, self.epoch, host);
+            let t = frame_time(&self.cfg.clock, &mut conn.t0, ts, arrived);
             let mut frame = DepthFrame::new(conn.range.width, conn.range.height, data)?;
             frame.timestamp = t;
             return Ok((frame, seq));
@@ -248,26 +263,45 @@ impl GenicamSource {
         let (Some(rgb), Some(sync)) = (self.rgb.as_mut(), self.sync.as_mut()) else {
             return Ok(None);
         };
+        // The RGB camera's timestamps are placed with the depth camera's
+        // reference (one clock: PTP, or `host`), not a base of their own.
+        let t0 = self.conn.as_ref().and_then(|c| c.t0);
+        let (clock, epoch, start) = (self.cfg.clock.as_str(), self.epoch, self.start);
+        let take = |b: &Buffer, sync: &mut FrameSync<DepthFrame, RgbFrame>, last: &mut f64| {
+            if let Some(f) = rgb_frame(b, clock, t0, epoch, run_s(start)) {
+                *last = run_s(start);
+                sync.push(0, f.timestamp, f);
+            }
+        };
         sync.push_primary(depth.timestamp, depth);
         loop {
             while let Some(b) = rgb.stream.try_pop_buffer() {
-                if let Some(f) = rgb_frame(&b, &self.cfg.clock, &mut rgb.t0, run_s(self.start)) {
-                    sync.push(0, f.timestamp, f);
-                }
+                take(&b, sync, &mut self.rgb_last);
                 rgb.stream.push_buffer(b);
             }
-            let mut out = sync.poll(run_s(self.start));
+            let now = run_s(start);
+            let mut out = sync.poll(now);
             if let Some(m) = out.pop() {
                 let r = m.secondary.into_iter().next().map(|s| s.data);
                 return Ok(r.map(|r| (m.primary.data, r)));
             }
             if sync.pending(None) == 0 {
+                // Unmatched; an RGB camera that has stopped sending is an error.
+                if now - self.rgb_last > self.cfg.lost_after_s {
+                    let e = Error::device(
+                        format!("genicam rgb:{}", self.cfg.rgb.as_deref().unwrap_or("")),
+                        format!(
+                            "no RGB image in {} s: the depth frames go unmatched",
+                            self.cfg.lost_after_s
+                        ),
+                    );
+                    self.report.last_error = Some(e.to_string());
+                    return Err(e);
+                }
                 return Ok(None);
             }
             if let Some(b) = rgb.stream.timeout_pop_buffer(5_000) {
-                if let Some(f) = rgb_frame(&b, &self.cfg.clock, &mut rgb.t0, run_s(self.start)) {
-                    sync.push(0, f.timestamp, f);
-                }
+                take(&b, sync, &mut self.rgb_last);
                 rgb.stream.push_buffer(b);
             }
         }
@@ -349,25 +383,37 @@ impl FrameSource for GenicamSource {
     }
 }
 
-/// A frame's time on the run's clock: the device's timestamps from this
-/// connection's first frame on (`device`), or the buffer's arrival (`host`).
-fn frame_time(clock: &str, t0: &mut Option<(u64, f64)>, ts: u64, _sys: u64, host: f64) -> f64 {
-    if clock == "host" || ts == 0 {
-        return host;
+/// When a buffer arrived, on the run's clock: aravis' `system_timestamp`
+/// (wall-clock ns) less the source's start, or `host` where it has none.
+fn arrival(sys_ns: u64, epoch: f64, host: f64) -> f64 {
+    if sys_ns == 0 {
+        host
+    } else {
+        sys_ns as f64 * 1e-9 - epoch
     }
-    let (ts0, base) = *t0.get_or_insert((ts, host));
+}
+
+/// A frame's time on the run's clock: `host`, its arrival; `device`, the
+/// camera's timestamp from this connection's first frame on (`t0`: its
+/// timestamp and arrival), so time goes on across a reconnection.
+fn frame_time(clock: &str, t0: &mut Option<(u64, f64)>, ts: u64, arrived: f64) -> f64 {
+    if clock == "host" || ts == 0 {
+        return arrived;
+    }
+    let (ts0, base) = *t0.get_or_insert((ts, arrived));
     match ts.checked_sub(ts0) {
         Some(d) => base + d as f64 * 1e-9,
-        // A device clock that went back (reset): start again from now.
+        // A device clock that went back (reset): start again from here.
         None => {
-            *t0 = Some((ts, host));
-            host
+            *t0 = Some((ts, arrived));
+            arrived
         }
     }
 }
 
-/// An RGB8 buffer as an RGB frame (`None` when it failed or is not RGB8 of its size).
-fn rgb_frame(b: &Buffer, clock: &str, t0: &mut Option<(u64, f64)>, host: f64) -> Option<RgbFrame> {
+/// An RGB8 buffer as an RGB frame (`None` when it failed, is not RGB8 of its
+/// size, or comes before the depth camera's first frame).
+fn rgb_frame(b: &Buffer, clock: &str, t0: Option<(u64, f64)>, epoch: f64, host: f64) -> Option<RgbFrame> {
     if b.status() != BufferStatus::Success || b.image_pixel_format() != aravis::PixelFormat::RGB_8_PACKED {
         return None;
     }
@@ -386,7 +432,15 @@ fn rgb_frame(b: &Buffer, clock: &str, t0: &mut Option<(u64, f64)>, host: f64) ->
         std::slice::from_raw_parts(p as *const u8, size)
     };
     let data = bytes.get(..n)?.to_vec();
-    let timestamp = frame_time(clock, t0, b.timestamp(), b.system_timestamp(), host);
+    // On the depth camera's reference; none yet: the image is older than every depth frame.
+    let mut t0 = t0;
+    t0?;
+    let timestamp = frame_time(
+        clock,
+        &mut t0,
+        b.timestamp(),
+        arrival(b.system_timestamp(), epoch, host),
+    );
     Some(RgbFrame {
         width: w,
         height: h,
