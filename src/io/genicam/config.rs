@@ -75,7 +75,8 @@ pub struct GenicamConfig {
     /// Frame times from `device` (the cameras' clocks: two cameras need PTP
     /// to be compared) or `host` (when each buffer arrived) (default device).
     pub clock: String,
-    /// Seconds without a frame before the camera counts as lost (default 2).
+    /// Seconds without a frame before the camera counts as lost (default 2;
+    /// with a hardware trigger, longer than the longest wait between triggers).
     pub lost_after_s: f64,
     /// Reconnection: the first wait after a failed attempt and the longest, seconds.
     pub reconnect_min_s: f64,
