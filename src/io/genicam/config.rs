@@ -128,6 +128,9 @@ impl GenicamConfig {
         {
             return bad("width/height", "must be 1..=16384 pixels");
         }
+        if self.width.is_some() != self.height.is_some() {
+            return bad("width/height", "set both or neither");
+        }
         if self.frame_rate.is_some_and(|f| !(f.is_finite() && f > 0.0)) {
             return bad("frame_rate", "must be positive");
         }
@@ -181,6 +184,7 @@ mod tests {
         assert!(with(&|c| c.buffers = 0).contains("buffers"));
         assert!(with(&|c| c.buffers = 257).contains("buffers"));
         assert!(with(&|c| c.width = Some(0)).contains("width"));
+        assert!(with(&|c| c.height = Some(424)).contains("both or neither"));
         assert!(with(&|c| c.clock = "ptp".into()).contains("clock"));
         assert!(with(&|c| c.pixel_format = Some("Mono8".into())).contains("Mono8"));
         assert!(with(&|c| c.lost_after_s = 0.0).contains("lost_after_s"));

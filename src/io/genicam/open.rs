@@ -112,8 +112,6 @@ pub(super) fn connect(
     if let (Some(w), Some(h)) = (cfg.width, cfg.height) {
         cam.set_region(0, 0, w as i32, h as i32)
             .map_err(|e| err("set the region", e))?;
-    } else if cfg.width.is_some() || cfg.height.is_some() {
-        return Err(Error::Config("[genicam] width and height go together".into()));
     }
     cam.set_pixel_format_from_string(pixel.name())
         .map_err(|e| err("set the pixel format", e))?;

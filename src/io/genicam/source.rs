@@ -184,6 +184,9 @@ impl GenicamSource {
 
     /// The next depth frame and its sequence number, reopening a lost camera.
     fn read_depth(&mut self) -> Result<(DepthFrame, u64)> {
+        // Failed buffers alone (a link losing packets) count towards the loss
+        // too: the loop does not spin on them without end.
+        let asked = Instant::now();
         loop {
             if self.conn.is_none() {
                 self.reconnect()?;
@@ -214,6 +217,10 @@ impl GenicamSource {
                 tracing::debug!("{dev}: buffer {:?}", buf.status());
                 // aravis counts it (`failed`); its frame id shows as a gap.
                 conn.stream.push_buffer(buf);
+                if asked.elapsed().as_secs_f64() > self.cfg.lost_after_s {
+                    let why = format!("only failed buffers for {} s", self.cfg.lost_after_s);
+                    return Err(self.lose(why));
+                }
                 continue;
             }
             let host = run_s(self.start);
