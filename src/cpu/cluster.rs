@@ -94,7 +94,7 @@ pub const VOXEL_FRACTION: f32 = 0.576_786_4; // (1/√3)·(1 − 2⁻¹⁰)
 /// Points per voxel of κr under which the CPU twin keeps those voxels (13
 /// forward neighbours, pair tests inside each) rather than narrow ones (62
 /// neighbours, none inside): a scattered cloud's few pair tests cost less
-/// than the narrow voxels' lookups. 13 of κr is 2.5 narrow voxels' worth.
+/// than the narrow voxels' neighbours. 13 of κr is 2.5 narrow voxels' worth.
 pub const SPARSE: f64 = 13.0;
 
 /// Voxel coordinates the CPU twin holds per axis (the cloud's extent over
@@ -110,32 +110,6 @@ pub fn offset(k: u32) -> [i32; 3] {
 
 /// The first forward offset (k = 63) and one past the last.
 pub const FORWARD: std::ops::Range<u32> = 63..125;
-
-/// The 62 forward offsets as a list.
-const ALL_FORWARD: [u32; 62] = {
-    let mut out = [0u32; 62];
-    let mut k = 63u32;
-    while k < 125 {
-        out[(k - 63) as usize] = k;
-        k += 1;
-    }
-    out
-};
-
-/// The 13 forward offsets within one voxel per axis (voxels of κr).
-const NEAR_FORWARD: [u32; 13] = {
-    let mut out = [0u32; 13];
-    let (mut k, mut n) = (63u32, 0);
-    while k < 125 {
-        let (x, y, z) = (k % 5, (k / 5) % 5, k / 25);
-        if x >= 1 && x <= 3 && y >= 1 && y <= 3 && z >= 1 && z <= 3 {
-            out[n] = k;
-            n += 1;
-        }
-        k += 1;
-    }
-    out
-};
 
 /// Root of `x`, halving the path on the way (any ancestor is a valid parent,
 /// so the racy store is safe; roots only move by `union`'s CAS).
@@ -182,37 +156,193 @@ const EMPTY: u32 = u32::MAX;
 /// voxel never mixes tags and [`close`]'s `w` test holds inside it.
 type Key = ([i32; 3], u32);
 
+/// Voxels numbered in order of first appearance over a run of points: each
+/// voxel's key, count, first (smallest) point and bounding box; each point's
+/// voxel. An open-addressing table that starts small and doubles while the
+/// voxels fill half of it, so it stays in cache (a dense cloud has ~20
+/// points a voxel).
+#[derive(Default)]
+struct Buckets {
+    table: Vec<u32>,
+    mask: usize,
+    most: usize,
+    keys: Vec<Key>,
+    count: Vec<u32>,
+    first: Vec<u32>,
+    lo: Vec<[f32; 3]>,
+    hi: Vec<[f32; 3]>,
+    voxel_of: Vec<u32>,
+    /// A voxel number per voxel of another run ([`Buckets::absorb`]).
+    map: Vec<u32>,
+    /// Each voxel's count before the last `absorb` (this run's own points).
+    before: Vec<u32>,
+}
+
+impl Buckets {
+    /// Empty, for up to `n` points in about `voxels` voxels (the table
+    /// starts at twice that, or 4096 slots, so it seldom has to grow).
+    fn clear(&mut self, n: usize, voxels: usize) {
+        self.most = (2 * n).next_power_of_two().max(16);
+        if self.table.len() < self.most {
+            self.table.resize(self.most, EMPTY);
+        }
+        self.mask = self.most.min((2 * voxels).next_power_of_two().max(4096)) - 1;
+        self.table[..=self.mask].fill(EMPTY);
+        for v in [&mut self.count, &mut self.first, &mut self.voxel_of] {
+            v.clear();
+            v.reserve(n);
+        }
+        self.keys.clear();
+        self.lo.clear();
+        self.hi.clear();
+    }
+
+    /// The number of voxel `k`, added (empty, first point `i`, box at `c`)
+    /// when new.
+    #[inline]
+    fn voxel(&mut self, k: Key, i: u32, c: [f32; 3]) -> u32 {
+        if 2 * (self.keys.len() + 1) > self.mask + 1 && self.mask + 1 < self.most {
+            self.mask = 2 * self.mask + 1;
+            self.table[..=self.mask].fill(EMPTY);
+            for (v, &key) in self.keys.iter().enumerate() {
+                let mut s = slot_of(key, self.mask);
+                while self.table[s] != EMPTY {
+                    s = (s + 1) & self.mask;
+                }
+                self.table[s] = v as u32;
+            }
+        }
+        let mut s = slot_of(k, self.mask);
+        loop {
+            let v = self.table[s];
+            if v == EMPTY {
+                let v = self.keys.len() as u32;
+                self.table[s] = v;
+                self.keys.push(k);
+                self.count.push(0);
+                self.first.push(i);
+                self.lo.push(c);
+                self.hi.push(c);
+                return v;
+            }
+            if self.keys[v as usize] == k {
+                return v;
+            }
+            s = (s + 1) & self.mask;
+        }
+    }
+
+    /// Bucket `points`, the cloud's points from index `at` on (every
+    /// `stride`-th), into voxels of edge `edge` from `origin`.
+    #[allow(clippy::too_many_arguments)]
+    fn bucket(
+        &mut self,
+        points: &[Vec4],
+        at: usize,
+        stride: usize,
+        origin: [f32; 3],
+        edge: f64,
+        tolerance: f32,
+    ) -> Result<()> {
+        let inv = 1.0 / edge;
+        let o = origin.map(|c| c as f64);
+        // An organised cloud's neighbours in order mostly share a voxel, so
+        // the last voxel is tried before the table.
+        let mut last: (Key, u32) = (([-1; 3], 0), EMPTY);
+        for (k, p) in points.iter().enumerate().step_by(stride) {
+            let i = at + k;
+            let c = [p.x, p.y, p.z];
+            let mut cell = [0i32; 3];
+            for a in 0..3 {
+                // floor(t) lies in [0, MAX) exactly when t does, and there
+                // truncation is the floor (no call to libm's floor per axis).
+                let t = (c[a] as f64 - o[a]) * inv;
+                if !(0.0..MAX_CPU_CELLS).contains(&t) {
+                    return Err(outside_grid(i, a, c[a], t, edge, tolerance));
+                }
+                cell[a] = t as i32;
+            }
+            let key = (cell, p.w.to_bits());
+            let v = if last.1 != EMPTY && last.0 == key {
+                last.1
+            } else {
+                let v = self.voxel(key, i as u32, c);
+                last = (key, v);
+                v
+            };
+            let vi = v as usize;
+            self.count[vi] += 1;
+            let (lo, hi) = (&mut self.lo[vi], &mut self.hi[vi]);
+            for a in 0..3 {
+                lo[a] = lo[a].min(c[a]);
+                hi[a] = hi[a].max(c[a]);
+            }
+            self.voxel_of.push(v);
+        }
+        Ok(())
+    }
+
+    /// Take in the voxels of `later`, a run of the points after this one's:
+    /// its voxels numbered after this one's, its points' voxels appended.
+    fn absorb(&mut self, later: &Buckets) {
+        let mut map = std::mem::take(&mut self.map);
+        map.clear();
+        self.before.clear();
+        self.before.extend_from_slice(&self.count);
+        for v in 0..later.keys.len() {
+            let g = self.voxel(later.keys[v], later.first[v], later.lo[v]);
+            let gi = g as usize;
+            self.count[gi] += later.count[v];
+            for a in 0..3 {
+                self.lo[gi][a] = self.lo[gi][a].min(later.lo[v][a]);
+                self.hi[gi][a] = self.hi[gi][a].max(later.hi[v][a]);
+            }
+            map.push(g);
+        }
+        self.voxel_of.extend(later.voxel_of.iter().map(|&v| map[v as usize]));
+        self.before.resize(self.keys.len(), 0);
+        self.map = map;
+    }
+}
+
 /// The buffers of [`cluster_voxel`], reused frame after frame: once they have
 /// held the largest cloud, a run allocates nothing.
 ///
 /// Points are bucketed by (voxel, tag) through an open-addressing hash table
-/// (voxels numbered in order of first appearance) and counting-sorted so
-/// each voxel's points lie together in ascending index. A voxel whose
-/// points' bounding box has a diagonal under κr (every voxel, but for
-/// rounding at absurd scales) is *compact*: its points are one component
-/// outright. Then every voxel is paired, in parallel, with its forward
-/// neighbours: boxes farther apart than κr are skipped; two compact voxels
-/// already under one root are skipped; otherwise points are tested until
-/// the first close pair (compact) or exhaustively (not compact).
+/// (voxels numbered in order of first appearance, each with its count, its
+/// first point and its points' bounding box). A voxel whose box has a
+/// diagonal under κr (every voxel, but for rounding at absurd scales) is
+/// *compact*: its points are one component outright, stood for in the
+/// union-find by its first point. Voxels are then ranked by (tag, z, y, x)
+/// and their points counting-sorted by rank, and every voxel is paired, in
+/// parallel, with its forward neighbours, found row by row by cursors that
+/// only move forward: boxes farther apart than κr are skipped; two compact
+/// voxels already under one root are skipped; otherwise points are tested
+/// until the first close pair (compact) or exhaustively (not compact).
 #[derive(Default)]
 pub struct VoxelWork {
-    /// Hash slots: a voxel number or EMPTY.
-    table: Vec<u32>,
-    /// Per voxel: key, first point (into `order`), count, bounds, compact.
-    keys: Vec<Key>,
-    start: Vec<u32>,
-    count: Vec<u32>,
-    lo: Vec<[f32; 3]>,
-    hi: Vec<[f32; 3]>,
+    /// The voxels of the first half of the points; the second half's,
+    /// bucketed in parallel, then taken in (`head` then covers them all).
+    head: Buckets,
+    tail: Buckets,
+    /// Per voxel (`head`'s numbering): compactness.
     compact: Vec<bool>,
-    /// Voxel of each point.
-    voxel_of: Vec<u32>,
-    /// Points in voxel order, and their coordinates.
-    order: Vec<u32>,
-    xs: Vec<f32>,
-    ys: Vec<f32>,
-    zs: Vec<f32>,
+    /// Per rank: packed key and voxel number; first point into `order` (one
+    /// more entry at the end). Each voxel's rank.
+    sorted: Vec<(u128, u32)>,
+    start: Vec<u32>,
+    rank: Vec<u32>,
+    cursor: Vec<u32>,
+    /// Points in rank order (ascending index inside a voxel).
+    order: Vec<AtomicU32>,
+    packed: Vec<Vec4>,
+    /// The first point of `tail`'s half (0: not split), and each rank's
+    /// cursor into `order` for that half.
+    split: usize,
+    cursor2: Vec<u32>,
     parent: Vec<AtomicU32>,
+    /// Each compact voxel's root at the end.
+    roots: Vec<u32>,
     /// Pair tests the last run made (the work bound the tests check).
     pair_tests: AtomicU64,
     /// The voxel edge the last run used, metres.
@@ -243,6 +373,22 @@ fn box_gap2(alo: [f32; 3], ahi: [f32; 3], blo: [f32; 3], bhi: [f32; 3]) -> f64 {
         .sum()
 }
 
+/// The error for point `i` whose coordinate `c` along `axis` lies `t`
+/// voxels from the origin, outside the grid (or is not finite).
+#[cold]
+fn outside_grid(i: usize, axis: usize, c: f32, t: f64, edge: f64, tolerance: f32) -> Error {
+    if c.is_finite() {
+        Error::Frame(format!(
+            "cluster: point {i} lies {t:.1e} voxels from the grid's origin along {}; the CPU grid \
+             holds {MAX_CPU_CELLS:.0} voxels a side, each {edge:.1e} m \
+             (κr = {tolerance:e} m): raise the tolerance",
+            ["x", "y", "z"][axis]
+        ))
+    } else {
+        Error::Frame(format!("cluster: point {i} is not finite ({c})"))
+    }
+}
+
 impl VoxelWork {
     /// Buffers for clouds of up to `points` points.
     pub fn with_capacity(points: usize) -> Self {
@@ -263,124 +409,53 @@ impl VoxelWork {
     }
 
     fn reserve(&mut self, n: usize) {
-        let slots = (2 * n).next_power_of_two().max(16);
-        if self.table.len() < slots {
-            self.table.resize(slots, EMPTY);
+        fn more<T>(v: &mut Vec<T>, n: usize) {
+            v.reserve(n.saturating_sub(v.len()));
         }
         for v in [
             &mut self.start,
-            &mut self.count,
-            &mut self.voxel_of,
-            &mut self.order,
+            &mut self.rank,
+            &mut self.cursor,
+            &mut self.cursor2,
+            &mut self.roots,
             &mut self.labels,
         ] {
-            v.reserve(n.saturating_sub(v.len()));
+            more(v, n + 1);
         }
-        for v in [&mut self.xs, &mut self.ys, &mut self.zs] {
-            v.reserve(n.saturating_sub(v.len()));
-        }
-        for v in [&mut self.lo, &mut self.hi] {
-            v.reserve(n.saturating_sub(v.len()));
-        }
-        self.keys.reserve(n.saturating_sub(self.keys.len()));
-        self.compact.reserve(n.saturating_sub(self.compact.len()));
-        if self.parent.len() < n {
-            let k = self.parent.len();
-            self.parent.extend((k..n).map(|_| AtomicU32::new(0)));
+        more(&mut self.compact, n);
+        more(&mut self.sorted, n);
+        for v in [&mut self.parent, &mut self.order] {
+            if v.len() < n {
+                let k = v.len();
+                v.extend((k..n).map(|_| AtomicU32::new(0)));
+            }
         }
     }
 
-    fn find_voxel(&self, k: Key, mask: usize) -> Option<u32> {
-        let mut s = slot_of(k, mask);
-        loop {
-            let v = self.table[s];
-            if v == EMPTY {
-                return None;
-            }
-            if self.keys[v as usize] == k {
-                return Some(v);
-            }
-            s = (s + 1) & mask;
-        }
-    }
-
-    /// Number the voxels of edge `edge` in order of first appearance: each
-    /// point's voxel, each voxel's key and count; the table's mask. Every
-    /// `stride`-th point only (from the first) when probing the density.
-    fn bucket(&mut self, points: &[Vec4], origin: [f32; 3], edge: f64, tolerance: f32, stride: usize) -> Result<usize> {
+    /// Bucket every point into voxels of edge `edge` (`head`), about
+    /// `voxels` of them: the two halves in parallel when the cloud is large
+    /// enough to gain from it.
+    fn bucket(&mut self, points: &[Vec4], origin: [f32; 3], edge: f64, tolerance: f32, voxels: usize) -> Result<()> {
+        const SPLIT: usize = 16_384;
         let n = points.len();
-        let inv = 1.0 / edge;
-        // The table starts small and doubles while voxels fill half of it,
-        // so it stays in cache (a dense cloud has ~20 points a voxel).
-        let most = (2 * n).next_power_of_two().max(16);
-        let mut mask = most.min(4096) - 1;
-        self.table[..=mask].fill(EMPTY);
-        self.keys.clear();
-        self.count.clear();
-        self.voxel_of.clear();
-        // Bucket: number the voxels in order of first appearance. An
-        // organised cloud's neighbours in order mostly share a voxel, so the
-        // last voxel is tried before the table.
-        let mut last: Option<(Key, u32)> = None;
-        for (i, p) in points.iter().enumerate().step_by(stride.max(1)) {
-            let mut cell = [0i32; 3];
-            for (a, (c, o)) in [p.x, p.y, p.z].into_iter().zip(origin).enumerate() {
-                // floor(t) lies in [0, MAX) exactly when t does, and there
-                // truncation is the floor (no call to libm's floor per axis).
-                let t = (c as f64 - o as f64) * inv;
-                if !(0.0..MAX_CPU_CELLS).contains(&t) {
-                    return Err(if c.is_finite() {
-                        Error::Frame(format!(
-                            "cluster: point {i} lies {t:.1e} voxels from the grid's origin along {}; the CPU grid \
-                             holds {MAX_CPU_CELLS:.0} voxels a side, each {edge:.1e} m \
-                             (κr = {tolerance:e} m): raise the tolerance",
-                            ["x", "y", "z"][a]
-                        ))
-                    } else {
-                        Error::Frame(format!("cluster: point {i} is not finite ({c})"))
-                    });
-                }
-                cell[a] = t as i32;
-            }
-            let k = (cell, p.w.to_bits());
-            if let Some((lk, lv)) = last {
-                if lk == k {
-                    self.count[lv as usize] += 1;
-                    self.voxel_of.push(lv);
-                    continue;
-                }
-            }
-            if 2 * (self.keys.len() + 1) > mask + 1 && mask + 1 < most {
-                mask = 2 * mask + 1;
-                self.table[..=mask].fill(EMPTY);
-                for (v, &key) in self.keys.iter().enumerate() {
-                    let mut s = slot_of(key, mask);
-                    while self.table[s] != EMPTY {
-                        s = (s + 1) & mask;
-                    }
-                    self.table[s] = v as u32;
-                }
-            }
-            let mut s = slot_of(k, mask);
-            let v = loop {
-                let v = self.table[s];
-                if v == EMPTY {
-                    let v = self.keys.len() as u32;
-                    self.table[s] = v;
-                    self.keys.push(k);
-                    self.count.push(0);
-                    break v;
-                }
-                if self.keys[v as usize] == k {
-                    break v;
-                }
-                s = (s + 1) & mask;
-            };
-            self.count[v as usize] += 1;
-            self.voxel_of.push(v);
-            last = Some((k, v));
+        let (head, tail) = (&mut self.head, &mut self.tail);
+        if n < SPLIT {
+            self.split = 0;
+            head.clear(n, voxels);
+            return head.bucket(points, 0, 1, origin, edge, tolerance);
         }
-        Ok(mask)
+        let mid = n / 2;
+        self.split = mid;
+        head.clear(n, voxels);
+        tail.clear(n - mid, voxels / 2);
+        let (first, second) = rayon::join(
+            || head.bucket(&points[..mid], 0, 1, origin, edge, tolerance),
+            || tail.bucket(&points[mid..], mid, 1, origin, edge, tolerance),
+        );
+        first?;
+        second?;
+        head.absorb(tail);
+        Ok(())
     }
 
     /// Label the components of `points` into `self.labels`. An error when κr
@@ -399,152 +474,221 @@ impl VoxelWork {
         // PROBE-th point: a dense cloud's sample still finds (nearly) every
         // voxel of κr, a scattered one's finds a voxel per sampled point.
         const PROBE: usize = 8;
-        self.bucket(points, origin, tolerance as f64, tolerance, PROBE)?;
-        let narrow = n as f64 >= SPARSE * self.keys.len() as f64;
-        let edge = if narrow {
-            tolerance as f64 * VOXEL_FRACTION as f64
+        self.head.clear(n.div_ceil(PROBE), 0);
+        self.head.bucket(points, 0, PROBE, origin, tolerance as f64, tolerance)?;
+        let sampled = self.head.keys.len();
+        let narrow = n as f64 >= SPARSE * sampled as f64;
+        let (edge, voxels) = if narrow {
+            (tolerance as f64 * VOXEL_FRACTION as f64, 0)
         } else {
-            tolerance as f64
+            (tolerance as f64, (PROBE * sampled).min(n))
         };
-        let mask = self.bucket(points, origin, edge, tolerance, 1)?;
-        let offsets: &[u32] = if narrow { &ALL_FORWARD } else { &NEAR_FORWARD };
+        self.bucket(points, origin, edge, tolerance, voxels)?;
+        // Neighbours lie up to `reach` voxels away per axis.
+        let reach: i32 = if narrow { 2 } else { 1 };
         self.edge = edge;
         self.pair_tests.store(0, Ordering::Relaxed);
-        // Counting sort by voxel (stable: ascending index inside a voxel).
+        let nv = self.head.keys.len();
+        // Compact: every pair's f32 test passes when the box's diagonal,
+        // exact in f64, is this far under κr² (the test's rounding is ~4 ulp).
+        let r2_64 = r2 as f64;
+        self.compact.clear();
+        self.compact.extend((0..nv).map(|v| {
+            let (lo, hi) = (self.head.lo[v], self.head.hi[v]);
+            let diag2: f64 = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum();
+            self.head.count[v] == 1 || (!f32::from_bits(self.head.keys[v].1).is_nan() && diag2 < r2_64 * (1.0 - 1e-6))
+        }));
+        // Voxels ranked by (tag, z, y, x): the voxels of one (tag, z, y) row
+        // lie together in x order, so each forward neighbour row is found by
+        // a cursor that only moves forward (no table lookups).
+        self.sorted.clear();
+        self.sorted.extend(self.head.keys.iter().enumerate().map(|(v, &k)| (pack(k), v as u32)));
+        self.sorted.sort_unstable();
+        self.rank.clear();
+        self.rank.resize(nv, 0);
         self.start.clear();
         let mut acc = 0u32;
-        for &c in &self.count {
+        for (r, &(_, v)) in self.sorted.iter().enumerate() {
+            self.rank[v as usize] = r as u32;
             self.start.push(acc);
-            acc += c;
+            acc += self.head.count[v as usize];
         }
-        self.order.clear();
-        self.order.resize(n, 0);
-        for (i, &v) in self.voxel_of.iter().enumerate() {
-            let s = &mut self.start[v as usize];
-            self.order[*s as usize] = i as u32;
-            *s += 1;
+        self.start.push(acc);
+        // Counting sort by rank (stable: ascending index inside a voxel).
+        // When the points were bucketed in two halves, the second half's
+        // points of a voxel follow the first's, and the halves are sorted
+        // in parallel.
+        self.cursor.clear();
+        self.cursor.extend_from_slice(&self.start[..nv]);
+        let split = self.split;
+        if split > 0 {
+            let before = &self.head.before;
+            self.cursor2.clear();
+            self.cursor2
+                .extend((0..nv).map(|r| self.start[r] + before[self.sorted[r].1 as usize]));
         }
-        // `start` now holds each voxel's end; turn it back into its start.
-        for (s, &c) in self.start.iter_mut().zip(&self.count) {
-            *s -= c;
-        }
-        // Coordinates in voxel order, each voxel's bounds, compactness, and
-        // the compact voxels' unions (every member under the first, the
-        // voxel's smallest index), in one pass over the voxels.
-        self.xs.clear();
-        self.ys.clear();
-        self.zs.clear();
-        self.lo.clear();
-        self.hi.clear();
-        self.compact.clear();
-        let r2_64 = r2 as f64;
-        for v in 0..self.keys.len() {
-            let (s0, e0) = (self.start[v] as usize, (self.start[v] + self.count[v]) as usize);
-            let mut lo = [f32::INFINITY; 3];
-            let mut hi = [f32::NEG_INFINITY; 3];
-            for &i in &self.order[s0..e0] {
-                let p = points[i as usize];
-                self.xs.push(p.x);
-                self.ys.push(p.y);
-                self.zs.push(p.z);
-                for (k, c) in [p.x, p.y, p.z].into_iter().enumerate() {
-                    lo[k] = lo[k].min(c);
-                    hi[k] = hi[k].max(c);
+        {
+            let (voxel_of, rank, order) = (&self.head.voxel_of, &self.rank, &self.order[..n]);
+            let fill = |from: usize, to: usize, cursor: &mut [u32]| {
+                for (i, &v) in voxel_of.iter().enumerate().take(to).skip(from) {
+                    let c = &mut cursor[rank[v as usize] as usize];
+                    order[*c as usize].store(i as u32, Ordering::Relaxed);
+                    *c += 1;
                 }
-            }
-            // Every pair's f32 test passes when the box's diagonal, exact in
-            // f64, is this far under κr² (the test's rounding is ~4 ulp).
-            let diag2: f64 = (0..3).map(|k| (hi[k] as f64 - lo[k] as f64).powi(2)).sum();
-            let compact = e0 - s0 == 1 || (!f32::from_bits(self.keys[v].1).is_nan() && diag2 < r2_64 * (1.0 - 1e-6));
-            self.lo.push(lo);
-            self.hi.push(hi);
-            self.compact.push(compact);
-            let first = self.order[s0];
-            for a in s0..e0 {
-                let i = self.order[a];
-                *self.parent[i as usize].get_mut() = if compact { first } else { i };
+            };
+            let (cursor, cursor2) = (&mut self.cursor, &mut self.cursor2);
+            if split > 0 {
+                rayon::join(|| fill(0, split, cursor), || fill(split, n, cursor2));
+            } else {
+                fill(0, n, cursor);
             }
         }
+        // Voxels of κr are tested pair by pair: their points are copied into
+        // rank order, so those tests read them in sequence.
+        self.packed.clear();
+        if !narrow {
+            let order = &self.order[..n];
+            self.packed.resize(n, Vec4::ZERO);
+            self.packed.par_chunks_mut(8192).enumerate().for_each(|(c, chunk)| {
+                for (k, p) in chunk.iter_mut().enumerate() {
+                    *p = points[order[c * 8192 + k].load(Ordering::Relaxed) as usize];
+                }
+            });
+        }
+        // Union-find over points; a compact voxel is its first point.
+        let parent = &self.parent[..n];
+        parent
+            .par_chunks(8192)
+            .enumerate()
+            .for_each(|(c, chunk)| {
+                for (k, p) in chunk.iter().enumerate() {
+                    p.store((c * 8192 + k) as u32, Ordering::Relaxed);
+                }
+            });
+        // Points in a row of an organised cloud that are close join their
+        // voxels at once (true edges, found in sequence), so that most
+        // neighbouring voxels are already one component below and need no
+        // search for a close pair.
+        let (voxel_of, compact, first) = (&self.head.voxel_of, &self.compact, &self.head.first);
+        (1..n).into_par_iter().with_min_len(8192).for_each(|i| {
+            let (v, u) = (voxel_of[i - 1] as usize, voxel_of[i] as usize);
+            if v != u && compact[v] && compact[u] && close(points[i - 1], points[i], r2) {
+                union(parent, first[v], first[u]);
+            }
+        });
         let this = &*self;
-        let parent = &this.parent[..n];
-        let test = |a: usize, b: usize| {
-            let (dx, dy, dz) = (
-                this.xs[a] - this.xs[b],
-                this.ys[a] - this.ys[b],
-                this.zs[a] - this.zs[b],
-            );
+        let test = |a: Vec4, b: Vec4| {
+            let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
             dx * dx + dy * dy + dz * dz < r2
         };
+        // The point at a position of `order`, and its index.
+        let (order, packed) = (&this.order[..n], &this.packed);
+        let id = |a: usize| order[a].load(Ordering::Relaxed);
+        let at = |a: usize| if packed.is_empty() { points[id(a) as usize] } else { packed[a] };
         // A box gap this far over κr² rules out a pair passing the f32 test.
         let reach2 = r2_64 * (1.0 + 1e-5);
         // κr in voxel edges, squared, with room for the rounding of the gaps.
         let reach_cells2 = reach2 / (edge * edge) * (1.0 + 1e-3);
-        (0..this.keys.len()).into_par_iter().with_min_len(64).for_each(|v| {
-            let (cell, w) = this.keys[v];
-            let (s0, e0) = (this.start[v] as usize, (this.start[v] + this.count[v]) as usize);
-            if f32::from_bits(w).is_nan() {
-                return; // a NaN tag matches nothing (close's w test)
+        let rows = forward_rows(reach);
+        const CHUNK: usize = 256;
+        this.sorted.par_chunks(CHUNK).enumerate().for_each(|(c, chunk)| {
+            let keys = &this.sorted;
+            // Each row's cursor: the first rank whose key is at least the
+            // row's lowest neighbour key of the voxel at hand.
+            let mut cur = [0usize; MAX_ROWS];
+            for (ri, row) in rows.iter().enumerate() {
+                let low = chunk[0].0.wrapping_add(row.low);
+                cur[ri] = keys.partition_point(|k| k.0 < low);
             }
-            // The gap, in voxel edges, from this voxel's points to the cell
-            // `d` voxels away along each axis (d = −2..=2): a cell whose gaps
-            // add up to more than κr holds no neighbour, and is skipped
-            // before the table (cheap where most neighbour cells are empty).
-            let gaps = [0, 1, 2].map(|a| {
-                let base = origin[a] as f64 + cell[a] as f64 * edge;
-                let l = (this.lo[v][a] as f64 - base) / edge;
-                let h = (this.hi[v][a] as f64 - base) / edge;
-                [1.0 + l, l, 0.0, 1.0 - h, 2.0 - h].map(|g: f64| g.max(0.0).powi(2))
-            });
             let mut tests = 0u64;
-            if !this.compact[v] {
-                for a in s0..e0 {
-                    for b in a + 1..e0 {
-                        tests += 1;
-                        if test(a, b) {
-                            union(parent, this.order[a], this.order[b]);
-                        }
-                    }
+            for (j, &(key, v)) in chunk.iter().enumerate() {
+                let r = c * CHUNK + j;
+                let v = v as usize;
+                let (cell, w) = unpack(key);
+                if f32::from_bits(w).is_nan() {
+                    continue; // a NaN tag matches nothing (close's w test)
                 }
-            }
-            for &k in offsets {
-                let o = offset(k);
-                let gap2 = gaps[0][(o[0] + 2) as usize] + gaps[1][(o[1] + 2) as usize] + gaps[2][(o[2] + 2) as usize];
-                if gap2 > reach_cells2 {
-                    continue;
-                }
-                let nc = [cell[0] + o[0], cell[1] + o[1], cell[2] + o[2]];
-                let Some(u) = this.find_voxel((nc, w), mask) else {
-                    continue;
-                };
-                let u = u as usize;
-                if box_gap2(this.lo[v], this.hi[v], this.lo[u], this.hi[u]) > reach2 {
-                    continue;
-                }
-                let (s1, e1) = (this.start[u] as usize, (this.start[u] + this.count[u]) as usize);
-                if this.compact[v] && this.compact[u] {
-                    // One close pair joins the two components.
-                    if find(parent, this.order[s0]) == find(parent, this.order[s1]) {
-                        continue;
-                    }
-                    'scan: for a in s0..e0 {
-                        let pa = [this.xs[a], this.ys[a], this.zs[a]];
-                        if box_gap2(pa, pa, this.lo[u], this.hi[u]) > reach2 {
-                            continue;
-                        }
-                        for b in s1..e1 {
+                let mine = &this.order[this.start[r] as usize..this.start[r + 1] as usize];
+                let mine = || mine.iter().map(|a| a.load(Ordering::Relaxed));
+                let (vlo, vhi, vcompact, vfirst) = (this.head.lo[v], this.head.hi[v], this.compact[v], this.head.first[v]);
+                let rep_v = |i: u32| if vcompact { vfirst } else { i };
+                // The gap, in voxel edges, from this voxel's points to the
+                // cell `d` voxels away along each axis (d = −2..=2): a cell
+                // whose gaps add up to more than κr holds no neighbour.
+                let gaps = [0, 1, 2].map(|a| {
+                    let base = origin[a] as f64 + cell[a] as f64 * edge;
+                    let l = (vlo[a] as f64 - base) / edge;
+                    let h = (vhi[a] as f64 - base) / edge;
+                    [1.0 + l, l, 0.0, 1.0 - h, 2.0 - h].map(|g: f64| g.max(0.0).powi(2))
+                });
+                let (s0, e0) = (this.start[r] as usize, this.start[r + 1] as usize);
+                if !vcompact {
+                    for a in s0..e0 {
+                        let pa = at(a);
+                        for b in a + 1..e0 {
                             tests += 1;
-                            if test(a, b) {
-                                union(parent, this.order[a], this.order[b]);
-                                break 'scan;
+                            if test(pa, at(b)) {
+                                union(parent, id(a), id(b));
                             }
                         }
                     }
-                } else {
-                    for a in s0..e0 {
-                        for b in s1..e1 {
-                            tests += 1;
-                            if test(a, b) {
-                                union(parent, this.order[a], this.order[b]);
+                }
+                for (ri, row) in rows.iter().enumerate() {
+                    let row_gap2 = gaps[1][(row.dy + 2) as usize] + gaps[2][(row.dz + 2) as usize];
+                    if row_gap2 > reach_cells2 {
+                        continue;
+                    }
+                    let (low, high) = (key.wrapping_add(row.low), key.wrapping_add(row.high));
+                    let mut q = cur[ri];
+                    while q < keys.len() && keys[q].0 < low {
+                        q += 1;
+                    }
+                    cur[ri] = q;
+                    while q < keys.len() && keys[q].0 <= high {
+                        let (qkey, u) = keys[q];
+                        let theirs = &this.order[this.start[q] as usize..this.start[q + 1] as usize];
+                        let theirs = || theirs.iter().map(|b| b.load(Ordering::Relaxed));
+                        q += 1;
+                        let dx = unpack(qkey).0[0] - cell[0];
+                        if row_gap2 + gaps[0][(dx + 2) as usize] > reach_cells2 {
+                            continue;
+                        }
+                        let u = u as usize;
+                        let (ulo, uhi) = (this.head.lo[u], this.head.hi[u]);
+                        if box_gap2(vlo, vhi, ulo, uhi) > reach2 {
+                            continue;
+                        }
+                        let (ucompact, ufirst) = (this.compact[u], this.head.first[u]);
+                        if vcompact && ucompact {
+                            // One close pair joins the two components.
+                            if find(parent, vfirst) == find(parent, ufirst) {
+                                continue;
+                            }
+                            'scan: for a in mine() {
+                                let pa = points[a as usize];
+                                let pa = [pa.x, pa.y, pa.z];
+                                if box_gap2(pa, pa, ulo, uhi) > reach2 {
+                                    continue;
+                                }
+                                for b in theirs() {
+                                    tests += 1;
+                                    if test(points[a as usize], points[b as usize]) {
+                                        union(parent, vfirst, ufirst);
+                                        break 'scan;
+                                    }
+                                }
+                            }
+                        } else {
+                            let rep_u = |i: u32| if ucompact { ufirst } else { i };
+                            let (s1, e1) = (this.start[q - 1] as usize, this.start[q] as usize);
+                            for a in s0..e0 {
+                                let pa = at(a);
+                                for b in s1..e1 {
+                                    tests += 1;
+                                    if test(pa, at(b)) {
+                                        union(parent, rep_v(id(a)), rep_u(id(b)));
+                                    }
+                                }
                             }
                         }
                     }
@@ -552,12 +696,92 @@ impl VoxelWork {
             }
             this.pair_tests.fetch_add(tests, Ordering::Relaxed);
         });
+        // Labels: a compact voxel's root, found once, for all its points.
+        let mut roots = std::mem::take(&mut self.roots);
+        (0..nv)
+            .into_par_iter()
+            .with_min_len(512)
+            .map(|v| if self.compact[v] { find(parent, self.head.first[v]) } else { EMPTY })
+            .collect_into_vec(&mut roots);
         let mut labels = std::mem::take(&mut self.labels);
-        labels.clear();
-        labels.extend((0..n as u32).map(|i| find(&self.parent[..n], i)));
+        let (voxel_of, roots_ref) = (&self.head.voxel_of, &roots);
+        (0..n as u32)
+            .into_par_iter()
+            .with_min_len(4096)
+            .map(|i| match roots_ref[voxel_of[i as usize] as usize] {
+                EMPTY => find(parent, i),
+                root => root,
+            })
+            .collect_into_vec(&mut labels);
         self.labels = labels;
+        self.roots = roots;
         Ok(())
     }
+}
+
+/// Cell coordinates are biased by this in a packed key, so that a neighbour
+/// row's lowest key (x − 2, y − 2, z) never borrows from the next field.
+const BIAS: i32 = 4;
+
+/// A voxel's key as one number ordered by (tag, z, y, x).
+#[inline]
+fn pack(k: Key) -> u128 {
+    let ([x, y, z], w) = k;
+    ((w as u128) << 96)
+        | (((z + BIAS) as u32 as u128) << 64)
+        | (((y + BIAS) as u32 as u128) << 32)
+        | ((x + BIAS) as u32 as u128)
+}
+
+#[inline]
+fn unpack(k: u128) -> ([i32; 3], u32) {
+    let f = |s: u32| (((k >> s) as u32) as i32) - BIAS;
+    ([f(0), f(32), f(64)], (k >> 96) as u32)
+}
+
+/// The most forward neighbour rows: reach 2 has 2·5 + 2 + 1 = 13.
+const MAX_ROWS: usize = 13;
+
+/// One forward neighbour row: its (dy, dz) and the key offsets of its lowest
+/// and highest neighbour cell.
+#[derive(Clone, Copy, Default)]
+struct Row {
+    dy: i32,
+    dz: i32,
+    low: u128,
+    high: u128,
+}
+
+/// The rows of forward neighbours within `reach` voxels per axis, in the
+/// (z, y, x) order of their keys: the voxel's own row (x + 1..=reach), the
+/// rows above it in y (dz = 0, dy = 1..=reach) and the planes above in z
+/// (dz = 1..=reach, every dy), each row x − reach..=x + reach. Offsets are
+/// added to a packed key with wrapping arithmetic (a negative offset is its
+/// two's complement), exact because the fields never borrow ([`BIAS`]).
+fn forward_rows(reach: i32) -> Vec<Row> {
+    let off = |dx: i32, dy: i32, dz: i32| -> u128 {
+        (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128
+    };
+    let mut rows = vec![Row {
+        dy: 0,
+        dz: 0,
+        low: off(1, 0, 0),
+        high: off(reach, 0, 0),
+    }];
+    for dz in 0..=reach {
+        for dy in -reach..=reach {
+            if dz == 0 && dy <= 0 {
+                continue;
+            }
+            rows.push(Row {
+                dy,
+                dz,
+                low: off(-reach, dy, dz),
+                high: off(reach, dy, dz),
+            });
+        }
+    }
+    rows
 }
 
 /// Clusters from labels, filtered by size, largest first. Labels are point
