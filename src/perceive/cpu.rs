@@ -33,8 +33,10 @@ pub struct FramePipeline {
     roots: Vec<u32>,
     offsets: Vec<u32>,
     members: Vec<u32>,
-    kept: Vec<u32>,
-    scratch: SpearScratch,
+    /// Per worker thread: the CP filter's kept points and the bands'
+    /// scratch (clusters are modelled in parallel, each by one thread).
+    workers: Vec<std::sync::Mutex<(Vec<u32>, SpearScratch)>>,
+    models: Vec<Option<crate::spear::SpearObservation>>,
     truth_mask: Option<OrganisedCloud>,
     /// The depth camera, for boxes made at an earlier pose (`cpu::residual::mask_pixel`).
     mask_params: ResidualParams,
@@ -57,8 +59,10 @@ impl FramePipeline {
             roots: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
             offsets: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 2),
             members: Vec::with_capacity(n),
-            kept: Vec::with_capacity(c),
-            scratch: SpearScratch::with_capacity(c),
+            workers: (0..rayon::current_num_threads().max(1))
+                .map(|_| std::sync::Mutex::new((Vec::with_capacity(c), SpearScratch::with_capacity(c))))
+                .collect(),
+            models: Vec::with_capacity(n / cfg.cluster.min_size.max(1) + 1),
             truth_mask: None,
             mask_params: ResidualParams::default().with_camera(calib),
             out: FrameOutput {
@@ -257,28 +261,32 @@ impl FramePipeline {
         Ok(())
     }
 
+    /// The CP filter, then a spear model, per cluster: clusters in
+    /// parallel, each on one thread with that thread's buffers; the models
+    /// kept in cluster order.
     fn models(&mut self, plane: [f64; 4]) {
-        for k in 0..self.roots.len() {
-            let members = &self.members[self.offsets[k] as usize..self.offsets[k + 1] as usize];
-            let kept: &[u32] = if self.cfg.no_cp_filter {
-                members
-            } else {
-                crate::spear::cp_filter_with(
-                    &self.cfg.cp_filter,
-                    plane,
-                    &self.rest,
-                    members,
-                    &mut self.scratch,
-                    &mut self.kept,
-                );
-                &self.kept
-            };
-            if let Some(m) =
-                crate::spear::spear_model_with(&self.cfg.model, plane, &self.rest, kept, k, &mut self.scratch)
-            {
-                self.out.spears.push(m);
-            }
-        }
+        use rayon::prelude::*;
+        let (cfg, rest, members, offsets, workers) = (&self.cfg, &self.rest, &self.members, &self.offsets, &self.workers);
+        (0..self.roots.len())
+            .into_par_iter()
+            .with_max_len(1)
+            .map(|k| {
+                let members = &members[offsets[k] as usize..offsets[k + 1] as usize];
+                let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
+                // Each thread locks its own slot: never contended, never
+                // poisoned but by a panic, whose buffers are reset anyway.
+                let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
+                let (kept, scratch) = &mut *guard;
+                let kept: &[u32] = if cfg.no_cp_filter {
+                    members
+                } else {
+                    crate::spear::cp_filter_with(&cfg.cp_filter, plane, rest, members, scratch, kept);
+                    kept
+                };
+                crate::spear::spear_model_with(&cfg.model, plane, rest, kept, k, scratch)
+            })
+            .collect_into_vec(&mut self.models);
+        self.out.spears.extend(self.models.drain(..).flatten());
     }
 }
 
