@@ -98,8 +98,16 @@ impl FramePipeline {
         &self.out
     }
 
-    /// One frame, Figure 3.14 top to bottom.
+    /// One frame, Figure 3.14 top to bottom. The frame runs on one of the
+    /// thread pool's workers (one hand-over per frame), so that its stages'
+    /// parallel loops split work among the workers without each handing
+    /// its work over from outside the pool.
     pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
+        rayon::scope(|_| self.run_here(depth, mask))?;
+        Ok(&self.out)
+    }
+
+    fn run_here(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<()> {
         let t = std::time::Instant::now();
         self.out.spears.clear();
         (self.out.residual, self.out.clusters) = (0, 0);
@@ -111,7 +119,7 @@ impl FramePipeline {
         self.out.plane = self.soil_plane()?;
         let t2 = lap(&mut self.out.ms.plane, t1);
         let Some(plane) = self.out.plane else {
-            return Ok(&self.out);
+            return Ok(());
         };
         // Sections 3.3 and 3.4: the soil band and what lies below it removed,
         // and everything outside the CNN's boxes (warped into depth space by
@@ -124,7 +132,7 @@ impl FramePipeline {
         // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per cluster.
         self.models(plane);
         lap(&mut self.out.ms.models, t4);
-        Ok(&self.out)
+        Ok(())
     }
 
     fn points(&self) -> &[glam::Vec4] {
