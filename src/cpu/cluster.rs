@@ -101,16 +101,6 @@ pub const SPARSE: f64 = 13.0;
 /// the voxel edge); a wider cloud, or a smaller κr, is an error naming both.
 pub const MAX_CPU_CELLS: f64 = (1u64 << 30) as f64;
 
-/// Voxel offsets −2..=2 per axis, numbered k = (dx+2) + 5(dy+2) + 25(dz+2):
-/// 62 is the voxel itself, 63..125 the forward half (the shader's numbering).
-#[inline]
-pub fn offset(k: u32) -> [i32; 3] {
-    [(k % 5) as i32 - 2, ((k / 5) % 5) as i32 - 2, (k / 25) as i32 - 2]
-}
-
-/// The first forward offset (k = 63) and one past the last.
-pub const FORWARD: std::ops::Range<u32> = 63..125;
-
 /// Root of `x`, halving the path on the way (any ancestor is a valid parent,
 /// so the racy store is safe; roots only move by `union`'s CAS).
 fn find(parent: &[AtomicU32], mut x: u32) -> u32 {
