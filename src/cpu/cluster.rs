@@ -465,7 +465,8 @@ impl VoxelWork {
         // voxel of κr, a scattered one's finds a voxel per sampled point.
         const PROBE: usize = 8;
         self.head.clear(n.div_ceil(PROBE), 0);
-        self.head.bucket(points, 0, PROBE, origin, tolerance as f64, tolerance)?;
+        self.head
+            .bucket(points, 0, PROBE, origin, tolerance as f64, tolerance)?;
         let sampled = self.head.keys.len();
         let narrow = n as f64 >= SPARSE * sampled as f64;
         let (edge, voxels) = if narrow {
@@ -492,7 +493,8 @@ impl VoxelWork {
         // lie together in x order, so each forward neighbour row is found by
         // a cursor that only moves forward (no table lookups).
         self.sorted.clear();
-        self.sorted.extend(self.head.keys.iter().enumerate().map(|(v, &k)| (pack(k), v as u32)));
+        self.sorted
+            .extend(self.head.keys.iter().enumerate().map(|(v, &k)| (pack(k), v as u32)));
         self.sorted.sort_unstable();
         self.rank.clear();
         self.rank.resize(nv, 0);
@@ -547,14 +549,11 @@ impl VoxelWork {
         }
         // Union-find over points; a compact voxel is its first point.
         let parent = &self.parent[..n];
-        parent
-            .par_chunks(8192)
-            .enumerate()
-            .for_each(|(c, chunk)| {
-                for (k, p) in chunk.iter().enumerate() {
-                    p.store((c * 8192 + k) as u32, Ordering::Relaxed);
-                }
-            });
+        parent.par_chunks(8192).enumerate().for_each(|(c, chunk)| {
+            for (k, p) in chunk.iter().enumerate() {
+                p.store((c * 8192 + k) as u32, Ordering::Relaxed);
+            }
+        });
         // Points in a row of an organised cloud that are close join their
         // voxels at once (true edges, found in sequence), so that most
         // neighbouring voxels are already one component below and need no
@@ -574,7 +573,13 @@ impl VoxelWork {
         // The point at a position of `order`, and its index.
         let (order, packed) = (&this.order[..n], &this.packed);
         let id = |a: usize| order[a].load(Ordering::Relaxed);
-        let at = |a: usize| if packed.is_empty() { points[id(a) as usize] } else { packed[a] };
+        let at = |a: usize| {
+            if packed.is_empty() {
+                points[id(a) as usize]
+            } else {
+                packed[a]
+            }
+        };
         // A box gap this far over κr² rules out a pair passing the f32 test.
         let reach2 = r2_64 * (1.0 + 1e-5);
         // κr in voxel edges, squared, with room for the rounding of the gaps.
@@ -600,7 +605,8 @@ impl VoxelWork {
                 }
                 let mine = &this.order[this.start[r] as usize..this.start[r + 1] as usize];
                 let mine = || mine.iter().map(|a| a.load(Ordering::Relaxed));
-                let (vlo, vhi, vcompact, vfirst) = (this.head.lo[v], this.head.hi[v], this.compact[v], this.head.first[v]);
+                let (vlo, vhi, vcompact, vfirst) =
+                    (this.head.lo[v], this.head.hi[v], this.compact[v], this.head.first[v]);
                 let rep_v = |i: u32| if vcompact { vfirst } else { i };
                 // The gap, in voxel edges, from this voxel's points to the
                 // cell `d` voxels away along each axis (d = −2..=2): a cell
@@ -691,7 +697,13 @@ impl VoxelWork {
         (0..nv)
             .into_par_iter()
             .with_min_len(512)
-            .map(|v| if self.compact[v] { find(parent, self.head.first[v]) } else { EMPTY })
+            .map(|v| {
+                if self.compact[v] {
+                    find(parent, self.head.first[v])
+                } else {
+                    EMPTY
+                }
+            })
             .collect_into_vec(&mut roots);
         let mut labels = std::mem::take(&mut self.labels);
         let (voxel_of, roots_ref) = (&self.head.voxel_of, &roots);
@@ -749,9 +761,8 @@ struct Row {
 /// added to a packed key with wrapping arithmetic (a negative offset is its
 /// two's complement), exact because the fields never borrow ([`BIAS`]).
 fn forward_rows(reach: i32) -> Vec<Row> {
-    let off = |dx: i32, dy: i32, dz: i32| -> u128 {
-        (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128
-    };
+    let off =
+        |dx: i32, dy: i32, dz: i32| -> u128 { (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128 };
     let mut rows = vec![Row {
         dy: 0,
         dz: 0,

@@ -274,7 +274,8 @@ impl FramePipeline {
     /// kept in cluster order.
     fn models(&mut self, plane: [f64; 4]) {
         use rayon::prelude::*;
-        let (cfg, rest, members, offsets, workers) = (&self.cfg, &self.rest, &self.members, &self.offsets, &self.workers);
+        let (cfg, rest, members, offsets, workers) =
+            (&self.cfg, &self.rest, &self.members, &self.offsets, &self.workers);
         (0..self.roots.len())
             .into_par_iter()
             .with_max_len(1)
