@@ -172,19 +172,36 @@ impl Buckets {
     /// Empty, for up to `n` points in about `voxels` voxels (the table
     /// starts at twice that, or 4096 slots, so it seldom has to grow).
     fn clear(&mut self, n: usize, voxels: usize) {
+        self.reserve(n);
         self.most = (2 * n).next_power_of_two().max(16);
-        if self.table.len() < self.most {
-            self.table.resize(self.most, EMPTY);
-        }
         self.mask = self.most.min((2 * voxels).next_power_of_two().max(4096)) - 1;
         self.table[..=self.mask].fill(EMPTY);
         for v in [&mut self.count, &mut self.first, &mut self.voxel_of] {
             v.clear();
-            v.reserve(n);
         }
         self.keys.clear();
         self.lo.clear();
         self.hi.clear();
+    }
+
+    /// Room for runs of up to `n` points.
+    fn reserve(&mut self, n: usize) {
+        let slots = (2 * n).next_power_of_two().max(16);
+        if self.table.len() < slots {
+            self.table.resize(slots, EMPTY);
+        }
+        for v in [
+            &mut self.count,
+            &mut self.first,
+            &mut self.voxel_of,
+            &mut self.map,
+            &mut self.before,
+        ] {
+            v.reserve(n.saturating_sub(v.len()));
+        }
+        self.keys.reserve(n.saturating_sub(self.keys.len()));
+        self.lo.reserve(n.saturating_sub(self.lo.len()));
+        self.hi.reserve(n.saturating_sub(self.hi.len()));
     }
 
     /// The number of voxel `k`, added (empty, first point `i`, box at `c`)
@@ -414,6 +431,9 @@ impl VoxelWork {
         }
         more(&mut self.compact, n);
         more(&mut self.sorted, n);
+        more(&mut self.packed, n);
+        self.head.reserve(n);
+        self.tail.reserve(n - n / 2);
         for v in [&mut self.parent, &mut self.order] {
             if v.len() < n {
                 let k = v.len();
@@ -584,7 +604,8 @@ impl VoxelWork {
         let reach2 = r2_64 * (1.0 + 1e-5);
         // κr in voxel edges, squared, with room for the rounding of the gaps.
         let reach_cells2 = reach2 / (edge * edge) * (1.0 + 1e-3);
-        let rows = forward_rows(reach);
+        let (rows, len) = forward_rows(reach);
+        let rows = &rows[..len];
         const CHUNK: usize = 256;
         this.sorted.par_chunks(CHUNK).enumerate().for_each(|(c, chunk)| {
             let keys = &this.sorted;
@@ -760,29 +781,33 @@ struct Row {
 /// (dz = 1..=reach, every dy), each row x − reach..=x + reach. Offsets are
 /// added to a packed key with wrapping arithmetic (a negative offset is its
 /// two's complement), exact because the fields never borrow ([`BIAS`]).
-fn forward_rows(reach: i32) -> Vec<Row> {
+/// A fixed array and its length (the frame allocates nothing).
+fn forward_rows(reach: i32) -> ([Row; MAX_ROWS], usize) {
     let off =
         |dx: i32, dy: i32, dz: i32| -> u128 { (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128 };
-    let mut rows = vec![Row {
+    let mut rows = [Row::default(); MAX_ROWS];
+    rows[0] = Row {
         dy: 0,
         dz: 0,
         low: off(1, 0, 0),
         high: off(reach, 0, 0),
-    }];
+    };
+    let mut len = 1;
     for dz in 0..=reach {
         for dy in -reach..=reach {
             if dz == 0 && dy <= 0 {
                 continue;
             }
-            rows.push(Row {
+            rows[len] = Row {
                 dy,
                 dz,
                 low: off(-reach, dy, dz),
                 high: off(reach, dy, dz),
-            });
+            };
+            len += 1;
         }
     }
-    rows
+    (rows, len)
 }
 
 /// Clusters from labels, filtered by size, largest first. Labels are point
