@@ -343,6 +343,8 @@ pub struct VoxelWork {
     /// Points in rank order (ascending index inside a voxel).
     order: Vec<AtomicU32>,
     packed: Vec<Vec4>,
+    /// Per rank: its points are one component after the voxel's own pairs.
+    whole: Vec<bool>,
     /// The first point of `tail`'s half (0: not split), and each rank's
     /// cursor into `order` for that half.
     split: usize,
@@ -432,6 +434,7 @@ impl VoxelWork {
         more(&mut self.compact, n);
         more(&mut self.sorted, n);
         more(&mut self.packed, n);
+        more(&mut self.whole, n);
         self.head.reserve(n);
         self.tail.reserve(n - n / 2);
         for v in [&mut self.parent, &mut self.order] {
@@ -585,6 +588,7 @@ impl VoxelWork {
                 union(parent, first[v], first[u]);
             }
         });
+        let mut whole_buf = std::mem::take(&mut self.whole);
         let this = &*self;
         let test = |a: Vec4, b: Vec4| {
             let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
@@ -606,6 +610,39 @@ impl VoxelWork {
         let reach_cells2 = reach2 / (edge * edge) * (1.0 + 1e-3);
         let (rows, len) = forward_rows(reach);
         let rows = &rows[..len];
+        // A voxel that is not compact (voxels of κr) is joined inside first,
+        // all voxels in parallel (each union stays inside its voxel, so a
+        // voxel's outcome is its own): one whose points end as one component
+        // is *whole*, and then, like a compact voxel, needs one close pair
+        // to join a whole neighbour, and none when they share a root.
+        (0..nv)
+            .into_par_iter()
+            .with_min_len(256)
+            .map(|r| {
+                let (key, v) = this.sorted[r];
+                if this.compact[v as usize] {
+                    return true;
+                }
+                if f32::from_bits(unpack(key).1).is_nan() {
+                    return false;
+                }
+                let (s0, e0) = (this.start[r] as usize, this.start[r + 1] as usize);
+                let mut tests = 0u64;
+                for a in s0..e0 {
+                    let pa = at(a);
+                    for b in a + 1..e0 {
+                        tests += 1;
+                        if test(pa, at(b)) {
+                            union(parent, id(a), id(b));
+                        }
+                    }
+                }
+                this.pair_tests.fetch_add(tests, Ordering::Relaxed);
+                let root = find(parent, id(s0));
+                (s0 + 1..e0).all(|a| find(parent, id(a)) == root)
+            })
+            .collect_into_vec(&mut whole_buf);
+        let whole = &whole_buf;
         const CHUNK: usize = 256;
         this.sorted.par_chunks(CHUNK).enumerate().for_each(|(c, chunk)| {
             let keys = &this.sorted;
@@ -624,8 +661,6 @@ impl VoxelWork {
                 if f32::from_bits(w).is_nan() {
                     continue; // a NaN tag matches nothing (close's w test)
                 }
-                let mine = &this.order[this.start[r] as usize..this.start[r + 1] as usize];
-                let mine = || mine.iter().map(|a| a.load(Ordering::Relaxed));
                 let (vlo, vhi, vcompact, vfirst) =
                     (this.head.lo[v], this.head.hi[v], this.compact[v], this.head.first[v]);
                 let rep_v = |i: u32| if vcompact { vfirst } else { i };
@@ -639,17 +674,6 @@ impl VoxelWork {
                     [1.0 + l, l, 0.0, 1.0 - h, 2.0 - h].map(|g: f64| g.max(0.0).powi(2))
                 });
                 let (s0, e0) = (this.start[r] as usize, this.start[r + 1] as usize);
-                if !vcompact {
-                    for a in s0..e0 {
-                        let pa = at(a);
-                        for b in a + 1..e0 {
-                            tests += 1;
-                            if test(pa, at(b)) {
-                                union(parent, id(a), id(b));
-                            }
-                        }
-                    }
-                }
                 for (ri, row) in rows.iter().enumerate() {
                     let row_gap2 = gaps[1][(row.dy + 2) as usize] + gaps[2][(row.dz + 2) as usize];
                     if row_gap2 > reach_cells2 {
@@ -663,8 +687,8 @@ impl VoxelWork {
                     cur[ri] = q;
                     while q < keys.len() && keys[q].0 <= high {
                         let (qkey, u) = keys[q];
-                        let theirs = &this.order[this.start[q] as usize..this.start[q + 1] as usize];
-                        let theirs = || theirs.iter().map(|b| b.load(Ordering::Relaxed));
+                        let (s1, e1) = (this.start[q] as usize, this.start[q + 1] as usize);
+                        let uwhole = whole[q];
                         q += 1;
                         let dx = unpack(qkey).0[0] - cell[0];
                         if row_gap2 + gaps[0][(dx + 2) as usize] > reach_cells2 {
@@ -676,28 +700,29 @@ impl VoxelWork {
                             continue;
                         }
                         let (ucompact, ufirst) = (this.compact[u], this.head.first[u]);
-                        if vcompact && ucompact {
-                            // One close pair joins the two components.
-                            if find(parent, vfirst) == find(parent, ufirst) {
+                        if whole[r] && uwhole {
+                            // One close pair joins the two components, each
+                            // stood for by its voxel's first point.
+                            let (rv, ru) = (id(s0), id(s1));
+                            if find(parent, rv) == find(parent, ru) {
                                 continue;
                             }
-                            'scan: for a in mine() {
-                                let pa = points[a as usize];
-                                let pa = [pa.x, pa.y, pa.z];
-                                if box_gap2(pa, pa, ulo, uhi) > reach2 {
+                            'scan: for a in s0..e0 {
+                                let pa = at(a);
+                                let c = [pa.x, pa.y, pa.z];
+                                if box_gap2(c, c, ulo, uhi) > reach2 {
                                     continue;
                                 }
-                                for b in theirs() {
+                                for b in s1..e1 {
                                     tests += 1;
-                                    if test(points[a as usize], points[b as usize]) {
-                                        union(parent, vfirst, ufirst);
+                                    if test(pa, at(b)) {
+                                        union(parent, rv, ru);
                                         break 'scan;
                                     }
                                 }
                             }
                         } else {
                             let rep_u = |i: u32| if ucompact { ufirst } else { i };
-                            let (s1, e1) = (this.start[q - 1] as usize, this.start[q] as usize);
                             for a in s0..e0 {
                                 let pa = at(a);
                                 for b in s1..e1 {
@@ -738,6 +763,7 @@ impl VoxelWork {
             .collect_into_vec(&mut labels);
         self.labels = labels;
         self.roots = roots;
+        self.whole = whole_buf;
         Ok(())
     }
 }
