@@ -19,7 +19,13 @@ use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use glam::Vec4;
 use rayon::prelude::*;
 
+mod union_find;
+mod voxel_grid;
+
 use crate::error::{Error, Result};
+use union_find::{find, union};
+pub use voxel_grid::MAX_CPU_CELLS;
+use voxel_grid::{box_gap2, forward_rows, pack, unpack, Buckets, EMPTY, MAX_ROWS};
 
 /// The neighbour test shared by every implementation (and the shader):
 /// closer than κr, and the same `w`. A cloud's points all have w = 1 (PCL's
@@ -97,219 +103,12 @@ pub const VOXEL_FRACTION: f32 = 0.576_786_4; // (1/√3)·(1 − 2⁻¹⁰)
 /// than the narrow voxels' neighbours. 13 of κr is 2.5 narrow voxels' worth.
 pub const SPARSE: f64 = 13.0;
 
-/// Voxel coordinates the CPU twin holds per axis (the cloud's extent over
-/// the voxel edge); a wider cloud, or a smaller κr, is an error naming both.
-pub const MAX_CPU_CELLS: f64 = (1u64 << 30) as f64;
-
-/// Root of `x`, halving the path on the way (any ancestor is a valid parent,
-/// so the racy store is safe; roots only move by `union`'s CAS).
-fn find(parent: &[AtomicU32], mut x: u32) -> u32 {
-    loop {
-        let p = parent[x as usize].load(Ordering::Relaxed);
-        if p == x {
-            return x;
-        }
-        let g = parent[p as usize].load(Ordering::Relaxed);
-        if g != p {
-            let _ = parent[x as usize].compare_exchange(p, g, Ordering::Relaxed, Ordering::Relaxed);
-        }
-        x = g;
-    }
-}
-
-/// Lock-free union by smallest root (the shader's `union`).
-fn union(parent: &[AtomicU32], a: u32, b: u32) {
-    let (mut ra, mut rb) = (find(parent, a), find(parent, b));
-    while ra != rb {
-        let (hi, lo) = (ra.max(rb), ra.min(rb));
-        match parent[hi as usize].compare_exchange_weak(hi, lo, Ordering::AcqRel, Ordering::Relaxed) {
-            Ok(_) => return,
-            Err(_) => {
-                ra = find(parent, hi);
-                rb = find(parent, lo);
-            }
-        }
-    }
-}
-
 /// Component label of every point: the smallest index in its cluster.
 /// `origin` is the voxel grid's origin (the cloud's minimum corner).
 pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Result<Vec<u32>> {
     let mut work = VoxelWork::default();
     work.run(points, tolerance, origin)?;
     Ok(work.labels)
-}
-
-const EMPTY: u32 = u32::MAX;
-
-/// A voxel's key: its cell and the w (box tag) bits of its points, so a
-/// voxel never mixes tags and [`close`]'s `w` test holds inside it.
-type Key = ([i32; 3], u32);
-
-/// Voxels numbered in order of first appearance over a run of points: each
-/// voxel's key, count, first (smallest) point and bounding box; each point's
-/// voxel. An open-addressing table that starts small and doubles while the
-/// voxels fill half of it, so it stays in cache (a dense cloud has ~20
-/// points a voxel).
-#[derive(Default)]
-struct Buckets {
-    table: Vec<u32>,
-    mask: usize,
-    most: usize,
-    keys: Vec<Key>,
-    count: Vec<u32>,
-    first: Vec<u32>,
-    lo: Vec<[f32; 3]>,
-    hi: Vec<[f32; 3]>,
-    voxel_of: Vec<u32>,
-    /// A voxel number per voxel of another run ([`Buckets::absorb`]).
-    map: Vec<u32>,
-    /// Each voxel's count before the last `absorb` (this run's own points).
-    before: Vec<u32>,
-}
-
-impl Buckets {
-    /// Empty, for up to `n` points in about `voxels` voxels (the table
-    /// starts at twice that, or 4096 slots, so it seldom has to grow).
-    fn clear(&mut self, n: usize, voxels: usize) {
-        self.reserve(n);
-        self.most = (2 * n).next_power_of_two().max(16);
-        self.mask = self.most.min((2 * voxels).next_power_of_two().max(4096)) - 1;
-        self.table[..=self.mask].fill(EMPTY);
-        for v in [&mut self.count, &mut self.first, &mut self.voxel_of] {
-            v.clear();
-        }
-        self.keys.clear();
-        self.lo.clear();
-        self.hi.clear();
-    }
-
-    /// Room for runs of up to `n` points.
-    fn reserve(&mut self, n: usize) {
-        let slots = (2 * n).next_power_of_two().max(16);
-        if self.table.len() < slots {
-            self.table.resize(slots, EMPTY);
-        }
-        for v in [
-            &mut self.count,
-            &mut self.first,
-            &mut self.voxel_of,
-            &mut self.map,
-            &mut self.before,
-        ] {
-            v.reserve(n.saturating_sub(v.len()));
-        }
-        self.keys.reserve(n.saturating_sub(self.keys.len()));
-        self.lo.reserve(n.saturating_sub(self.lo.len()));
-        self.hi.reserve(n.saturating_sub(self.hi.len()));
-    }
-
-    /// The number of voxel `k`, added (empty, first point `i`, box at `c`)
-    /// when new.
-    #[inline]
-    fn voxel(&mut self, k: Key, i: u32, c: [f32; 3]) -> u32 {
-        if 2 * (self.keys.len() + 1) > self.mask + 1 && self.mask + 1 < self.most {
-            self.mask = 2 * self.mask + 1;
-            self.table[..=self.mask].fill(EMPTY);
-            for (v, &key) in self.keys.iter().enumerate() {
-                let mut s = slot_of(key, self.mask);
-                while self.table[s] != EMPTY {
-                    s = (s + 1) & self.mask;
-                }
-                self.table[s] = v as u32;
-            }
-        }
-        let mut s = slot_of(k, self.mask);
-        loop {
-            let v = self.table[s];
-            if v == EMPTY {
-                let v = self.keys.len() as u32;
-                self.table[s] = v;
-                self.keys.push(k);
-                self.count.push(0);
-                self.first.push(i);
-                self.lo.push(c);
-                self.hi.push(c);
-                return v;
-            }
-            if self.keys[v as usize] == k {
-                return v;
-            }
-            s = (s + 1) & self.mask;
-        }
-    }
-
-    /// Bucket `points`, the cloud's points from index `at` on (every
-    /// `stride`-th), into voxels of edge `edge` from `origin`.
-    #[allow(clippy::too_many_arguments)]
-    fn bucket(
-        &mut self,
-        points: &[Vec4],
-        at: usize,
-        stride: usize,
-        origin: [f32; 3],
-        edge: f64,
-        tolerance: f32,
-    ) -> Result<()> {
-        let inv = 1.0 / edge;
-        let o = origin.map(|c| c as f64);
-        // An organised cloud's neighbours in order mostly share a voxel, so
-        // the last voxel is tried before the table.
-        let mut last: (Key, u32) = (([-1; 3], 0), EMPTY);
-        for (k, p) in points.iter().enumerate().step_by(stride) {
-            let i = at + k;
-            let c = [p.x, p.y, p.z];
-            let mut cell = [0i32; 3];
-            for a in 0..3 {
-                // floor(t) lies in [0, MAX) exactly when t does, and there
-                // truncation is the floor (no call to libm's floor per axis).
-                let t = (c[a] as f64 - o[a]) * inv;
-                if !(0.0..MAX_CPU_CELLS).contains(&t) {
-                    return Err(outside_grid(i, a, c[a], t, edge, tolerance));
-                }
-                cell[a] = t as i32;
-            }
-            let key = (cell, p.w.to_bits());
-            let v = if last.1 != EMPTY && last.0 == key {
-                last.1
-            } else {
-                let v = self.voxel(key, i as u32, c);
-                last = (key, v);
-                v
-            };
-            let vi = v as usize;
-            self.count[vi] += 1;
-            let (lo, hi) = (&mut self.lo[vi], &mut self.hi[vi]);
-            for a in 0..3 {
-                lo[a] = lo[a].min(c[a]);
-                hi[a] = hi[a].max(c[a]);
-            }
-            self.voxel_of.push(v);
-        }
-        Ok(())
-    }
-
-    /// Take in the voxels of `later`, a run of the points after this one's:
-    /// its voxels numbered after this one's, its points' voxels appended.
-    fn absorb(&mut self, later: &Buckets) {
-        let mut map = std::mem::take(&mut self.map);
-        map.clear();
-        self.before.clear();
-        self.before.extend_from_slice(&self.count);
-        for v in 0..later.keys.len() {
-            let g = self.voxel(later.keys[v], later.first[v], later.lo[v]);
-            let gi = g as usize;
-            self.count[gi] += later.count[v];
-            for a in 0..3 {
-                self.lo[gi][a] = self.lo[gi][a].min(later.lo[v][a]);
-                self.hi[gi][a] = self.hi[gi][a].max(later.hi[v][a]);
-            }
-            map.push(g);
-        }
-        self.voxel_of.extend(later.voxel_of.iter().map(|&v| map[v as usize]));
-        self.before.resize(self.keys.len(), 0);
-        self.map = map;
-    }
 }
 
 /// The buffers of [`cluster_voxel`], reused frame after frame: once they have
@@ -358,44 +157,6 @@ pub struct VoxelWork {
     edge: f64,
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
-}
-
-#[inline]
-fn slot_of(k: Key, mask: usize) -> usize {
-    let h = (k.0[0] as u32 as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15)
-        ^ (k.0[1] as u32 as u64).wrapping_mul(0xC2B2_AE3D_27D4_EB4F)
-        ^ (k.0[2] as u32 as u64).wrapping_mul(0x1656_67B1_9E37_79F9)
-        ^ (k.1 as u64).wrapping_mul(0x27D4_EB2F_1656_67C5);
-    ((h ^ (h >> 29)) as usize) & mask
-}
-
-/// Squared distance between two boxes (0 when they overlap), in f64.
-#[inline]
-fn box_gap2(alo: [f32; 3], ahi: [f32; 3], blo: [f32; 3], bhi: [f32; 3]) -> f64 {
-    (0..3)
-        .map(|k| {
-            let g = (blo[k] as f64 - ahi[k] as f64)
-                .max(alo[k] as f64 - bhi[k] as f64)
-                .max(0.0);
-            g * g
-        })
-        .sum()
-}
-
-/// The error for point `i` whose coordinate `c` along `axis` lies `t`
-/// voxels from the origin, outside the grid (or is not finite).
-#[cold]
-fn outside_grid(i: usize, axis: usize, c: f32, t: f64, edge: f64, tolerance: f32) -> Error {
-    if c.is_finite() {
-        Error::Frame(format!(
-            "cluster: point {i} lies {t:.1e} voxels from the grid's origin along {}; the CPU grid \
-             holds {MAX_CPU_CELLS:.0} voxels a side, each {edge:.1e} m \
-             (κr = {tolerance:e} m): raise the tolerance",
-            ["x", "y", "z"][axis]
-        ))
-    } else {
-        Error::Frame(format!("cluster: point {i} is not finite ({c})"))
-    }
 }
 
 impl VoxelWork {
@@ -766,74 +527,6 @@ impl VoxelWork {
         self.whole = whole_buf;
         Ok(())
     }
-}
-
-/// Cell coordinates are biased by this in a packed key, so that a neighbour
-/// row's lowest key (x − 2, y − 2, z) never borrows from the next field.
-const BIAS: i32 = 4;
-
-/// A voxel's key as one number ordered by (tag, z, y, x).
-#[inline]
-fn pack(k: Key) -> u128 {
-    let ([x, y, z], w) = k;
-    ((w as u128) << 96)
-        | (((z + BIAS) as u32 as u128) << 64)
-        | (((y + BIAS) as u32 as u128) << 32)
-        | ((x + BIAS) as u32 as u128)
-}
-
-#[inline]
-fn unpack(k: u128) -> ([i32; 3], u32) {
-    let f = |s: u32| (((k >> s) as u32) as i32) - BIAS;
-    ([f(0), f(32), f(64)], (k >> 96) as u32)
-}
-
-/// The most forward neighbour rows: reach 2 has 2·5 + 2 + 1 = 13.
-const MAX_ROWS: usize = 13;
-
-/// One forward neighbour row: its (dy, dz) and the key offsets of its lowest
-/// and highest neighbour cell.
-#[derive(Clone, Copy, Default)]
-struct Row {
-    dy: i32,
-    dz: i32,
-    low: u128,
-    high: u128,
-}
-
-/// The rows of forward neighbours within `reach` voxels per axis, in the
-/// (z, y, x) order of their keys: the voxel's own row (x + 1..=reach), the
-/// rows above it in y (dz = 0, dy = 1..=reach) and the planes above in z
-/// (dz = 1..=reach, every dy), each row x − reach..=x + reach. Offsets are
-/// added to a packed key with wrapping arithmetic (a negative offset is its
-/// two's complement), exact because the fields never borrow ([`BIAS`]).
-/// A fixed array and its length (the frame allocates nothing).
-fn forward_rows(reach: i32) -> ([Row; MAX_ROWS], usize) {
-    let off =
-        |dx: i32, dy: i32, dz: i32| -> u128 { (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128 };
-    let mut rows = [Row::default(); MAX_ROWS];
-    rows[0] = Row {
-        dy: 0,
-        dz: 0,
-        low: off(1, 0, 0),
-        high: off(reach, 0, 0),
-    };
-    let mut len = 1;
-    for dz in 0..=reach {
-        for dy in -reach..=reach {
-            if dz == 0 && dy <= 0 {
-                continue;
-            }
-            rows[len] = Row {
-                dy,
-                dz,
-                low: off(-reach, dy, dz),
-                high: off(reach, dy, dz),
-            };
-            len += 1;
-        }
-    }
-    (rows, len)
 }
 
 /// Clusters from labels, filtered by size, largest first. Labels are point
