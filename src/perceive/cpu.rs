@@ -284,6 +284,9 @@ impl FramePipeline {
                 let slot = rayon::current_thread_index().unwrap_or(0) % workers.len();
                 // Each thread locks its own slot: never contended, never
                 // poisoned but by a panic, whose buffers are reset anyway.
+                // What runs under the lock has no parallel loop of its own
+                // (one could steal another cluster onto this thread while
+                // the slot is held, and wait on it for ever).
                 let mut guard = workers[slot].lock().unwrap_or_else(|e| e.into_inner());
                 let (kept, scratch) = &mut *guard;
                 let kept: &[u32] = if cfg.no_cp_filter {
