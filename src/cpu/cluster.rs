@@ -117,14 +117,16 @@ pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Resul
 /// Points are bucketed by (voxel, tag) through an open-addressing hash table
 /// (voxels numbered in order of first appearance, each with its count, its
 /// first point and its points' bounding box). A voxel whose box has a
-/// diagonal under κr (every voxel, but for rounding at absurd scales) is
-/// *compact*: its points are one component outright, stood for in the
-/// union-find by its first point. Voxels are then ranked by (tag, z, y, x)
-/// and their points counting-sorted by rank, and every voxel is paired, in
-/// parallel, with its forward neighbours, found row by row by cursors that
-/// only move forward: boxes farther apart than κr are skipped; two compact
-/// voxels already under one root are skipped; otherwise points are tested
-/// until the first close pair (compact) or exhaustively (not compact).
+/// diagonal under κr (every narrow voxel, but for rounding at absurd scales)
+/// is *compact*: its points are one component outright, stood for in the
+/// union-find by its first point. A voxel of κr (the scattered path) is
+/// joined inside first, and is *whole* when its points then form one
+/// component (a compact voxel is whole). Voxels are then ranked by
+/// (tag, z, y, x) and their points counting-sorted by rank, and every voxel
+/// is paired, in parallel, with its forward neighbours, found row by row by
+/// cursors that only move forward: boxes farther apart than κr are skipped;
+/// two whole voxels already under one root are skipped, else joined on their
+/// first close pair; any other pair of voxels is tested exhaustively.
 #[derive(Default)]
 pub struct VoxelWork {
     /// The voxels of the first half of the points; the second half's,
