@@ -45,6 +45,33 @@ impl Rng {
     }
 }
 
+/// MHM's grid samples (normal, point) for `ns` samples: mostly one plane
+/// (normals of many lengths), some clutter, some invalid.
+pub fn mhm_samples(rng: &mut Rng, ns: usize) -> (Vec<glam::Vec4>, Vec<glam::Vec4>) {
+    use glam::Vec4;
+    (0..ns)
+        .map(|_| {
+            let r = rng.range(0.0, 1.0);
+            let (x, y) = (rng.range(-1.0, 1.0) as f32, rng.range(-1.0, 1.0) as f32);
+            if r < 0.1 {
+                (Vec4::ZERO, Vec4::ZERO)
+            } else if r < 0.3 {
+                (
+                    Vec4::new(rng.range(-1.0, 1.0) as f32, rng.range(-1.0, 1.0) as f32, -1.0, 1.0),
+                    Vec4::new(x, y, 1.2, 1.0),
+                )
+            } else {
+                let n =
+                    Vec4::new(0.05 * rng.range(-1.0, 1.0) as f32, 0.7, -0.7, 1.0) * (1.0 + rng.range(0.0, 50.0) as f32);
+                (
+                    Vec4::new(n.x, n.y, n.z, 1.0),
+                    Vec4::new(x, y, 1.0 + y + 0.01 * rng.range(-1.0, 1.0) as f32, 1.0),
+                )
+            }
+        })
+        .unzip()
+}
+
 /// Write both outputs of a failed comparison to `kernels_tests/failures/`
 /// (ignored by git) and return the folder, for the failure message.
 pub fn dump(name: &str, gpu: &[u8], cpu: &[u8]) -> PathBuf {

@@ -15,6 +15,7 @@ mod layout;
 mod mask_warp;
 mod mhm_group;
 mod mhm_normals;
+mod mhm_select;
 mod plane_filter;
 mod plane_fit;
 mod plane_solve;

@@ -7,9 +7,8 @@ use asparagus_vision::cpu;
 use asparagus_vision::gpu::kernel::{storage, storage_init, submit_and_read, uniform};
 use asparagus_vision::gpu::mhm_group::MhmGroup;
 use asparagus_vision::layout::MhmParams;
-use glam::Vec4;
 
-use crate::common::{gpu, Rng};
+use crate::common::{gpu, mhm_samples, Rng};
 
 #[test]
 fn gpu_counts_match_cpu() {
@@ -29,28 +28,7 @@ fn gpu_counts_match_cpu() {
             psi2: 0.03,
             ..Default::default()
         };
-        // Mostly one plane, some clutter, some invalid.
-        let (normals, samples): (Vec<Vec4>, Vec<Vec4>) = (0..ns)
-            .map(|_| {
-                let r = rng.range(0.0, 1.0);
-                let (x, y) = (rng.range(-1.0, 1.0) as f32, rng.range(-1.0, 1.0) as f32);
-                if r < 0.1 {
-                    (Vec4::ZERO, Vec4::ZERO)
-                } else if r < 0.3 {
-                    (
-                        Vec4::new(rng.range(-1.0, 1.0) as f32, rng.range(-1.0, 1.0) as f32, -1.0, 1.0),
-                        Vec4::new(x, y, 1.2, 1.0),
-                    )
-                } else {
-                    let n = Vec4::new(0.05 * rng.range(-1.0, 1.0) as f32, 0.7, -0.7, 1.0)
-                        * (1.0 + rng.range(0.0, 50.0) as f32);
-                    (
-                        Vec4::new(n.x, n.y, n.z, 1.0),
-                        Vec4::new(x, y, 1.0 + y + 0.01 * rng.range(-1.0, 1.0) as f32, 1.0),
-                    )
-                }
-            })
-            .unzip();
+        let (normals, samples) = mhm_samples(&mut rng, ns);
         let p = uniform(ctx, "p", &params);
         let nb = storage_init(ctx, "n", &normals);
         let sb = storage_init(ctx, "s", &samples);

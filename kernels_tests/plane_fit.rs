@@ -1,5 +1,6 @@
 //! plane_fit: the GPU's partial moments against the CPU twin's, and the
-//! solved planes. Tolerance: inlier counts identical (or explained by points
+//! solved planes, on every point and on every stride-th (MHM's subsample).
+//! Tolerance: inlier counts identical (or explained by points
 //! within 1e-6 m of the threshold); f32 sums within 1e-4 relative; planes
 //! from the partials within 1e-5 of the CPU backend's f64 reduction.
 
@@ -16,9 +17,18 @@ fn gpu_moments_match_cpu() {
     let ctx = gpu();
     let k = PlaneFit::new(ctx).unwrap();
     let mut rng = Rng::new(31);
-    for (case, n) in [1usize, 255, 257, 5000, 100_000].into_iter().enumerate() {
+    let cases = [
+        (1usize, 0u32),
+        (255, 0),
+        (257, 1),
+        (5000, 0),
+        (100_000, 0),
+        (100_000, 6),
+        (5000, 7),
+    ];
+    for (case, (all, stride)) in cases.into_iter().enumerate() {
         // Points near the plane z = 1 + 0.2 x - 0.1 y, plus outliers.
-        let pts: Vec<Vec4> = (0..n)
+        let cloud: Vec<Vec4> = (0..all)
             .map(|_| {
                 let (x, y) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
                 let z = 1.0 + 0.2 * x - 0.1 * y
@@ -30,6 +40,9 @@ fn gpu_moments_match_cpu() {
                 Vec4::new(x as f32, y as f32, z as f32, 1.0)
             })
             .collect();
+        // The points the kernel reads: every stride-th of the cloud.
+        let pts: Vec<Vec4> = cloud.iter().step_by(stride.max(1) as usize).copied().collect();
+        let n = pts.len();
         let nrm = glam::DVec3::new(0.2, -0.1, -1.0).normalize();
         let plane = [nrm.x as f32, nrm.y as f32, nrm.z as f32, (-nrm.z) as f32];
         let h = Hypothesis::from_plane(plane, 0.01);
@@ -38,11 +51,12 @@ fn gpu_moments_match_cpu() {
             "p",
             &PlaneFitParams {
                 n_points: n as u32,
+                stride,
                 ..Default::default()
             },
         );
         let hbuf = storage_init(ctx, "h", &[h]);
-        let points = storage_init(ctx, "pts", &pts);
+        let points = storage_init(ctx, "pts", &cloud);
         let parts_n = n.div_ceil(256);
         let parts = storage(ctx, "parts", parts_n as u64 * 48);
         let bg = k.kernel.bind_group(ctx, &[&pbuf, &hbuf, &points, &parts]);

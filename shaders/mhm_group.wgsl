@@ -21,20 +21,6 @@
 /// Members tested per invocation (keep in sync with src/gpu/mhm_group.rs::CHUNK).
 const CHUNK: u32 = 4096u;
 
-fn is_member(nc: vec4<f32>, sc: vec4<f32>, nm: vec4<f32>, sm: vec4<f32>) -> bool {
-    if nc.w <= 0.0 || nm.w <= 0.0 {
-        return false;
-    }
-    let dp = nc.x * nm.x + nc.y * nm.y + nc.z * nm.z;
-    let ncc = nc.x * nc.x + nc.y * nc.y + nc.z * nc.z;
-    let nmm = nm.x * nm.x + nm.y * nm.y + nm.z * nm.z;
-    if !(dp > 0.0 && dp * dp >= params.psi1 * params.psi1 * ncc * nmm) {
-        return false;
-    }
-    let e = nc.x * (sm.x - sc.x) + nc.y * (sm.y - sc.y) + nc.z * (sm.z - sc.z);
-    return e * e <= params.psi2 * params.psi2 * ncc;
-}
-
 @compute @workgroup_size(WG_SIZE)
 fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let n = params.n_cols * params.n_rows;
@@ -51,7 +37,7 @@ fn main(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(workgroup_id) wi
     let end = min(start + CHUNK, n);
     var count = 0u;
     for (var m = start; m < end; m = m + 1u) {
-        if is_member(nc, sc, normals[m], samples[m]) {
+        if mhm_is_member(params, nc, sc, normals[m], samples[m]) {
             count = count + 1u;
         }
     }

@@ -211,7 +211,7 @@ pub struct PlaneState {
     pub running: u32,
     /// Inliers of the final plane.
     pub inliers: u32,
-    /// Inliers of RANSAC's winning hypothesis.
+    /// Inliers of RANSAC's winning hypothesis (MHM: the size of l_max's group).
     pub hypothesis_inliers: u32,
 }
 shader_struct!(PlaneState in "plane_state" { plane, has_plane, running, inliers, hypothesis_inliers });
@@ -456,16 +456,17 @@ pub struct Moments {
 }
 shader_struct!(Moments in "plane_fit" { count, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz, _pad0, _pad1 });
 
-/// Uniform of `plane_fit`.
+/// Uniform of `plane_fit`: point `i < n_points` is `points[i * stride]`
+/// (`stride` 0 or 1: every point; MHM's refinement takes an even subsample).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct PlaneFitParams {
     pub n_points: u32,
-    pub _pad0: u32,
+    pub stride: u32,
     pub _pad1: u32,
     pub _pad2: u32,
 }
-shader_struct!(PlaneFitParams in "plane_fit" { n_points, _pad0, _pad1, _pad2 });
+shader_struct!(PlaneFitParams in "plane_fit" { n_points, stride, _pad1, _pad2 });
 
 /// Uniform of `plane_filter`: keep valid points outside the soil band
 /// −below ≤ a x + b y + c z + d ≤ above of a unit-normal plane (`mode` 1),

@@ -127,7 +127,7 @@ fn run_completes_against_the_galil_simulator_and_the_rails_model() {
     for k in ["detections", "confirmed", "targets", "frames"] {
         assert_eq!(cpu[k], gpu[k], "{k}: cpu {cpu} gpu {gpu}");
     }
-    // MHM on the GPU backend runs stage by stage (the GPU frame is RANSAC's).
+    // MHM on the GPU backend: the one-submission frame with MHM's kernels.
     let mhm = std::env::temp_dir().join(format!("asparagus-mhm-{}.toml", std::process::id()));
     std::fs::write(&mhm, "[soil]\nmethod = \"mhm\"\n").unwrap();
     let m = json(&[

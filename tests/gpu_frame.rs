@@ -1,8 +1,9 @@
 //! The GPU frame pipeline (`perceive::gpu::GpuFramePipeline`: one submission,
 //! one readback) against the CPU backend's (`perceive::cpu::FramePipeline`) on
 //! simulated field frames with range noise and flying pixels, for each kind
-//! of mask (boxes of this frame and of a pose 5 cm back), CP filter on and off; and the count of submissions and readbacks
-//! per frame. Runs on whatever adapter wgpu finds (lavapipe in CI); a
+//! of mask (boxes of this frame and of a pose 5 cm back), CP filter on and
+//! off, RANSAC and MHM; and the count of submissions and readbacks per frame
+//! with either. Runs on whatever adapter wgpu finds (lavapipe in CI); a
 //! missing adapter fails with the install hint.
 
 use std::collections::HashSet;
@@ -15,6 +16,7 @@ use asparagus_vision::perceive::cpu::FramePipeline;
 use asparagus_vision::perceive::gpu::{GpuFramePipeline, DEFAULT_MAX_CLUSTERS};
 use asparagus_vision::perceive::PerceiveConfig;
 use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
+use asparagus_vision::soil::PlaneMethod;
 use asparagus_vision::spear::SpearObservation;
 
 mod common;
@@ -55,8 +57,10 @@ fn unmatched(gpu: &[SpearObservation], cpu: &[SpearObservation], tol_m: f64) -> 
     lonely(gpu, cpu) + lonely(cpu, gpu)
 }
 
-#[test]
-fn gpu_frame_agrees_with_the_cpu_frame() {
+/// The two frames on `frames` simulated field frames, each under every mask,
+/// CP filter on and off, the soil plane by `method`: every frame within the
+/// tolerances below; returns (compared, exact, matched, total).
+fn agree_on_field_frames(method: PlaneMethod, frames: usize) -> (usize, usize, usize, usize) {
     let ctx = gpu();
     let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, 12).unwrap();
     let calib = sim::kinect_v2();
@@ -64,16 +68,18 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
     let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
     let spears: HashSet<u16> = simu.spear_labels();
     let (mut compared, mut exact, mut matched, mut total) = (0, 0, 0, 0);
+    let mut worst = (0f64, 0f64);
     for no_cp_filter in [false, true] {
-        let cfg = PerceiveConfig {
+        let mut cfg = PerceiveConfig {
             no_cp_filter,
             ..Default::default()
         }
         .for_field();
+        cfg.soil.method = method;
         let mut cpu = FramePipeline::new(&calib, &Default::default(), cfg.clone()).unwrap();
         let mut gpu =
             GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
-        for k in 0..6 {
+        for k in 0..frames {
             let frame = simu.frame(k * 11);
             let boxes = asparagus_vision::detect::sim::detector_boxes(&mut det, &frame, 3, 0.5).unwrap();
             let masks = [
@@ -98,11 +104,12 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
             for (m, mask) in masks.iter().enumerate() {
                 let want = cpu.run(&frame.depth, mask).unwrap().clone();
                 let got = gpu.run(&frame.depth, mask).unwrap();
-                let what = format!("cp filter {}, frame {k}, mask {m}", !no_cp_filter);
+                let what = format!("{method:?}, cp filter {}, frame {k}, mask {m}", !no_cp_filter);
                 let (Some(gp), Some(cp)) = (got.plane, want.plane) else {
                     panic!("{what}: plane gpu {:?} cpu {:?}", got.plane, want.plane);
                 };
                 let (angle, dd) = plane_gap(gp, cp);
+                worst = (worst.0.max(angle), worst.1.max(dd));
                 // f32 against f64 solves of the same inliers.
                 assert!(angle < 2e-5 && dd < 2e-5, "{what}: planes {gp:?} / {cp:?}");
                 // The residual and the clusters follow from the plane: a point
@@ -132,7 +139,10 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
                     assert_eq!(got.clusters, want.clusters, "{what}");
                     assert_eq!(got.spears.len(), want.spears.len(), "{what}");
                     for (g, c) in got.spears.iter().zip(&want.spears) {
-                        assert!(gap(g, c) <= 1e-4, "{what}: {g:?} / {c:?}");
+                        // A point at f32 rounding of a CP band's edge may fall
+                        // either way: the model then moves by that point.
+                        let tol = if g.n_points == c.n_points { 1e-4 } else { 1e-3 };
+                        assert!(gap(g, c) <= tol, "{what}: {g:?} / {c:?}");
                         assert_eq!(g.cluster_id, c.cluster_id, "{what}");
                         assert!(g.n_points.abs_diff(c.n_points) <= 1, "{what}: {g:?} / {c:?}");
                         assert_eq!(g.widths.len(), c.widths.len(), "{what}: {g:?} / {c:?}");
@@ -145,8 +155,18 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
             }
         }
     }
-    eprintln!("{compared} frames compared, {exact} with the same residual; {matched} of {total} spears matched");
-    assert_eq!(compared, 48);
+    eprintln!(
+        "{method:?}: {compared} frames compared, {exact} with the same residual; {matched} of {total} spears matched; \
+         planes apart by at most {:.1e} rad and {:.1e} m",
+        worst.0, worst.1
+    );
+    assert_eq!(compared, 8 * frames);
+    (compared, exact, matched, total)
+}
+
+#[test]
+fn gpu_frame_agrees_with_the_cpu_frame() {
+    let (compared, exact, matched, total) = agree_on_field_frames(PlaneMethod::Ransac, 6);
     // Most frames see the very same residual points, and nearly every spear
     // has its twin.
     assert!(
@@ -155,6 +175,21 @@ fn gpu_frame_agrees_with_the_cpu_frame() {
     );
     assert!(
         total >= 60 && matched * 100 >= total * 97,
+        "{matched} of {total} spears matched"
+    );
+}
+
+/// MHM in the one-submission frame (l_max, the members' plane and its
+/// refinement on the GPU) against the CPU frame's MHM (f64 fits).
+#[test]
+fn gpu_frame_agrees_with_the_cpu_frame_with_mhm() {
+    let (compared, exact, matched, total) = agree_on_field_frames(PlaneMethod::Mhm, 3);
+    assert!(
+        exact * 3 >= compared * 2,
+        "only {exact} of {compared} frames with the same residual"
+    );
+    assert!(
+        total >= 30 && matched * 100 >= total * 97,
         "{matched} of {total} spears matched"
     );
 }
@@ -204,8 +239,6 @@ fn one_submission_and_one_readback_per_frame() {
     let calib = sim::kinect_v2();
     let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
     let mut det = asparagus_vision::detect::sim::SimDetector::new("thesis").unwrap();
-    let cfg = PerceiveConfig::default().for_field();
-    let mut pipe = GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
     let frames: Vec<_> = (0..4).map(|k| simu.frame(k * 5)).collect();
     let boxes: Vec<_> = frames
         .iter()
@@ -217,23 +250,34 @@ fn one_submission_and_one_readback_per_frame() {
         margin: 4.0,
         shift: [0.0; 3],
     };
-    pipe.run(&frames[0].depth, &mask(0)).unwrap(); // the first frame uploads the table
-    let (s0, r0) = (ctx.submissions(), ctx.readbacks());
-    let mut spears = 0;
-    for f in 0..12 {
-        let out = pipe.run(&frames[f % 4].depth, &mask(f % 4)).unwrap();
-        spears += out.spears.len();
-        // Per-stage GPU times ride in the same readback where the adapter stamps.
-        let m = out.ms;
-        if ctx.timestamps {
-            assert!(m.cloud > 0.0 && m.plane > 0.0 && m.cluster > 0.0, "{m:?}");
-        } else {
-            assert_eq!(m, Default::default());
+    for method in [PlaneMethod::Ransac, PlaneMethod::Mhm] {
+        let mut cfg = PerceiveConfig::default().for_field();
+        cfg.soil.method = method;
+        let mut pipe =
+            GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg, DEFAULT_MAX_CLUSTERS).unwrap();
+        pipe.run(&frames[0].depth, &mask(0)).unwrap(); // the first frame uploads the table
+        let (s0, r0) = (ctx.submissions(), ctx.readbacks());
+        let mut spears = 0;
+        for f in 0..12 {
+            let out = pipe.run(&frames[f % 4].depth, &mask(f % 4)).unwrap();
+            assert!(out.plane.is_some(), "{method:?}, frame {f}: a plane");
+            spears += out.spears.len();
+            // Per-stage GPU times ride in the same readback where the adapter stamps.
+            let m = out.ms;
+            if ctx.timestamps {
+                assert!(m.cloud > 0.0 && m.plane > 0.0 && m.cluster > 0.0, "{m:?}");
+            } else {
+                assert_eq!(m, Default::default());
+            }
         }
+        assert_eq!(
+            ctx.submissions() - s0,
+            12,
+            "{method:?}: queue submissions over 12 frames"
+        );
+        assert_eq!(ctx.readbacks() - r0, 12, "{method:?}: readbacks over 12 frames");
+        assert!(spears > 0, "{method:?}: the frames found spears");
     }
-    assert_eq!(ctx.submissions() - s0, 12, "queue submissions over 12 frames");
-    assert_eq!(ctx.readbacks() - r0, 12, "readbacks over 12 frames");
-    assert!(spears > 0, "the frames found spears");
 }
 
 #[test]
@@ -272,14 +316,21 @@ fn bad_frames_are_errors_and_the_next_frame_still_runs() {
     let mut tiny = GpuFramePipeline::new(gpu(), &calib, &Default::default(), Default::default(), 2).unwrap();
     let e = tiny.run(&frame.depth, &BoxMask::None).unwrap_err().to_string();
     assert!(e.contains("clusters in one frame") && e.contains("at most 2"), "{e}");
-    // MHM is refused with the reason.
+    // An MHM sample grid over one dispatch row is refused at construction.
     let mut mhm = PerceiveConfig::default();
-    mhm.soil.method = asparagus_vision::soil::PlaneMethod::Mhm;
-    let e = GpuFramePipeline::new(gpu(), &calib, &Default::default(), mhm, 8)
+    mhm.soil.method = PlaneMethod::Mhm;
+    let huge = asparagus_vision::calib::CameraCalibration {
+        width: 4097,
+        height: 4096,
+        ..calib.clone()
+    };
+    mhm.soil.mhm.alpha = 1;
+    mhm.soil.mhm.beta = 1;
+    let e = GpuFramePipeline::new(gpu(), &huge, &Default::default(), mhm, 8)
         .err()
         .unwrap()
         .to_string();
-    assert!(e.contains("RANSAC"), "{e}");
+    assert!(e.contains("sample grid") && e.contains("alpha or beta"), "{e}");
 }
 
 /// A GPU fault at frame k (the device destroyed under the engine, as a lost

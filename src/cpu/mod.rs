@@ -8,6 +8,7 @@ pub mod depth_to_points;
 pub mod mask_warp;
 pub mod mhm_group;
 pub mod mhm_normals;
+pub mod mhm_select;
 pub mod plane_filter;
 pub mod plane_fit;
 pub mod plane_solve;

@@ -10,6 +10,7 @@ pub mod kernel;
 pub mod mask_warp;
 pub mod mhm_group;
 pub mod mhm_normals;
+pub mod mhm_select;
 pub mod plane_filter;
 pub mod plane_fit;
 pub mod plane_solve;

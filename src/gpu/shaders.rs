@@ -20,6 +20,8 @@ pub const SOURCES: &[(&str, &str)] = &[
     ("mhm_common", include_str!("../../shaders/mhm_common.wgsl")),
     ("mhm_group", include_str!("../../shaders/mhm_group.wgsl")),
     ("mhm_normals", include_str!("../../shaders/mhm_normals.wgsl")),
+    ("mhm_select", include_str!("../../shaders/mhm_select.wgsl")),
+    ("moments_reduce", include_str!("../../shaders/moments_reduce.wgsl")),
     ("plane_filter", include_str!("../../shaders/plane_filter.wgsl")),
     ("plane_fit", include_str!("../../shaders/plane_fit.wgsl")),
     ("plane_solve", include_str!("../../shaders/plane_solve.wgsl")),

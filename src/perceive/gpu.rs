@@ -1,10 +1,11 @@
 //! The GPU backend's whole frame (thesis Figure 3.14) as one command
-//! encoder, one queue submission and one readback (RANSAC only; MHM runs
-//! [`super::staged`]).
+//! encoder, one queue submission and one readback, with either plane finder.
 //!
-//! Stages as recorded: depth_to_points → plane_filter → ransac_hypotheses →
-//! ransac_score → plane_solve (consensus, `refine_rounds` × [plane_fit →
-//! solve], the final count) → residual → cluster_select + cluster →
+//! Stages as recorded: depth_to_points → the soil plane, by RANSAC
+//! (plane_filter → ransac_hypotheses → ransac_score → plane_solve:
+//! consensus, `refine_rounds` × [plane_fit → solve], the final count) or by
+//! MHM ([`mhm`]: mhm_normals → mhm_group → mhm_select → plane_solve, the
+//! same refinement on a subsample) → residual → cluster_select + cluster →
 //! cp_filter → spear_model. Counts only the GPU knows reach later kernels as
 //! copies into their uniforms and as indirect-dispatch arguments; the frame
 //! maps one staging buffer: a [`FrameReadback`] header, the kept clusters
@@ -22,6 +23,8 @@ use std::sync::Arc;
 use glam::Vec2;
 
 use std::mem::{offset_of, size_of};
+
+mod mhm;
 
 use super::{FrameOutput, PerceiveConfig};
 use crate::calib::CameraCalibration;
@@ -109,6 +112,8 @@ struct Buffers {
     bg_select: wgpu::BindGroup,
     bg_cp: wgpu::BindGroup,
     bg_model: wgpu::BindGroup,
+    /// The soil plane by MHM (`soil.method = "mhm"`), recorded in place of RANSAC's.
+    mhm: Option<mhm::MhmFrame>,
 }
 
 /// The GPU frame pipeline for one camera.
@@ -154,15 +159,11 @@ impl GpuFramePipeline {
         cfg: PerceiveConfig,
         max_clusters: u32,
     ) -> Result<Self> {
-        if cfg.soil.method != PlaneMethod::Ransac {
-            return Err(Error::Config(
-                "the one-submission GPU frame fits the soil plane by RANSAC; MHM runs stage by stage \
-                 (`soil.method = \"ransac\"`, or the CPU backend)"
-                    .into(),
-            ));
-        }
         calib.validate().map_err(Error::Config)?;
         cloud_cfg.validate()?;
+        if cfg.soil.method == PlaneMethod::Mhm {
+            mhm::MhmFrame::check(&cfg.soil.mhm, calib.width, calib.height)?;
+        }
         if !(cfg.cluster.tolerance > 0.0) {
             return Err(Error::Config(format!(
                 "cluster tolerance {} must be positive",
@@ -352,6 +353,23 @@ impl GpuFramePipeline {
                 k.cp.kernel
                     .bind_group(c, &[&cp_params, &rest, &labels, &extent, &pilots, &keep]);
             let bg_model = k.model.kernel.bind_group(c, &[&model_params, &rest, &labels, &spears]);
+            let mhm = match cfg.soil.method {
+                PlaneMethod::Ransac => None,
+                PlaneMethod::Mhm => Some(mhm::MhmFrame::new(
+                    c,
+                    &k.soil,
+                    &k.solve,
+                    &cfg.soil.mhm,
+                    (w, h),
+                    mhm::Shared {
+                        points: &cloud.points,
+                        partials: &partials,
+                        plane: &plane,
+                        state: &state,
+                        args: &score_args,
+                    },
+                )?),
+            };
             Ok(Buffers {
                 cloud,
                 valid,
@@ -388,6 +406,7 @@ impl GpuFramePipeline {
                 bg_select,
                 bg_cp,
                 bg_model,
+                mhm,
             })
         })??;
         Ok(GpuFramePipeline {
@@ -468,7 +487,6 @@ impl GpuFramePipeline {
         let (k, b) = (&self.k, &self.b);
         let ctx = &*self.ctx;
         let n = self.width * self.height;
-        let rc = &self.cfg.soil.ransac;
         let mut enc = ctx
             .device
             .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("frame") });
@@ -477,36 +495,11 @@ impl GpuFramePipeline {
         b.stamp(e, 0);
         k.cloud.dispatch(e, &b.cloud)?;
         b.stamp(e, 1);
-        // Section 3.3.5: RANSAC on the valid points, refined, all on the GPU.
-        k.soil.filter.dispatch(e, &b.valid)?;
-        // The valid count into each n_points (the first field of all three uniforms).
-        const _: () = assert!(offset_of!(RansacParams, n_points) == 0 && offset_of!(PlaneFitParams, n_points) == 0);
-        const _: () = assert!(offset_of!(PlaneSolveParams, n_points) == 0);
-        for dst in [&b.ransac_params, &b.fit_params, &b.solve_params] {
-            patch(e, &b.valid.total, 0, dst, 0, WORD);
+        // Section 3.3.4 (MHM) or 3.3.5 (RANSAC): the soil plane into `state`.
+        match &b.mhm {
+            Some(m) => m.record(e, &k.soil, &k.solve)?,
+            None => self.record_ransac(e)?,
         }
-        k.solve.kernel.dispatch(e, "args_main", &b.bg_solve, (1, 1, 1))?;
-        k.soil.hypotheses.dispatch(e, &b.bg_hyp, rc.hypotheses.max(1))?;
-        e.clear_buffer(&b.counts, 0, None);
-        e.clear_buffer(&b.costs, 0, None);
-        k.soil
-            .score
-            .kernel
-            .dispatch_indirect(e, "score", &b.bg_score, &b.score_args, 0)?;
-        k.soil.score.kernel.dispatch(e, "select_best", &b.bg_score, (1, 1, 1))?;
-        k.solve.kernel.dispatch(e, "start", &b.bg_solve, (1, 1, 1))?;
-        for _ in 0..rc.refine_rounds.max(1) {
-            k.soil
-                .fit
-                .kernel
-                .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, ARGS)?;
-            k.solve.kernel.dispatch(e, "solve", &b.bg_solve, (1, 1, 1))?;
-        }
-        k.soil
-            .fit
-            .kernel
-            .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, ARGS)?;
-        k.solve.kernel.dispatch(e, "finish", &b.bg_solve, (1, 1, 1))?;
         // The plane into the three uniforms that start with it.
         let plane = (offset_of!(PlaneState, plane) as u64, size_of::<[f32; 4]>() as u64);
         for (dst, at) in [
@@ -641,6 +634,42 @@ impl GpuFramePipeline {
             self.max_clusters as u64 * size_of::<SpearOut>() as u64,
         );
         Ok(enc)
+    }
+
+    /// RANSAC on the valid points, refined, all on the GPU (section 3.3.5).
+    fn record_ransac(&self, e: &mut wgpu::CommandEncoder) -> Result<()> {
+        let (k, b) = (&self.k, &self.b);
+        let rc = &self.cfg.soil.ransac;
+        k.soil.filter.dispatch(e, &b.valid)?;
+        // The valid count into each n_points (the first field of all three uniforms).
+        const _: () = assert!(offset_of!(RansacParams, n_points) == 0 && offset_of!(PlaneFitParams, n_points) == 0);
+        const _: () = assert!(offset_of!(PlaneSolveParams, n_points) == 0);
+        for dst in [&b.ransac_params, &b.fit_params, &b.solve_params] {
+            patch(e, &b.valid.total, 0, dst, 0, WORD);
+        }
+        k.solve.kernel.dispatch(e, "args_main", &b.bg_solve, (1, 1, 1))?;
+        k.soil.hypotheses.dispatch(e, &b.bg_hyp, rc.hypotheses.max(1))?;
+        e.clear_buffer(&b.counts, 0, None);
+        e.clear_buffer(&b.costs, 0, None);
+        k.soil
+            .score
+            .kernel
+            .dispatch_indirect(e, "score", &b.bg_score, &b.score_args, 0)?;
+        k.soil.score.kernel.dispatch(e, "select_best", &b.bg_score, (1, 1, 1))?;
+        k.solve.kernel.dispatch(e, "start", &b.bg_solve, (1, 1, 1))?;
+        for _ in 0..rc.refine_rounds.max(1) {
+            k.soil
+                .fit
+                .kernel
+                .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, ARGS)?;
+            k.solve.kernel.dispatch(e, "solve", &b.bg_solve, (1, 1, 1))?;
+        }
+        k.soil
+            .fit
+            .kernel
+            .dispatch_indirect(e, "main", &b.bg_fit, &b.valid.total, ARGS)?;
+        k.solve.kernel.dispatch(e, "finish", &b.bg_solve, (1, 1, 1))?;
+        Ok(())
     }
 
     /// What the last frame gave.

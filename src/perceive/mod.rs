@@ -3,10 +3,10 @@
 //!
 //! - [`cpu::FramePipeline`]: the CPU backend's whole frame, allocation-free;
 //! - [`gpu::GpuFramePipeline`]: the GPU backend's whole frame, one
-//!   submission and one readback (RANSAC);
+//!   submission and one readback (RANSAC or MHM);
 //! - [`staged::StagedPipeline`]: stage by stage, each stage on the backend
-//!   with its own submission (MHM on the GPU backend, and the reference the
-//!   two whole-frame paths are tested against).
+//!   with its own submission (the reference the two whole-frame paths are
+//!   tested against).
 //!
 //! The engine holds one [`Perceiver`]; none of these calls up into it.
 
@@ -23,7 +23,7 @@ use crate::cluster::ClusterConfig;
 use crate::error::Result;
 use crate::frame::DepthFrame;
 use crate::mask::BoxMask;
-use crate::soil::{PlaneMethod, SoilConfig};
+use crate::soil::SoilConfig;
 use crate::spear::{CpFilterConfig, SpearModelConfig, SpearObservation};
 
 /// The per-frame geometry's sections, as the perceivers take them.
@@ -72,17 +72,15 @@ pub struct FrameOutput {
     pub ms: StageTimes,
 }
 
-/// The one perceiver an engine holds, chosen by backend and plane method.
+/// The one perceiver an engine holds, chosen by backend.
 pub enum Perceiver {
     Cpu(Box<cpu::FramePipeline>),
     Gpu(Box<gpu::GpuFramePipeline>),
-    Staged(Box<staged::StagedPipeline>),
 }
 
 impl Perceiver {
-    /// The CPU frame on the CPU backend; on a GPU, the one-submission frame
-    /// with RANSAC and the staged path with MHM. `gpu_max_clusters` sizes the
-    /// GPU frame's readback (0: its default).
+    /// The CPU frame on the CPU backend, the one-submission frame on a GPU.
+    /// `gpu_max_clusters` sizes the GPU frame's readback (0: its default).
     pub fn new(
         backend: &Backend,
         calib: &CameraCalibration,
@@ -92,10 +90,13 @@ impl Perceiver {
     ) -> Result<Self> {
         Ok(match backend {
             Backend::Cpu => Perceiver::Cpu(Box::new(cpu::FramePipeline::new(calib, cloud, cfg)?)),
-            Backend::Gpu(ctx) if cfg.soil.method == PlaneMethod::Ransac => Perceiver::Gpu(Box::new(
-                gpu::GpuFramePipeline::new(ctx.clone(), calib, cloud, cfg, gpu_max_clusters)?,
-            )),
-            Backend::Gpu(_) => Perceiver::Staged(Box::new(staged::StagedPipeline::new(backend, calib, cloud, cfg)?)),
+            Backend::Gpu(ctx) => Perceiver::Gpu(Box::new(gpu::GpuFramePipeline::new(
+                ctx.clone(),
+                calib,
+                cloud,
+                cfg,
+                gpu_max_clusters,
+            )?)),
         })
     }
 
@@ -104,7 +105,6 @@ impl Perceiver {
         match self {
             Perceiver::Cpu(p) => p.run(depth, mask),
             Perceiver::Gpu(p) => p.run(depth, mask),
-            Perceiver::Staged(p) => p.run(depth, mask),
         }
     }
 
@@ -113,7 +113,6 @@ impl Perceiver {
         match self {
             Perceiver::Cpu(p) => p.output(),
             Perceiver::Gpu(p) => p.output(),
-            Perceiver::Staged(p) => p.output(),
         }
     }
 
@@ -136,7 +135,6 @@ impl Perceiver {
         match self {
             Perceiver::Cpu(_) => "the whole frame on the CPU",
             Perceiver::Gpu(_) => "the whole frame in one GPU submission",
-            Perceiver::Staged(_) => "stage by stage, one GPU submission per stage (MHM)",
         }
     }
 }

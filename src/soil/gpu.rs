@@ -12,7 +12,7 @@ use crate::cpu::plane_fit::MomentSums;
 use crate::error::Result;
 use crate::gpu::context::GpuContext;
 use crate::gpu::kernel::{storage, storage_init, submit_and_read, uniform};
-use crate::gpu::{mhm_group, mhm_normals, plane_filter, plane_fit, ransac_hypotheses, ransac_score};
+use crate::gpu::{mhm_group, mhm_normals, mhm_select, plane_filter, plane_fit, ransac_hypotheses, ransac_score};
 use crate::layout::{Hypothesis, Moments, PlaneFilterParams, PlaneFitParams};
 use crate::soil::{self, MhmConfig, PlaneFit, RansacConfig};
 
@@ -24,6 +24,7 @@ pub struct SoilKernels {
     pub fit: plane_fit::PlaneFit,
     pub normals: mhm_normals::MhmNormals,
     pub group: mhm_group::MhmGroup,
+    pub select: mhm_select::MhmSelect,
 }
 
 /// RANSAC's intermediate results, for the GPU-vs-CPU tests.
@@ -50,6 +51,7 @@ impl SoilKernels {
             fit: plane_fit::PlaneFit::new(ctx)?,
             normals: mhm_normals::MhmNormals::new(ctx)?,
             group: mhm_group::MhmGroup::new(ctx)?,
+            select: mhm_select::MhmSelect::new(ctx)?,
         })
     }
 
