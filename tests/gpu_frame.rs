@@ -280,6 +280,89 @@ fn one_submission_and_one_readback_per_frame() {
     }
 }
 
+/// Three frames in flight (each slot its own buffers, the oldest collected
+/// when all three are busy) give exactly the outputs of one frame at a time,
+/// with one submission and one readback per frame; a fourth submission while
+/// three are in flight and a bad frame are errors that leave the queue as it
+/// was.
+#[test]
+fn frames_in_flight_give_what_one_frame_at_a_time_gives() {
+    let ctx = gpu();
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 7, 8).unwrap();
+    let calib = sim::kinect_v2();
+    let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
+    let mut det = asparagus_vision::detect::sim::SimDetector::new("thesis").unwrap();
+    let frames: Vec<_> = (0..6).map(|k| simu.frame(k * 3)).collect();
+    let boxes: Vec<_> = frames
+        .iter()
+        .map(|f| asparagus_vision::detect::sim::detector_boxes(&mut det, f, 7, 0.94).unwrap())
+        .collect();
+    // Masks change from frame to frame: boxes, none, boxes from a shifted pose.
+    let mask = |i: usize| match i % 3 {
+        1 => BoxMask::None,
+        m => BoxMask::Boxes {
+            boxes: &boxes[i],
+            rgb_of: &rgb_of,
+            margin: 4.0,
+            shift: [0.0, -0.035 * m as f32 / 2.0, 0.0],
+        },
+    };
+    let untimed = |o: &asparagus_vision::perceive::FrameOutput| {
+        let mut o = o.clone();
+        o.ms = Default::default();
+        o
+    };
+    for method in [PlaneMethod::Ransac, PlaneMethod::Mhm] {
+        let mut cfg = PerceiveConfig::default().for_field();
+        cfg.soil.method = method;
+        let mut one = GpuFramePipeline::new(ctx.clone(), &calib, &Default::default(), cfg.clone(), 0).unwrap();
+        let want: Vec<_> = (0..frames.len())
+            .map(|i| untimed(one.run(&frames[i].depth, &mask(i)).unwrap()))
+            .collect();
+        let mut three =
+            GpuFramePipeline::with_frames_in_flight(ctx.clone(), &calib, &Default::default(), cfg, 0, 3).unwrap();
+        let (s0, r0) = (ctx.submissions(), ctx.readbacks());
+        let mut got = Vec::new();
+        let small = asparagus_vision::frame::DepthFrame::new(4, 4, vec![1000; 16]).unwrap();
+        for i in 0..frames.len() {
+            if i == 4 {
+                let e = three.submit(&small, &BoxMask::None).unwrap_err().to_string();
+                assert!(e.contains("4x4"), "{e}");
+            }
+            three.submit(&frames[i].depth, &mask(i)).unwrap();
+            if three.in_flight() == 3 {
+                let e = three.submit(&frames[0].depth, &BoxMask::None).unwrap_err().to_string();
+                assert!(e.contains("3 GPU frames are in flight"), "{e}");
+                got.push(untimed(three.collect().unwrap().unwrap()));
+            }
+        }
+        while let Some(o) = three.collect().unwrap() {
+            got.push(untimed(o));
+        }
+        assert_eq!(three.in_flight(), 0);
+        assert_eq!(got.len(), want.len(), "{method:?}");
+        for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+            assert_eq!(g, w, "{method:?}, frame {i}");
+        }
+        assert!(
+            want.iter().any(|o| !o.spears.is_empty()),
+            "{method:?}: the frames see spears"
+        );
+        let frames = frames.len() as u64;
+        assert_eq!(ctx.submissions() - s0, frames, "{method:?}: one submission per frame");
+        assert_eq!(ctx.readbacks() - r0, frames, "{method:?}: one readback per frame");
+        assert!(GpuFramePipeline::with_frames_in_flight(
+            ctx.clone(),
+            &calib,
+            &Default::default(),
+            Default::default(),
+            0,
+            5
+        )
+        .is_err());
+    }
+}
+
 #[test]
 fn bad_frames_are_errors_and_the_next_frame_still_runs() {
     let ctx = gpu();

@@ -7,6 +7,7 @@ use crate::config::Config;
 use crate::error::Result;
 use crate::frame::DepthFrame;
 use crate::mask::BoxMask;
+use crate::perceive::gpu::GpuFramePipeline;
 use crate::perceive::Perceiver;
 
 /// Frames for the whole-pipeline bench: `(camera, depth frames, boxes per
@@ -66,8 +67,11 @@ pub fn pipeline_frames(
 /// `pipeline` (the whole frame) and `pipeline/STAGE` (each stage's median).
 /// On the GPU backend the frame is `perceive::gpu::GpuFramePipeline`
 /// (upload, one submission, one readback of the spear models): the
-/// `pipeline` row is wall clock; the `pipeline/STAGE` rows are GPU
-/// timestamps, given where the adapter has timestamp queries.
+/// `pipeline` row is the latency, wall clock from upload to decoded
+/// readback, one frame at a time; `pipeline/in_flight_3` is the throughput,
+/// the wall clock between frames with three in flight; the
+/// `pipeline/STAGE` rows are GPU timestamps, given where the adapter has
+/// timestamp queries.
 pub fn bench_pipeline(cfg: &Config, backend: &Backend, width: u32, height: u32, iters: usize) -> Result<Vec<BenchRow>> {
     let (calib, frames, boxes) = pipeline_frames(width, height, 8)?;
     bench_pipeline_on(cfg, backend, &calib, &frames, boxes.as_ref(), iters)
@@ -91,7 +95,13 @@ pub fn bench_pipeline_on(
     }
     let mut stages: Vec<[f64; 5]> = Vec::with_capacity(iters + 8);
     let ecfg = cfg.engine();
-    let mut pipe = Perceiver::new(backend, calib, &ecfg.cloud, ecfg.perceive, ecfg.engine.gpu_max_clusters)?;
+    let mut pipe = Perceiver::new(
+        backend,
+        calib,
+        &ecfg.cloud,
+        ecfg.perceive.clone(),
+        ecfg.engine.gpu_max_clusters,
+    )?;
     let per_stage = match (&pipe, backend) {
         (Perceiver::Cpu(_), _) => true,
         (Perceiver::Gpu(_), Backend::Gpu(ctx)) => ctx.timestamps,
@@ -101,20 +111,11 @@ pub fn bench_pipeline_on(
     let whole = time_ms(frames.len(), iters, || {
         let i = k % frames.len();
         k += 1;
-        let mask = match boxes {
-            Some((b, rgb_of)) => BoxMask::Boxes {
-                boxes: &b[i],
-                rgb_of,
-                margin: 4.0,
-                shift: [0.0; 3],
-            },
-            None => BoxMask::None,
-        };
-        let m = pipe.run(&frames[i], &mask)?.ms;
+        let m = pipe.run(&frames[i], &mask_of(boxes, i))?.ms;
         stages.push([m.cloud, m.plane, m.residual, m.cluster, m.models]);
         Ok(())
     })?;
-    Ok(stage_rows(
+    let mut rows = stage_rows(
         backend.name(),
         backend.adapter(),
         (width, height),
@@ -122,7 +123,55 @@ pub fn bench_pipeline_on(
         whole,
         &stages,
         per_stage,
-    ))
+    );
+    drop(pipe);
+    if let Backend::Gpu(ctx) = backend {
+        // Throughput: frames submitted while the two before still compute.
+        let mut pipe = GpuFramePipeline::with_frames_in_flight(
+            ctx.clone(),
+            calib,
+            &ecfg.cloud,
+            ecfg.perceive,
+            ecfg.engine.gpu_max_clusters,
+            IN_FLIGHT,
+        )?;
+        let mut k = 0;
+        let spread = time_ms(frames.len(), iters, || {
+            let i = k % frames.len();
+            k += 1;
+            pipe.submit(&frames[i], &mask_of(boxes, i))?;
+            if pipe.in_flight() == IN_FLIGHT {
+                pipe.collect()?;
+            }
+            Ok(())
+        })?;
+        while pipe.collect()?.is_some() {}
+        rows.push(BenchRow::new(
+            &format!("pipeline/in_flight_{IN_FLIGHT}"),
+            backend.name(),
+            backend.adapter(),
+            (width, height),
+            iters,
+            spread,
+        ));
+    }
+    Ok(rows)
+}
+
+/// Frames in flight for the GPU's throughput row.
+const IN_FLIGHT: usize = 3;
+
+/// Frame `i`'s mask: its detector boxes, or none.
+fn mask_of<'a>(boxes: Option<&'a (Vec<Vec<glam::Vec4>>, Vec<glam::Vec2>)>, i: usize) -> BoxMask<'a> {
+    match boxes {
+        Some((b, rgb_of)) => BoxMask::Boxes {
+            boxes: &b[i],
+            rgb_of,
+            margin: 4.0,
+            shift: [0.0; 3],
+        },
+        None => BoxMask::None,
+    }
 }
 
 /// The `pipeline` row and, when `per_stage`, a `pipeline/STAGE` row per

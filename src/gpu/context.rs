@@ -286,22 +286,51 @@ impl GpuContext {
         len: usize,
         out: &mut Vec<T>,
     ) -> Result<()> {
-        out.clear();
-        let bytes = (len * std::mem::size_of::<T>()) as u64;
+        let pending = self.map_pending(staging, (len * std::mem::size_of::<T>()) as u64, None);
+        self.read_pending(pending, staging, out)
+    }
+
+    /// Ask for a `MAP_READ` buffer's first `bytes` once the work submitted so
+    /// far is done (counted as a readback), without waiting:
+    /// [`GpuContext::read_pending`] waits for `after` (the submission that
+    /// fills it; `None`: everything submitted) and copies it out.
+    pub fn map_pending(&self, staging: &wgpu::Buffer, bytes: u64, after: Option<wgpu::SubmissionIndex>) -> PendingRead {
         if bytes == 0 {
-            return Ok(());
+            return PendingRead { bytes, after, rx: None };
         }
         self.readbacks.fetch_add(1, Ordering::Relaxed);
-        let slice = staging.slice(..bytes);
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
+        staging.slice(..bytes).map_async(wgpu::MapMode::Read, move |r| {
             let _ = tx.send(r);
         });
-        self.wait()?;
+        PendingRead {
+            bytes,
+            after,
+            rx: Some(rx),
+        }
+    }
+
+    /// Wait for a [`PendingRead`] of `staging`, copy it into `out` (cleared
+    /// first) and unmap the buffer.
+    pub fn read_pending<T: bytemuck::Pod>(
+        &self,
+        pending: PendingRead,
+        staging: &wgpu::Buffer,
+        out: &mut Vec<T>,
+    ) -> Result<()> {
+        out.clear();
+        let Some(rx) = pending.rx else { return Ok(()) };
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: pending.after,
+                timeout: None,
+            })
+            .map_err(|e| Error::Gpu(format!("waiting for the queue: {e}")))?;
         rx.recv()
             .map_err(|_| Error::Gpu("readback: map callback never ran".into()))?
             .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
         {
+            let slice = staging.slice(..pending.bytes);
             let view = slice
                 .get_mapped_range()
                 .map_err(|e| Error::Gpu(format!("readback: {e}")))?;
@@ -310,6 +339,13 @@ impl GpuContext {
         staging.unmap();
         Ok(())
     }
+}
+
+/// A readback asked for by [`GpuContext::map_pending`] and not yet read.
+pub struct PendingRead {
+    bytes: u64,
+    after: Option<wgpu::SubmissionIndex>,
+    rx: Option<std::sync::mpsc::Receiver<std::result::Result<(), wgpu::BufferAsyncError>>>,
 }
 
 /// Workgroup grid for `n` items of a 1-D kernel: x at most 65,535 groups,

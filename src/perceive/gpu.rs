@@ -9,7 +9,9 @@
 //! cp_filter → spear_model. Counts only the GPU knows reach later kernels as
 //! copies into their uniforms and as indirect-dispatch arguments; the frame
 //! maps one staging buffer: a [`FrameReadback`] header, the kept clusters
-//! and the spear models. `docs/stages.md` walks through it;
+//! and the spear models. With frames in flight each frame has its own
+//! buffers (a `Slot`): `submit` records and submits frame N+1 while frame N
+//! computes, `collect` maps the oldest. `docs/stages.md` walks through it;
 //! `tests/gpu_frame.rs` counts submissions and readbacks and compares with
 //! the CPU frame.
 //!
@@ -18,6 +20,7 @@
 //! which uniform at which offset, which buffer carries which dispatch
 //! arguments), and it reads in one place.
 
+use std::collections::VecDeque;
 use std::sync::Arc;
 
 use glam::Vec2;
@@ -31,7 +34,7 @@ use crate::calib::CameraCalibration;
 use crate::cloud::CloudConfig;
 use crate::error::{Error, Result};
 use crate::frame::DepthFrame;
-use crate::gpu::context::{GpuContext, MAX_GROUPS_PER_DIM, WG_SIZE};
+use crate::gpu::context::{GpuContext, PendingRead, MAX_GROUPS_PER_DIM, WG_SIZE};
 use crate::gpu::kernel::{groups_1d, storage, storage_indirect, uniform};
 use crate::gpu::{
     cluster, cluster_select, cp_filter, depth_to_points, plane_filter, plane_solve, residual, spear_model,
@@ -49,6 +52,8 @@ use crate::spear::{SpearObservation, Widths};
 pub const DEFAULT_MAX_CLUSTERS: u32 = 256;
 /// Detector boxes a frame may carry.
 pub const MAX_BOXES: u32 = 1024;
+/// Frames a pipeline may hold in flight (each with its own buffers).
+pub const MAX_FRAMES_IN_FLIGHT: usize = 4;
 
 /// Where the readback's parts lie (bytes): the header's fields, then the clusters.
 const OFF_VALID: u64 = offset_of!(FrameReadback, valid) as u64;
@@ -116,6 +121,14 @@ struct Buffers {
     mhm: Option<mhm::MhmFrame>,
 }
 
+/// One frame's buffers, and its readback while the frame is in flight.
+struct Slot {
+    b: Buffers,
+    /// The depth → RGB table this slot's `rgb_of` holds.
+    rgb_table: Vec<Vec2>,
+    pending: Option<PendingRead>,
+}
+
 /// The GPU frame pipeline for one camera.
 pub struct GpuFramePipeline {
     pub cfg: PerceiveConfig,
@@ -124,9 +137,12 @@ pub struct GpuFramePipeline {
     height: u32,
     max_clusters: u32,
     k: Kernels,
-    b: Buffers,
+    /// One set of buffers per frame in flight, used in turn.
+    slots: Vec<Slot>,
+    /// The slot the next frame goes into, and the slots in flight, oldest first.
+    next: usize,
+    in_flight: VecDeque<usize>,
     residual: ResidualParams,
-    rgb_table: Vec<Vec2>,
     bits: Vec<u32>,
     /// The readback's words and the clusters' order, reused frame after frame.
     words: Vec<u32>,
@@ -151,7 +167,8 @@ impl Buffers {
 impl GpuFramePipeline {
     /// Compile every kernel and allocate every buffer for `calib`'s frames;
     /// `max_clusters` bounds the clusters a frame keeps (0: the default,
-    /// [`DEFAULT_MAX_CLUSTERS`]; a frame with more is an error naming both numbers).
+    /// [`DEFAULT_MAX_CLUSTERS`]; a frame with more is an error naming both
+    /// numbers). One frame at a time: [`GpuFramePipeline::run`].
     pub fn new(
         ctx: Arc<GpuContext>,
         calib: &CameraCalibration,
@@ -159,6 +176,26 @@ impl GpuFramePipeline {
         cfg: PerceiveConfig,
         max_clusters: u32,
     ) -> Result<Self> {
+        Self::with_frames_in_flight(ctx, calib, cloud_cfg, cfg, max_clusters, 1)
+    }
+
+    /// [`GpuFramePipeline::new`] with buffers for `frames_in_flight` frames
+    /// (1 to [`MAX_FRAMES_IN_FLIGHT`]): [`GpuFramePipeline::submit`] records and
+    /// submits a frame while earlier ones still compute, and
+    /// [`GpuFramePipeline::collect`] reads the oldest back.
+    pub fn with_frames_in_flight(
+        ctx: Arc<GpuContext>,
+        calib: &CameraCalibration,
+        cloud_cfg: &CloudConfig,
+        cfg: PerceiveConfig,
+        max_clusters: u32,
+        frames_in_flight: usize,
+    ) -> Result<Self> {
+        if !(1..=MAX_FRAMES_IN_FLIGHT).contains(&frames_in_flight) {
+            return Err(Error::Config(format!(
+                "{frames_in_flight} GPU frames in flight: 1 to {MAX_FRAMES_IN_FLIGHT}"
+            )));
+        }
         calib.validate().map_err(Error::Config)?;
         cloud_cfg.validate()?;
         if cfg.soil.method == PlaneMethod::Mhm {
@@ -189,9 +226,7 @@ impl GpuFramePipeline {
             model: spear_model::SpearModel::new(c)?,
         };
         let rays = calib.ray_table();
-        let cloud = k.cloud.buffers(c, w, h)?;
-        cloud.write_rays(c, &rays)?;
-        cloud.write_params(c, &cloud_cfg.params(&rays))?;
+        let cloud_params = cloud_cfg.params(&rays);
         let rc = &cfg.soil.ransac;
         let hyps = rc.hypotheses.max(1);
         let cp_bands = cfg.cp_filter.bands.clamp(1, 256) as u32;
@@ -202,213 +237,224 @@ impl GpuFramePipeline {
             ..Default::default()
         }
         .with_camera(calib);
-        let b = c.scoped("allocating the GPU frame pipeline", || -> Result<Buffers> {
-            let valid = k.soil.filter.buffers(
-                c,
-                &PlaneFilterParams {
-                    mode: 0,
-                    n_points: n,
-                    ..Default::default()
-                },
-                &cloud.points,
-            );
-            let ransac_params = uniform(c, "frame ransac params", &soil::ransac_params(rc, 0));
-            let fit_params = uniform(c, "frame plane_fit params", &PlaneFitParams::default());
-            let solve_params = uniform(
-                c,
-                "frame plane_solve params",
-                &PlaneSolveParams {
-                    n_samples: rc.sample_points,
-                    n_hypotheses: hyps,
-                    threshold: rc.threshold,
-                    min_inlier_fraction: rc.min_inlier_fraction,
-                    ..Default::default()
-                },
-            );
-            let hyp = storage(c, "frame hypotheses", hyps as u64 * 48);
-            let counts = storage(c, "frame counts", hyps as u64 * 4);
-            let costs = storage(c, "frame costs", hyps as u64 * 4);
-            let best = storage(c, "frame best", 16);
-            let plane = storage(c, "frame plane", size_of::<Hypothesis>() as u64);
-            let partials = storage(
-                c,
-                "frame partials",
-                n.div_ceil(WG_SIZE) as u64 * size_of::<Moments>() as u64,
-            );
-            let state = storage(c, "frame plane state", size_of::<PlaneState>() as u64);
-            let score_args = storage_indirect(c, "frame score args", TOTAL);
-            let residual_params = uniform(c, "frame residual params", &residual_p);
-            let rgb_of = storage(c, "frame rgb_of", n as u64 * 8);
-            let boxes = storage(c, "frame boxes", MAX_BOXES as u64 * 16);
-            let bits = storage(c, "frame bits", n.div_ceil(32) as u64 * 4);
-            let rest = storage(c, "frame residual points", n as u64 * 16);
-            let rest_groups = storage(c, "frame residual groups", n.div_ceil(256) as u64 * 4);
-            let rest_total = storage_indirect(c, "frame residual total", TOTAL);
-            let table = (2 * n).max(1024).next_power_of_two();
-            let cluster_params = uniform(
-                c,
-                "frame cluster params",
-                &ClusterParams {
-                    table_size: table,
-                    r2: cfg.cluster.tolerance * cfg.cluster.tolerance,
-                    inv_edge: 1.0 / (cfg.cluster.tolerance * crate::cpu::cluster::VOXEL_FRACTION),
-                    ..Default::default()
-                },
-            );
-            let keys = storage(c, "frame cluster keys", table as u64 * 4);
-            let slots = storage(c, "frame cluster slots", 4 * table as u64 * 4);
-            let aux = storage(c, "frame cluster aux", 2 * n as u64 * 4);
-            let uf = storage(c, "frame cluster uf", 2 * n as u64 * 4);
-            let stats = storage(c, "frame cluster stats", 16);
-            let select_params = uniform(
-                c,
-                "frame select params",
-                &ClusterSelectParams {
-                    n_points: 0,
-                    min_size: cfg.cluster.min_size.min(u32::MAX as usize) as u32,
-                    max_size: cfg.cluster.max_size.min(u32::MAX as usize) as u32,
-                    max_clusters,
-                    table_capacity: table,
-                    ..Default::default()
-                },
-            );
-            let select_groups = storage(c, "frame select groups", n.div_ceil(256) as u64 * 4);
-            let clusters = storage(c, "frame clusters", max_clusters as u64 * 8);
-            let labels = storage(c, "frame labels", n as u64 * 4);
-            let keep = storage(c, "frame keep", n as u64 * 4);
-            let info = storage_indirect(c, "frame cluster info", INFO);
-            let cp_params = uniform(c, "frame cp params", &cfg.cp_filter.params([0.0; 4], 0, 0));
-            let extent = storage(c, "frame cp extent", 2 * max_clusters as u64 * 4);
-            let pilots = storage(
-                c,
-                "frame cp pilots",
-                (cp_filter::PILOT_WORDS as u64) * max_clusters as u64 * cp_bands as u64 * 4,
-            );
-            let model_params = uniform(c, "frame model params", &cfg.model.params([0.0; 4], 0, 0));
-            let spear_bytes = max_clusters as u64 * size_of::<SpearOut>() as u64;
-            let spears = storage(c, "frame spears", spear_bytes);
-            let staging = c.device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("frame readback"),
-                size: OFF_CLUSTERS + max_clusters as u64 * 8 + spear_bytes + STAMPS as u64 * 8,
-                usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-                mapped_at_creation: false,
-            });
-            let timestamps = c.timestamps.then(|| {
-                let qs = c.device.create_query_set(&wgpu::QuerySetDescriptor {
-                    label: Some("frame stage timestamps"),
-                    ty: wgpu::QueryType::Timestamp,
-                    count: STAMPS,
-                });
-                let resolve = c.device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("frame timestamps"),
-                    size: STAMPS as u64 * 8,
-                    usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+        let mut slots = Vec::with_capacity(frames_in_flight);
+        for _ in 0..frames_in_flight {
+            let cloud = k.cloud.buffers(c, w, h)?;
+            cloud.write_rays(c, &rays)?;
+            cloud.write_params(c, &cloud_params)?;
+            let b = c.scoped("allocating the GPU frame pipeline", || -> Result<Buffers> {
+                let valid = k.soil.filter.buffers(
+                    c,
+                    &PlaneFilterParams {
+                        mode: 0,
+                        n_points: n,
+                        ..Default::default()
+                    },
+                    &cloud.points,
+                );
+                let ransac_params = uniform(c, "frame ransac params", &soil::ransac_params(rc, 0));
+                let fit_params = uniform(c, "frame plane_fit params", &PlaneFitParams::default());
+                let solve_params = uniform(
+                    c,
+                    "frame plane_solve params",
+                    &PlaneSolveParams {
+                        n_samples: rc.sample_points,
+                        n_hypotheses: hyps,
+                        threshold: rc.threshold,
+                        min_inlier_fraction: rc.min_inlier_fraction,
+                        ..Default::default()
+                    },
+                );
+                let hyp = storage(c, "frame hypotheses", hyps as u64 * 48);
+                let counts = storage(c, "frame counts", hyps as u64 * 4);
+                let costs = storage(c, "frame costs", hyps as u64 * 4);
+                let best = storage(c, "frame best", 16);
+                let plane = storage(c, "frame plane", size_of::<Hypothesis>() as u64);
+                let partials = storage(
+                    c,
+                    "frame partials",
+                    n.div_ceil(WG_SIZE) as u64 * size_of::<Moments>() as u64,
+                );
+                let state = storage(c, "frame plane state", size_of::<PlaneState>() as u64);
+                let score_args = storage_indirect(c, "frame score args", TOTAL);
+                let residual_params = uniform(c, "frame residual params", &residual_p);
+                let rgb_of = storage(c, "frame rgb_of", n as u64 * 8);
+                let boxes = storage(c, "frame boxes", MAX_BOXES as u64 * 16);
+                let bits = storage(c, "frame bits", n.div_ceil(32) as u64 * 4);
+                let rest = storage(c, "frame residual points", n as u64 * 16);
+                let rest_groups = storage(c, "frame residual groups", n.div_ceil(256) as u64 * 4);
+                let rest_total = storage_indirect(c, "frame residual total", TOTAL);
+                let table = (2 * n).max(1024).next_power_of_two();
+                let cluster_params = uniform(
+                    c,
+                    "frame cluster params",
+                    &ClusterParams {
+                        table_size: table,
+                        r2: cfg.cluster.tolerance * cfg.cluster.tolerance,
+                        inv_edge: 1.0 / (cfg.cluster.tolerance * crate::cpu::cluster::VOXEL_FRACTION),
+                        ..Default::default()
+                    },
+                );
+                let keys = storage(c, "frame cluster keys", table as u64 * 4);
+                let slots = storage(c, "frame cluster slots", 4 * table as u64 * 4);
+                let aux = storage(c, "frame cluster aux", 2 * n as u64 * 4);
+                let uf = storage(c, "frame cluster uf", 2 * n as u64 * 4);
+                let stats = storage(c, "frame cluster stats", 16);
+                let select_params = uniform(
+                    c,
+                    "frame select params",
+                    &ClusterSelectParams {
+                        n_points: 0,
+                        min_size: cfg.cluster.min_size.min(u32::MAX as usize) as u32,
+                        max_size: cfg.cluster.max_size.min(u32::MAX as usize) as u32,
+                        max_clusters,
+                        table_capacity: table,
+                        ..Default::default()
+                    },
+                );
+                let select_groups = storage(c, "frame select groups", n.div_ceil(256) as u64 * 4);
+                let clusters = storage(c, "frame clusters", max_clusters as u64 * 8);
+                let labels = storage(c, "frame labels", n as u64 * 4);
+                let keep = storage(c, "frame keep", n as u64 * 4);
+                let info = storage_indirect(c, "frame cluster info", INFO);
+                let cp_params = uniform(c, "frame cp params", &cfg.cp_filter.params([0.0; 4], 0, 0));
+                let extent = storage(c, "frame cp extent", 2 * max_clusters as u64 * 4);
+                let pilots = storage(
+                    c,
+                    "frame cp pilots",
+                    (cp_filter::PILOT_WORDS as u64) * max_clusters as u64 * cp_bands as u64 * 4,
+                );
+                let model_params = uniform(c, "frame model params", &cfg.model.params([0.0; 4], 0, 0));
+                let spear_bytes = max_clusters as u64 * size_of::<SpearOut>() as u64;
+                let spears = storage(c, "frame spears", spear_bytes);
+                let staging = c.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("frame readback"),
+                    size: OFF_CLUSTERS + max_clusters as u64 * 8 + spear_bytes + STAMPS as u64 * 8,
+                    usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 });
-                (qs, resolve)
-            });
-            let pts = &valid.out_points;
-            let bg_hyp = k.soil.hypotheses.kernel.bind_group(c, &[&ransac_params, pts, &hyp]);
-            let bg_score = k
-                .soil
-                .score
-                .kernel
-                .bind_group(c, &[&ransac_params, pts, &hyp, &counts, &costs, &best, &plane]);
-            let bg_fit = k.soil.fit.kernel.bind_group(c, &[&fit_params, &plane, pts, &partials]);
-            let bg_solve = k
-                .solve
-                .kernel
-                .bind_group(c, &[&solve_params, &best, &partials, &plane, &state, &score_args]);
-            let bg_residual = k.residual.kernel.bind_group(
-                c,
-                &[
-                    &residual_params,
-                    &cloud.points,
-                    &rgb_of,
-                    &boxes,
-                    &bits,
-                    &rest,
-                    &rest_groups,
-                    &rest_total,
-                ],
-            );
-            let bg_cluster = k
-                .cluster
-                .kernel
-                .bind_group(c, &[&cluster_params, &rest, &keys, &slots, &aux, &uf, &stats]);
-            let bg_select = k.select.kernel.bind_group(
-                c,
-                &[
-                    &select_params,
-                    &rest,
-                    &uf,
-                    &select_groups,
-                    &clusters,
-                    &labels,
-                    &keep,
-                    &info,
-                ],
-            );
-            let bg_cp =
-                k.cp.kernel
-                    .bind_group(c, &[&cp_params, &rest, &labels, &extent, &pilots, &keep]);
-            let bg_model = k.model.kernel.bind_group(c, &[&model_params, &rest, &labels, &spears]);
-            let mhm = match cfg.soil.method {
-                PlaneMethod::Ransac => None,
-                PlaneMethod::Mhm => Some(mhm::MhmFrame::new(
+                let timestamps = c.timestamps.then(|| {
+                    let qs = c.device.create_query_set(&wgpu::QuerySetDescriptor {
+                        label: Some("frame stage timestamps"),
+                        ty: wgpu::QueryType::Timestamp,
+                        count: STAMPS,
+                    });
+                    let resolve = c.device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("frame timestamps"),
+                        size: STAMPS as u64 * 8,
+                        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                        mapped_at_creation: false,
+                    });
+                    (qs, resolve)
+                });
+                let pts = &valid.out_points;
+                let bg_hyp = k.soil.hypotheses.kernel.bind_group(c, &[&ransac_params, pts, &hyp]);
+                let bg_score = k
+                    .soil
+                    .score
+                    .kernel
+                    .bind_group(c, &[&ransac_params, pts, &hyp, &counts, &costs, &best, &plane]);
+                let bg_fit = k.soil.fit.kernel.bind_group(c, &[&fit_params, &plane, pts, &partials]);
+                let bg_solve = k
+                    .solve
+                    .kernel
+                    .bind_group(c, &[&solve_params, &best, &partials, &plane, &state, &score_args]);
+                let bg_residual = k.residual.kernel.bind_group(
                     c,
-                    &k.soil,
-                    &k.solve,
-                    &cfg.soil.mhm,
-                    (w, h),
-                    mhm::Shared {
-                        points: &cloud.points,
-                        partials: &partials,
-                        plane: &plane,
-                        state: &state,
-                        args: &score_args,
-                    },
-                )?),
-            };
-            Ok(Buffers {
-                cloud,
-                valid,
-                ransac_params,
-                fit_params,
-                solve_params,
-                counts,
-                costs,
-                state,
-                score_args,
-                residual_params,
-                rgb_of,
-                boxes,
-                bits,
-                rest_total,
-                cluster_params,
-                keys,
-                slots,
-                stats,
-                select_params,
-                clusters,
-                info,
-                cp_params,
-                model_params,
-                spears,
-                staging,
-                timestamps,
-                bg_hyp,
-                bg_score,
-                bg_fit,
-                bg_solve,
-                bg_residual,
-                bg_cluster,
-                bg_select,
-                bg_cp,
-                bg_model,
-                mhm,
-            })
-        })??;
+                    &[
+                        &residual_params,
+                        &cloud.points,
+                        &rgb_of,
+                        &boxes,
+                        &bits,
+                        &rest,
+                        &rest_groups,
+                        &rest_total,
+                    ],
+                );
+                let bg_cluster = k
+                    .cluster
+                    .kernel
+                    .bind_group(c, &[&cluster_params, &rest, &keys, &slots, &aux, &uf, &stats]);
+                let bg_select = k.select.kernel.bind_group(
+                    c,
+                    &[
+                        &select_params,
+                        &rest,
+                        &uf,
+                        &select_groups,
+                        &clusters,
+                        &labels,
+                        &keep,
+                        &info,
+                    ],
+                );
+                let bg_cp =
+                    k.cp.kernel
+                        .bind_group(c, &[&cp_params, &rest, &labels, &extent, &pilots, &keep]);
+                let bg_model = k.model.kernel.bind_group(c, &[&model_params, &rest, &labels, &spears]);
+                let mhm = match cfg.soil.method {
+                    PlaneMethod::Ransac => None,
+                    PlaneMethod::Mhm => Some(mhm::MhmFrame::new(
+                        c,
+                        &k.soil,
+                        &k.solve,
+                        &cfg.soil.mhm,
+                        (w, h),
+                        mhm::Shared {
+                            points: &cloud.points,
+                            partials: &partials,
+                            plane: &plane,
+                            state: &state,
+                            args: &score_args,
+                        },
+                    )?),
+                };
+                Ok(Buffers {
+                    cloud,
+                    valid,
+                    ransac_params,
+                    fit_params,
+                    solve_params,
+                    counts,
+                    costs,
+                    state,
+                    score_args,
+                    residual_params,
+                    rgb_of,
+                    boxes,
+                    bits,
+                    rest_total,
+                    cluster_params,
+                    keys,
+                    slots,
+                    stats,
+                    select_params,
+                    clusters,
+                    info,
+                    cp_params,
+                    model_params,
+                    spears,
+                    staging,
+                    timestamps,
+                    bg_hyp,
+                    bg_score,
+                    bg_fit,
+                    bg_solve,
+                    bg_residual,
+                    bg_cluster,
+                    bg_select,
+                    bg_cp,
+                    bg_model,
+                    mhm,
+                })
+            })??;
+            slots.push(Slot {
+                b,
+                rgb_table: Vec::new(),
+                pending: None,
+            });
+        }
         Ok(GpuFramePipeline {
             cfg,
             ctx,
@@ -416,9 +462,10 @@ impl GpuFramePipeline {
             height: h,
             max_clusters,
             k,
-            b,
+            slots,
+            next: 0,
+            in_flight: VecDeque::with_capacity(frames_in_flight),
             residual: residual_p,
-            rgb_table: Vec::new(),
             bits: Vec::with_capacity(n.div_ceil(32) as usize),
             words: Vec::new(),
             order: Vec::with_capacity(max_clusters as usize),
@@ -434,10 +481,11 @@ impl GpuFramePipeline {
         &self.ctx
     }
 
-    /// Upload the frame's mask and set the residual uniform's mask fields.
-    fn write_mask(&mut self, mask: &BoxMask) -> Result<()> {
+    /// Upload the frame's mask into slot `s` and set its residual uniform's mask fields.
+    fn write_mask(&mut self, s: usize, mask: &BoxMask) -> Result<()> {
         let n = (self.width * self.height) as usize;
         let ctx = &*self.ctx;
+        let slot = &mut self.slots[s];
         mask.check(n)?;
         let (mode, n_boxes, margin) = match mask {
             BoxMask::None => (0, 0, 0.0),
@@ -445,7 +493,7 @@ impl GpuFramePipeline {
                 let keep = truth_label_keep(labels, spears, self.width as usize, self.height as usize);
                 crate::cpu::residual::pack_bits(keep, &mut self.bits);
                 ctx.queue
-                    .write_buffer(&self.b.bits, 0, bytemuck::cast_slice(&self.bits));
+                    .write_buffer(&slot.b.bits, 0, bytemuck::cast_slice(&self.bits));
                 (2, 0, 0.0)
             }
             BoxMask::Boxes {
@@ -461,14 +509,14 @@ impl GpuFramePipeline {
                     )));
                 }
                 // The table changes with the homography only: upload it when it differs.
-                if self.rgb_table.as_slice() != &rgb_of[..n] {
-                    self.rgb_table.clear();
-                    self.rgb_table.extend_from_slice(&rgb_of[..n]);
+                if slot.rgb_table.as_slice() != &rgb_of[..n] {
+                    slot.rgb_table.clear();
+                    slot.rgb_table.extend_from_slice(&rgb_of[..n]);
                     ctx.queue
-                        .write_buffer(&self.b.rgb_of, 0, bytemuck::cast_slice(&self.rgb_table));
+                        .write_buffer(&slot.b.rgb_of, 0, bytemuck::cast_slice(&slot.rgb_table));
                 }
                 if !boxes.is_empty() {
-                    ctx.queue.write_buffer(&self.b.boxes, 0, bytemuck::cast_slice(boxes));
+                    ctx.queue.write_buffer(&slot.b.boxes, 0, bytemuck::cast_slice(boxes));
                 }
                 self.residual.set_shift(*shift);
                 (1, boxes.len() as u32, *margin)
@@ -478,13 +526,13 @@ impl GpuFramePipeline {
         self.residual.n_boxes = n_boxes;
         self.residual.margin = margin;
         ctx.queue
-            .write_buffer(&self.b.residual_params, 0, bytemuck::bytes_of(&self.residual));
+            .write_buffer(&slot.b.residual_params, 0, bytemuck::bytes_of(&self.residual));
         Ok(())
     }
 
-    /// Record the whole frame into one encoder.
-    fn record(&self) -> Result<wgpu::CommandEncoder> {
-        let (k, b) = (&self.k, &self.b);
+    /// Record the whole frame into one encoder, on slot `s`'s buffers.
+    fn record(&self, s: usize) -> Result<wgpu::CommandEncoder> {
+        let (k, b) = (&self.k, &self.slots[s].b);
         let ctx = &*self.ctx;
         let n = self.width * self.height;
         let mut enc = ctx
@@ -498,7 +546,7 @@ impl GpuFramePipeline {
         // Section 3.3.4 (MHM) or 3.3.5 (RANSAC): the soil plane into `state`.
         match &b.mhm {
             Some(m) => m.record(e, &k.soil, &k.solve)?,
-            None => self.record_ransac(e)?,
+            None => self.record_ransac(e, b)?,
         }
         // The plane into the three uniforms that start with it.
         let plane = (offset_of!(PlaneState, plane) as u64, size_of::<[f32; 4]>() as u64);
@@ -637,8 +685,8 @@ impl GpuFramePipeline {
     }
 
     /// RANSAC on the valid points, refined, all on the GPU (section 3.3.5).
-    fn record_ransac(&self, e: &mut wgpu::CommandEncoder) -> Result<()> {
-        let (k, b) = (&self.k, &self.b);
+    fn record_ransac(&self, e: &mut wgpu::CommandEncoder, b: &Buffers) -> Result<()> {
+        let k = &self.k;
         let rc = &self.cfg.soil.ransac;
         k.soil.filter.dispatch(e, &b.valid)?;
         // The valid count into each n_points (the first field of all three uniforms).
@@ -677,9 +725,36 @@ impl GpuFramePipeline {
         &self.out
     }
 
-    /// One frame: upload, one submission, one readback.
+    /// One frame: upload, one submission, one readback (after the frames
+    /// still in flight, whose outputs are dropped).
     pub fn run(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<&FrameOutput> {
-        if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.b.cloud.len() {
+        while !self.in_flight.is_empty() {
+            let _ = self.collect();
+        }
+        self.submit(depth, mask)?;
+        match self.collect()? {
+            Some(out) => Ok(out),
+            None => Err(Error::Gpu("the submitted frame is not in flight".into())),
+        }
+    }
+
+    /// Frames submitted and not yet collected.
+    pub fn in_flight(&self) -> usize {
+        self.in_flight.len()
+    }
+
+    /// Upload a frame and submit it (one submission) without waiting for
+    /// it; an error when every slot is in flight ([`GpuFramePipeline::collect`]
+    /// one first). A bad frame or mask is an error and nothing is submitted.
+    pub fn submit(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<()> {
+        if self.in_flight.len() == self.slots.len() {
+            return Err(Error::Frame(format!(
+                "{} GPU frames are in flight: collect one before submitting another",
+                self.slots.len()
+            )));
+        }
+        let s = self.next;
+        if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.slots[s].b.cloud.len() {
             return Err(Error::Frame(format!(
                 "depth frame is {}x{} ({} samples) but the calibration is for {}x{}",
                 depth.width,
@@ -689,19 +764,37 @@ impl GpuFramePipeline {
                 self.height
             )));
         }
-        self.write_mask(mask)?;
-        self.b.cloud.write_depth(&self.ctx, &depth.data)?;
+        self.write_mask(s, mask)?;
+        self.slots[s].b.cloud.write_depth(&self.ctx, &depth.data)?;
         let ctx = self.ctx.clone();
-        let enc = ctx.scoped("recording the frame", || self.record())??;
-        ctx.scoped("submitting the frame", || ctx.submit(enc.finish()))?;
+        let enc = ctx.scoped("recording the frame", || self.record(s))??;
+        let index = ctx.scoped("submitting the frame", || ctx.submit(enc.finish()))?;
+        let staging = &self.slots[s].b.staging;
+        self.slots[s].pending = Some(ctx.map_pending(staging, staging.size(), Some(index)));
+        self.in_flight.push_back(s);
+        self.next = (s + 1) % self.slots.len();
+        Ok(())
+    }
+
+    /// Wait for the oldest frame in flight and decode its readback (`None`
+    /// when no frame is in flight).
+    pub fn collect(&mut self) -> Result<Option<&FrameOutput>> {
+        let Some(s) = self.in_flight.pop_front() else {
+            return Ok(None);
+        };
+        let pending = self.slots[s]
+            .pending
+            .take()
+            .ok_or_else(|| Error::Gpu("a frame in flight without its readback".into()))?;
+        let ctx = self.ctx.clone();
         let mut words = std::mem::take(&mut self.words);
-        let read = ctx.read_mapped_into(&self.b.staging, (self.b.staging.size() / 4) as usize, &mut words);
+        let read = ctx.read_pending(pending, &self.slots[s].b.staging, &mut words);
         let decoded = read.and_then(|()| self.decode(&words));
         self.words = words;
         decoded?;
         let words = &self.words;
         self.out.ms = Default::default();
-        if self.b.timestamps.is_some() {
+        if self.slots[s].b.timestamps.is_some() {
             let n = words.len();
             let stamps = &words[n - 2 * STAMPS as usize..];
             let at = |i: usize| stamps[2 * i] as u64 | (stamps[2 * i + 1] as u64) << 32;
@@ -710,7 +803,7 @@ impl GpuFramePipeline {
             let m = &mut self.out.ms;
             (m.cloud, m.plane, m.residual, m.cluster, m.models) = (ms(0), ms(1), ms(2), ms(3), ms(4));
         }
-        Ok(&self.out)
+        Ok(Some(&self.out))
     }
 
     fn decode(&mut self, words: &[u32]) -> Result<()> {
