@@ -10,8 +10,9 @@
 //! copies into their uniforms and as indirect-dispatch arguments; the frame
 //! maps one staging buffer: a [`FrameReadback`] header, the kept clusters
 //! and the spear models. With frames in flight each frame has its own
-//! buffers (a `Slot`): `submit` records and submits frame N+1 while frame N
-//! computes, `collect` maps the oldest. `docs/stages.md` walks through it;
+//! buffers (a `FrameSlot`): `submit` records and submits frame N+1 while
+//! frame N computes, `collect` maps the oldest. `docs/stages.md` walks
+//! through it;
 //! `tests/gpu_frame.rs` counts submissions and readbacks and compares with
 //! the CPU frame.
 //!
@@ -122,7 +123,7 @@ struct Buffers {
 }
 
 /// One frame's buffers, and its readback while the frame is in flight.
-struct Slot {
+struct FrameSlot {
     b: Buffers,
     /// The depth → RGB table this slot's `rgb_of` holds.
     rgb_table: Vec<Vec2>,
@@ -138,7 +139,7 @@ pub struct GpuFramePipeline {
     max_clusters: u32,
     k: Kernels,
     /// One set of buffers per frame in flight, used in turn.
-    slots: Vec<Slot>,
+    frames: Vec<FrameSlot>,
     /// The slot the next frame goes into, and the slots in flight, oldest first.
     next: usize,
     in_flight: VecDeque<usize>,
@@ -237,7 +238,7 @@ impl GpuFramePipeline {
             ..Default::default()
         }
         .with_camera(calib);
-        let mut slots = Vec::with_capacity(frames_in_flight);
+        let mut frames = Vec::with_capacity(frames_in_flight);
         for _ in 0..frames_in_flight {
             let cloud = k.cloud.buffers(c, w, h)?;
             cloud.write_rays(c, &rays)?;
@@ -449,7 +450,7 @@ impl GpuFramePipeline {
                     mhm,
                 })
             })??;
-            slots.push(Slot {
+            frames.push(FrameSlot {
                 b,
                 rgb_table: Vec::new(),
                 pending: None,
@@ -462,7 +463,7 @@ impl GpuFramePipeline {
             height: h,
             max_clusters,
             k,
-            slots,
+            frames,
             next: 0,
             in_flight: VecDeque::with_capacity(frames_in_flight),
             residual: residual_p,
@@ -485,7 +486,7 @@ impl GpuFramePipeline {
     fn write_mask(&mut self, s: usize, mask: &BoxMask) -> Result<()> {
         let n = (self.width * self.height) as usize;
         let ctx = &*self.ctx;
-        let slot = &mut self.slots[s];
+        let slot = &mut self.frames[s];
         mask.check(n)?;
         let (mode, n_boxes, margin) = match mask {
             BoxMask::None => (0, 0, 0.0),
@@ -532,7 +533,7 @@ impl GpuFramePipeline {
 
     /// Record the whole frame into one encoder, on slot `s`'s buffers.
     fn record(&self, s: usize) -> Result<wgpu::CommandEncoder> {
-        let (k, b) = (&self.k, &self.slots[s].b);
+        let (k, b) = (&self.k, &self.frames[s].b);
         let ctx = &*self.ctx;
         let n = self.width * self.height;
         let mut enc = ctx
@@ -747,14 +748,15 @@ impl GpuFramePipeline {
     /// it; an error when every slot is in flight ([`GpuFramePipeline::collect`]
     /// one first). A bad frame or mask is an error and nothing is submitted.
     pub fn submit(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<()> {
-        if self.in_flight.len() == self.slots.len() {
+        if self.in_flight.len() == self.frames.len() {
             return Err(Error::Frame(format!(
                 "{} GPU frames are in flight: collect one before submitting another",
-                self.slots.len()
+                self.frames.len()
             )));
         }
         let s = self.next;
-        if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.slots[s].b.cloud.len() {
+        if (depth.width, depth.height) != (self.width, self.height) || depth.data.len() != self.frames[s].b.cloud.len()
+        {
             return Err(Error::Frame(format!(
                 "depth frame is {}x{} ({} samples) but the calibration is for {}x{}",
                 depth.width,
@@ -765,14 +767,14 @@ impl GpuFramePipeline {
             )));
         }
         self.write_mask(s, mask)?;
-        self.slots[s].b.cloud.write_depth(&self.ctx, &depth.data)?;
+        self.frames[s].b.cloud.write_depth(&self.ctx, &depth.data)?;
         let ctx = self.ctx.clone();
         let enc = ctx.scoped("recording the frame", || self.record(s))??;
         let index = ctx.scoped("submitting the frame", || ctx.submit(enc.finish()))?;
-        let staging = &self.slots[s].b.staging;
-        self.slots[s].pending = Some(ctx.map_pending(staging, staging.size(), Some(index)));
+        let staging = &self.frames[s].b.staging;
+        self.frames[s].pending = Some(ctx.map_pending(staging, staging.size(), Some(index)));
         self.in_flight.push_back(s);
-        self.next = (s + 1) % self.slots.len();
+        self.next = (s + 1) % self.frames.len();
         Ok(())
     }
 
@@ -782,19 +784,19 @@ impl GpuFramePipeline {
         let Some(s) = self.in_flight.pop_front() else {
             return Ok(None);
         };
-        let pending = self.slots[s]
+        let pending = self.frames[s]
             .pending
             .take()
             .ok_or_else(|| Error::Gpu("a frame in flight without its readback".into()))?;
         let ctx = self.ctx.clone();
         let mut words = std::mem::take(&mut self.words);
-        let read = ctx.read_pending(pending, &self.slots[s].b.staging, &mut words);
+        let read = ctx.read_pending(pending, &self.frames[s].b.staging, &mut words);
         let decoded = read.and_then(|()| self.decode(&words));
         self.words = words;
         decoded?;
         let words = &self.words;
         self.out.ms = Default::default();
-        if self.slots[s].b.timestamps.is_some() {
+        if self.frames[s].b.timestamps.is_some() {
             let n = words.len();
             let stamps = &words[n - 2 * STAMPS as usize..];
             let at = |i: usize| stamps[2 * i] as u64 | (stamps[2 * i + 1] as u64) << 32;
