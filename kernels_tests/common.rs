@@ -45,6 +45,22 @@ impl Rng {
     }
 }
 
+/// The MHM uniform of a `cols x rows` grid of samples one pixel apart
+/// (ψ1 = 0.985, about cos 10°; ψ2 = 3 cm).
+pub fn mhm_grid(cols: u32, rows: u32) -> asparagus_vision::layout::MhmParams {
+    asparagus_vision::layout::MhmParams {
+        width: cols,
+        height: rows,
+        alpha: 1,
+        beta: 1,
+        n_cols: cols,
+        n_rows: rows,
+        psi1: 0.985,
+        psi2: 0.03,
+        ..Default::default()
+    }
+}
+
 /// MHM's grid samples (normal, point) for `ns` samples: mostly one plane
 /// (normals of many lengths), some clutter, some invalid.
 pub fn mhm_samples(rng: &mut Rng, ns: usize) -> (Vec<glam::Vec4>, Vec<glam::Vec4>) {

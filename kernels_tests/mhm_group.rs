@@ -6,9 +6,8 @@
 use asparagus_vision::cpu;
 use asparagus_vision::gpu::kernel::{storage, storage_init, submit_and_read, uniform};
 use asparagus_vision::gpu::mhm_group::MhmGroup;
-use asparagus_vision::layout::MhmParams;
 
-use crate::common::{gpu, mhm_samples, Rng};
+use crate::common::{gpu, mhm_grid, mhm_samples, Rng};
 
 #[test]
 fn gpu_counts_match_cpu() {
@@ -17,17 +16,7 @@ fn gpu_counts_match_cpu() {
     let mut rng = Rng::new(8);
     for (case, (cols, rows)) in [(1u32, 1u32), (7, 3), (32, 27), (100, 90)].into_iter().enumerate() {
         let ns = (cols * rows) as usize;
-        let params = MhmParams {
-            width: cols,
-            height: rows,
-            alpha: 1,
-            beta: 1,
-            n_cols: cols,
-            n_rows: rows,
-            psi1: 0.985,
-            psi2: 0.03,
-            ..Default::default()
-        };
+        let params = mhm_grid(cols, rows);
         let (normals, samples) = mhm_samples(&mut rng, ns);
         let p = uniform(ctx, "p", &params);
         let nb = storage_init(ctx, "n", &normals);

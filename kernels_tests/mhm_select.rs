@@ -14,7 +14,7 @@ use asparagus_vision::gpu::mhm_select::MhmSelect;
 use asparagus_vision::layout::{Hypothesis, MhmParams, Moments, PlaneState};
 use glam::Vec4;
 
-use crate::common::{gpu, mhm_samples, Rng};
+use crate::common::{gpu, mhm_grid, mhm_samples, Rng};
 
 type Got = ([u32; 2], Hypothesis, PlaneState, Vec<Moments>);
 
@@ -93,27 +93,13 @@ fn check(k: &MhmSelect, what: &str, params: &MhmParams, normals: &[Vec4], sample
     }
 }
 
-fn params(cols: u32, rows: u32) -> MhmParams {
-    MhmParams {
-        width: cols,
-        height: rows,
-        alpha: 1,
-        beta: 1,
-        n_cols: cols,
-        n_rows: rows,
-        psi1: 0.985,
-        psi2: 0.03,
-        ..Default::default()
-    }
-}
-
 #[test]
 fn gpu_select_and_moments_match_cpu() {
     let k = MhmSelect::new(gpu()).unwrap();
     let mut rng = Rng::new(12);
     for (case, (cols, rows)) in [(1u32, 1u32), (7, 3), (32, 27), (300, 200)].into_iter().enumerate() {
         let ns = (cols * rows) as usize;
-        let p = params(cols, rows);
+        let p = mhm_grid(cols, rows);
         let (normals, samples) = mhm_samples(&mut rng, ns);
         let mut counts = vec![0u32; ns];
         cpu::mhm_group::mhm_group(&p, &normals, &samples, &mut counts);
@@ -134,7 +120,7 @@ fn ties_go_to_the_first_sample_and_groups_under_3_are_none() {
     let mut rng = Rng::new(5);
     let (cols, rows) = (40u32, 20u32);
     let ns = (cols * rows) as usize;
-    let p = params(cols, rows);
+    let p = mhm_grid(cols, rows);
     let (mut normals, samples) = mhm_samples(&mut rng, ns);
     // Samples 5, 261 (the same invocation's stride as 5) and 300 (another
     // invocation's) tie; 700 is one smaller.

@@ -456,6 +456,22 @@ pub struct Moments {
 }
 shader_struct!(Moments in "plane_fit" { count, sx, sy, sz, sxx, sxy, sxz, syy, syz, szz, _pad0, _pad1 });
 
+impl Moments {
+    /// Add offset `d`'s terms (f32, the kernels' order; the count is the caller's).
+    #[inline]
+    pub fn add_offset(&mut self, d: [f32; 3]) {
+        self.sx += d[0];
+        self.sy += d[1];
+        self.sz += d[2];
+        self.sxx += d[0] * d[0];
+        self.sxy += d[0] * d[1];
+        self.sxz += d[0] * d[2];
+        self.syy += d[1] * d[1];
+        self.syz += d[1] * d[2];
+        self.szz += d[2] * d[2];
+    }
+}
+
 /// Uniform of `plane_fit`: point `i < n_points` is `points[i * stride]`
 /// (`stride` 0 or 1: every point; MHM's refinement takes an even subsample).
 #[repr(C)]

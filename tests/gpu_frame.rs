@@ -232,18 +232,32 @@ fn gpu_frame_agrees_with_the_cpu_frame_on_the_openni_frames() {
     assert!(most > 65_535, "the frames leave {most} points");
 }
 
-#[test]
-fn one_submission_and_one_readback_per_frame() {
-    let ctx = gpu();
-    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 5, 4).unwrap();
+/// `n` frames, `step` apart, of a simulated field of `length` frames and
+/// seed `seed`, with the "thesis" detector's boxes and the depth → RGB table.
+#[allow(clippy::type_complexity)] // ok: a test's three parallel inputs
+fn boxed_frames(
+    seed: u64,
+    length: usize,
+    n: usize,
+    step: usize,
+) -> (Vec<sim::SimFrame>, Vec<Vec<glam::Vec4>>, Vec<glam::Vec2>) {
+    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), seed, length).unwrap();
     let calib = sim::kinect_v2();
     let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
     let mut det = asparagus_vision::detect::sim::SimDetector::new("thesis").unwrap();
-    let frames: Vec<_> = (0..4).map(|k| simu.frame(k * 5)).collect();
-    let boxes: Vec<_> = frames
+    let frames: Vec<_> = (0..n).map(|k| simu.frame(k * step)).collect();
+    let boxes = frames
         .iter()
-        .map(|f| asparagus_vision::detect::sim::detector_boxes(&mut det, f, 5, 0.94).unwrap())
+        .map(|f| asparagus_vision::detect::sim::detector_boxes(&mut det, f, seed, 0.94).unwrap())
         .collect();
+    (frames, boxes, rgb_of)
+}
+
+#[test]
+fn one_submission_and_one_readback_per_frame() {
+    let ctx = gpu();
+    let calib = sim::kinect_v2();
+    let (frames, boxes, rgb_of) = boxed_frames(5, 4, 4, 5);
     let mask = |i: usize| BoxMask::Boxes {
         boxes: &boxes[i],
         rgb_of: &rgb_of,
@@ -288,15 +302,8 @@ fn one_submission_and_one_readback_per_frame() {
 #[test]
 fn frames_in_flight_give_what_one_frame_at_a_time_gives() {
     let ctx = gpu();
-    let simu = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 7, 8).unwrap();
     let calib = sim::kinect_v2();
-    let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
-    let mut det = asparagus_vision::detect::sim::SimDetector::new("thesis").unwrap();
-    let frames: Vec<_> = (0..6).map(|k| simu.frame(k * 3)).collect();
-    let boxes: Vec<_> = frames
-        .iter()
-        .map(|f| asparagus_vision::detect::sim::detector_boxes(&mut det, f, 7, 0.94).unwrap())
-        .collect();
+    let (frames, boxes, rgb_of) = boxed_frames(7, 8, 6, 3);
     // Masks change from frame to frame: boxes, none, boxes from a shifted pose.
     let mask = |i: usize| match i % 3 {
         1 => BoxMask::None,

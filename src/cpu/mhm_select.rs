@@ -51,17 +51,8 @@ pub fn moments(params: &MhmParams, normals: &[Vec4], samples: &[Vec4], best: u32
             for i in start..(start + WG).min(n) {
                 let sm = samples[i];
                 if is_member(params, nc, sc, normals[i], sm) {
-                    let d = [sm.x - sc.x, sm.y - sc.y, sm.z - sc.z];
                     m.count += 1;
-                    m.sx += d[0];
-                    m.sy += d[1];
-                    m.sz += d[2];
-                    m.sxx += d[0] * d[0];
-                    m.sxy += d[0] * d[1];
-                    m.sxz += d[0] * d[2];
-                    m.syy += d[1] * d[1];
-                    m.syz += d[1] * d[2];
-                    m.szz += d[2] * d[2];
+                    m.add_offset([sm.x - sc.x, sm.y - sc.y, sm.z - sc.z]);
                 }
             }
         }

@@ -180,17 +180,8 @@ pub fn plane_fit(plane: &Hypothesis, points: &[Vec4], partials: &mut Vec<Moments
             // The inlier test of `ransac_score::test`, and a valid point.
             let inl = (e * e <= plane.t2nn) & (p.w > 0.0);
             let w = inl as u32 as f32;
-            let d = [d[0] * w, d[1] * w, d[2] * w];
             count += inl as u32;
-            m.sx += d[0];
-            m.sy += d[1];
-            m.sz += d[2];
-            m.sxx += d[0] * d[0];
-            m.sxy += d[0] * d[1];
-            m.sxz += d[0] * d[2];
-            m.syy += d[1] * d[1];
-            m.syz += d[1] * d[2];
-            m.szz += d[2] * d[2];
+            m.add_offset([d[0] * w, d[1] * w, d[2] * w]);
         }
         m.count = count;
         m
