@@ -19,6 +19,7 @@ use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use glam::Vec4;
 use rayon::prelude::*;
 
+mod components;
 mod union_find;
 mod voxel_grid;
 
@@ -100,8 +101,13 @@ pub const VOXEL_FRACTION: f32 = 0.576_786_4; // (1/√3)·(1 − 2⁻¹⁰)
 /// Points per voxel of κr under which the CPU twin keeps those voxels (13
 /// forward neighbours, pair tests inside each) rather than narrow ones (62
 /// neighbours, none inside): a scattered cloud's few pair tests cost less
-/// than the narrow voxels' neighbours. 13 of κr is 2.5 narrow voxels' worth.
+/// than the narrow voxels' neighbours.
 pub const SPARSE: f64 = 13.0;
+
+/// [`SPARSE`] in narrow voxels: 13 points a voxel of κr is 2.5 a narrow
+/// voxel in a volume (a voxel of κr is 5.2 narrow ones), 4.3 on a surface
+/// (3 of them). Between the two a cloud keeps the edge it had.
+pub const NARROW_SPARSE: f64 = 2.5;
 
 /// Component label of every point: the smallest index in its cluster.
 /// `origin` is the voxel grid's origin (the cloud's minimum corner).
@@ -144,8 +150,9 @@ pub struct VoxelWork {
     /// Points in rank order (ascending index inside a voxel).
     order: Vec<AtomicU32>,
     packed: Vec<Vec4>,
-    /// Per rank: its points are one component after the voxel's own pairs.
-    whole: Vec<bool>,
+    /// Per rank: the root of its points when they are one component after
+    /// the voxel's own pairs (a *whole* voxel), else [`EMPTY`].
+    whole: Vec<u32>,
     /// The first point of `tail`'s half (0: not split), and each rank's
     /// cursor into `order` for that half.
     split: usize,
@@ -155,10 +162,13 @@ pub struct VoxelWork {
     roots: Vec<u32>,
     /// Pair tests the last run made (the work bound the tests check).
     pair_tests: AtomicU64,
-    /// The voxel edge the last run used, metres.
+    /// The voxel edge the last run used, metres, and whether it was κr
+    /// (the next run's first guess).
     edge: f64,
+    sparse: bool,
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
+    components: components::Components,
 }
 
 impl VoxelWork {
@@ -167,6 +177,12 @@ impl VoxelWork {
         let mut w = VoxelWork::default();
         w.reserve(points);
         w
+    }
+
+    /// The last run's components: `(root, size)`, each root (a label) once,
+    /// in no set order.
+    pub fn components(&self) -> &[(u32, u32)] {
+        &self.components.list
     }
 
     /// Pair tests (squared distances) the last run computed.
@@ -198,6 +214,7 @@ impl VoxelWork {
         more(&mut self.sorted, n);
         more(&mut self.packed, n);
         more(&mut self.whole, n);
+        self.components.reserve(n);
         self.head.reserve(n);
         self.tail.reserve(n - n / 2);
         for v in [&mut self.parent, &mut self.order] {
@@ -218,15 +235,15 @@ impl VoxelWork {
         if n < SPLIT {
             self.split = 0;
             head.clear(n, voxels);
-            return head.bucket(points, 0, 1, origin, edge, tolerance);
+            return head.bucket(points, 0, origin, edge, tolerance);
         }
         let mid = n / 2;
         self.split = mid;
         head.clear(n, voxels);
         tail.clear(n - mid, voxels / 2);
         let (first, second) = rayon::join(
-            || head.bucket(&points[..mid], 0, 1, origin, edge, tolerance),
-            || tail.bucket(&points[mid..], mid, 1, origin, edge, tolerance),
+            || head.bucket(&points[..mid], 0, origin, edge, tolerance),
+            || tail.bucket(&points[mid..], mid, origin, edge, tolerance),
         );
         first?;
         second?;
@@ -244,26 +261,31 @@ impl VoxelWork {
         let n = points.len();
         self.reserve(n);
         let r2 = tolerance * tolerance;
-        // Voxels of κr where they would hold fewer than SPARSE points on
-        // average, else voxels a hair under κr/√3 (no pair tests inside
-        // one); both give the same labels. The density is probed on every
-        // PROBE-th point: a dense cloud's sample still finds (nearly) every
-        // voxel of κr, a scattered one's finds a voxel per sampled point.
-        const PROBE: usize = 8;
-        self.head.clear(n.div_ceil(PROBE), 0);
-        self.head
-            .bucket(points, 0, PROBE, origin, tolerance as f64, tolerance)?;
-        let sampled = self.head.keys.len();
-        let narrow = n as f64 >= SPARSE * sampled as f64;
-        let (edge, voxels) = if narrow {
-            (tolerance as f64 * VOXEL_FRACTION as f64, 0)
-        } else {
-            (tolerance as f64, (PROBE * sampled).min(n))
-        };
-        self.bucket(points, origin, edge, tolerance, voxels)?;
+        // Voxels a hair under κr/√3 (no pair tests inside one) for a dense
+        // cloud, voxels of κr for a scattered one; both give the same labels,
+        // so the choice is only a guess: the last run's, kept when this
+        // cloud's voxels confirm it, else the cloud is bucketed again with
+        // the other edge.
+        let mut narrow = !self.sparse;
+        for again in [false, true] {
+            let (edge, voxels) = if narrow {
+                (tolerance as f64 * VOXEL_FRACTION as f64, 0)
+            } else {
+                (tolerance as f64, n / 4)
+            };
+            self.bucket(points, origin, edge, tolerance, voxels)?;
+            self.edge = edge;
+            let per_voxel = if narrow { NARROW_SPARSE } else { SPARSE };
+            let dense = n as f64 >= per_voxel * self.head.keys.len() as f64;
+            if again || dense == narrow {
+                break;
+            }
+            narrow = dense;
+        }
+        self.sparse = !narrow;
+        let edge = self.edge;
         // Neighbours lie up to `reach` voxels away per axis.
         let reach: i32 = if narrow { 2 } else { 1 };
-        self.edge = edge;
         self.pair_tests.store(0, Ordering::Relaxed);
         let nv = self.head.keys.len();
         // Compact: every pair's f32 test passes when the box's diagonal,
@@ -377,17 +399,20 @@ impl VoxelWork {
         // all voxels in parallel (each union stays inside its voxel, so a
         // voxel's outcome is its own): one whose points end as one component
         // is *whole*, and then, like a compact voxel, needs one close pair
-        // to join a whole neighbour, and none when they share a root.
+        // to join a whole neighbour, and none when they share a root. Each
+        // whole voxel's root is kept: two voxels with the same kept root are
+        // one component (roots only merge), so most neighbours are passed
+        // over without a find.
         (0..nv)
             .into_par_iter()
             .with_min_len(256)
             .map(|r| {
                 let (key, v) = this.sorted[r];
                 if this.compact[v as usize] {
-                    return true;
+                    return find(parent, this.head.first[v as usize]);
                 }
                 if f32::from_bits(unpack(key).1).is_nan() {
-                    return false;
+                    return EMPTY;
                 }
                 let (s0, e0) = (this.start[r] as usize, this.start[r + 1] as usize);
                 let mut tests = 0u64;
@@ -402,7 +427,11 @@ impl VoxelWork {
                 }
                 this.pair_tests.fetch_add(tests, Ordering::Relaxed);
                 let root = find(parent, id(s0));
-                (s0 + 1..e0).all(|a| find(parent, id(a)) == root)
+                if (s0 + 1..e0).all(|a| find(parent, id(a)) == root) {
+                    root
+                } else {
+                    EMPTY
+                }
             })
             .collect_into_vec(&mut whole_buf);
         let whole = &whole_buf;
@@ -451,8 +480,11 @@ impl VoxelWork {
                     while q < keys.len() && keys[q].0 <= high {
                         let (qkey, u) = keys[q];
                         let (s1, e1) = (this.start[q] as usize, this.start[q + 1] as usize);
-                        let uwhole = whole[q];
+                        let (vroot, uroot) = (whole[r], whole[q]);
                         q += 1;
+                        if vroot == uroot && vroot != EMPTY {
+                            continue; // joined before this pass
+                        }
                         let dx = unpack(qkey).0[0] - cell[0];
                         if row_gap2 + gaps[0][(dx + 2) as usize] > reach_cells2 {
                             continue;
@@ -463,7 +495,7 @@ impl VoxelWork {
                             continue;
                         }
                         let (ucompact, ufirst) = (this.compact[u], this.head.first[u]);
-                        if whole[r] && uwhole {
+                        if vroot != EMPTY && uroot != EMPTY {
                             // One close pair joins the two components, each
                             // stood for by its voxel's first point.
                             let (rv, ru) = (id(s0), id(s1));
@@ -524,6 +556,7 @@ impl VoxelWork {
                 root => root,
             })
             .collect_into_vec(&mut labels);
+        self.components.find(&self.head, &roots, &labels);
         self.labels = labels;
         self.roots = roots;
         self.whole = whole_buf;

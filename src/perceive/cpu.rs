@@ -23,14 +23,17 @@ pub struct FramePipeline {
     pub cfg: PerceiveConfig,
     cloud: CloudStage,
     ransac: RansacWork,
-    /// Per pixel: 0 when the point is removed by the residual pass, else the
-    /// `w` it keeps (its box tag with a detector's boxes, 1 otherwise).
-    flags: Vec<u32>,
+    /// The residual pass's kept points, each chunk's from the chunk's start
+    /// (w: the box tag with a detector's boxes, 1 otherwise), and how many
+    /// each chunk kept.
+    staged: Vec<glam::Vec4>,
+    counts: Vec<usize>,
     rest: Vec<glam::Vec4>,
     voxels: cpu::cluster::VoxelWork,
     size: Vec<u32>,
     slot: Vec<u32>,
-    roots: Vec<u32>,
+    /// The kept clusters' (root, size), in cluster order.
+    roots: Vec<(u32, u32)>,
     offsets: Vec<u32>,
     members: Vec<u32>,
     /// Per worker thread: the CP filter's kept points and the bands'
@@ -51,7 +54,8 @@ impl FramePipeline {
         Ok(FramePipeline {
             cloud: CloudStage::new(&Backend::Cpu, calib, cloud)?,
             ransac: RansacWork::with_capacity(&cfg.soil.ransac, n),
-            flags: vec![0; n],
+            staged: vec![glam::Vec4::ZERO; n],
+            counts: Vec::with_capacity(n.div_ceil(32_768)),
             rest: Vec::with_capacity(n),
             voxels: cpu::cluster::VoxelWork::with_capacity(n),
             size: Vec::with_capacity(n),
@@ -193,30 +197,38 @@ impl FramePipeline {
             .truth_mask
             .as_ref()
             .filter(|_| matches!(mask, BoxMask::Labels { .. }));
-        const CHUNK: usize = 8192;
-        self.flags[..n].par_chunks_mut(CHUNK).enumerate().for_each(|(c, f)| {
-            for (k, flag) in f.iter_mut().enumerate() {
-                let i = c * CHUNK + k;
-                let p = points[i];
-                let mut tag = (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
-                if tag != 0 {
-                    if let Some((boxes, rgb_of, m)) = boxes {
-                        tag = cpu::residual::box_tag(mask_params, p, i, rgb_of, boxes, m);
-                    } else if let Some(t) = truth {
-                        tag = (t.points[i].w != 0.0) as u32;
+        // Each chunk writes the points it keeps (w: the tag) from its own
+        // start in `staged`, in parallel; the chunks' runs are then appended
+        // to `rest` in order.
+        const CHUNK: usize = 32_768;
+        self.staged[..n]
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, out)| {
+                let mut kept = 0;
+                for (k, &p) in points[c * CHUNK..c * CHUNK + out.len()].iter().enumerate() {
+                    let i = c * CHUNK + k;
+                    let mut tag =
+                        (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
+                    if tag != 0 {
+                        if let Some((boxes, rgb_of, m)) = boxes {
+                            tag = cpu::residual::box_tag(mask_params, p, i, rgb_of, boxes, m);
+                        } else if let Some(t) = truth {
+                            tag = (t.points[i].w != 0.0) as u32;
+                        }
+                    }
+                    if tag != 0 {
+                        out[kept] = p.truncate().extend(tag as f32);
+                        kept += 1;
                     }
                 }
-                *flag = tag;
-            }
-        });
+                kept
+            })
+            .collect_into_vec(&mut self.counts);
         self.rest.clear();
-        self.rest.extend(
-            points
-                .iter()
-                .zip(&self.flags[..n])
-                .filter(|(_, &f)| f != 0)
-                .map(|(p, &f)| p.truncate().extend(f as f32)),
-        );
+        for (c, &kept) in self.counts.iter().enumerate() {
+            self.rest.extend_from_slice(&self.staged[c * CHUNK..c * CHUNK + kept]);
+        }
         self.out.residual = self.rest.len();
         Ok(())
     }
@@ -230,34 +242,39 @@ impl FramePipeline {
         let origin = cpu::cluster::min_corner(&self.rest);
         self.voxels.run(&self.rest, cfg.tolerance, origin)?;
         let labels = &self.voxels.labels;
-        self.size.clear();
-        self.size.resize(n, 0);
-        for &l in labels {
-            self.size[l as usize] += 1;
-        }
+        // The components within the size limits, largest first (ties:
+        // smallest root); `slot` is written at every root (every label is
+        // one), so it needs no reset.
         self.roots.clear();
-        self.roots.extend((0..n as u32).filter(|&i| {
-            labels[i as usize] == i && (cfg.min_size..=cfg.max_size).contains(&(self.size[i as usize] as usize))
-        }));
-        let size = &self.size;
+        self.roots.extend(
+            self.voxels
+                .components()
+                .iter()
+                .filter(|&&(_, size)| (cfg.min_size..=cfg.max_size).contains(&(size as usize))),
+        );
         self.roots
-            .sort_unstable_by_key(|&r| (std::cmp::Reverse(size[r as usize]), r));
-        self.slot.clear();
-        self.slot.resize(n, u32::MAX);
+            .sort_unstable_by_key(|&(r, size)| (std::cmp::Reverse(size), r));
+        if self.slot.len() < n {
+            self.slot.resize(n, u32::MAX);
+        }
+        if self.size.len() < n {
+            self.size.resize(n, 0);
+        }
+        for &(r, _) in self.voxels.components() {
+            self.slot[r as usize] = u32::MAX;
+        }
         self.offsets.clear();
         let mut acc = 0u32;
-        for (k, &r) in self.roots.iter().enumerate() {
+        for (k, &(r, size)) in self.roots.iter().enumerate() {
             self.slot[r as usize] = k as u32;
+            // Fill cursors start at each cluster's offset (in `size`).
+            self.size[r as usize] = acc;
             self.offsets.push(acc);
-            acc += size[r as usize];
+            acc += size;
         }
         self.offsets.push(acc);
         self.members.clear();
         self.members.resize(acc as usize, 0);
-        // Fill cursors start at each cluster's offset (reusing `size` for them).
-        for (k, &r) in self.roots.iter().enumerate() {
-            self.size[r as usize] = self.offsets[k];
-        }
         for (i, &l) in labels.iter().enumerate() {
             if self.slot[l as usize] != u32::MAX {
                 let c = &mut self.size[l as usize];

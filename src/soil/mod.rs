@@ -7,6 +7,7 @@
 //! reference, the GPU path ([`gpu`]) runs the same kernels' twins.
 
 pub mod gpu;
+mod valid;
 
 use glam::Vec4;
 use schemars::JsonSchema;
@@ -272,15 +273,11 @@ pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
 /// once they have held the largest cloud).
 #[derive(Default)]
 pub struct RansacWork {
-    pts: Vec<Vec4>,
+    valid: valid::ValidPoints,
     hyps: Vec<Hypothesis>,
     scored: cpu::ransac_score::ScoredPoints,
     counts: Vec<u32>,
     parts: Vec<crate::layout::Moments>,
-    /// The valid points' coordinates as columns (the refinement's input).
-    xs: Vec<f32>,
-    ys: Vec<f32>,
-    zs: Vec<f32>,
 }
 
 impl RansacWork {
@@ -292,7 +289,7 @@ impl RansacWork {
             (cfg.sample_points as usize).min(points)
         };
         let mut w = RansacWork {
-            pts: Vec::with_capacity(points),
+            valid: valid::ValidPoints::with_capacity(points),
             hyps: Vec::with_capacity(cfg.hypotheses as usize),
             counts: Vec::with_capacity(cfg.hypotheses as usize),
             parts: Vec::with_capacity(points / cpu::plane_fit::CHUNK + 1),
@@ -301,33 +298,14 @@ impl RansacWork {
         for v in [&mut w.scored.xs, &mut w.scored.ys, &mut w.scored.zs] {
             v.reserve(m);
         }
-        for v in [&mut w.xs, &mut w.ys, &mut w.zs] {
-            v.reserve(points);
-        }
         w
     }
 }
 
 /// [`ransac_cpu`] with reusable buffers.
 pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> PlaneFit {
-    w.pts.clear();
-    let valid = PlaneFilterParams {
-        mode: 0,
-        n_points: points.len() as u32,
-        ..Default::default()
-    };
-    for v in [&mut w.xs, &mut w.ys, &mut w.zs] {
-        v.clear();
-    }
-    for p in points {
-        if cpu::plane_filter::keep(&valid, *p) {
-            w.pts.push(*p);
-            w.xs.push(p.x);
-            w.ys.push(p.y);
-            w.zs.push(p.z);
-        }
-    }
-    let pts = &w.pts;
+    w.valid.fill(points);
+    let pts = w.valid.points();
     let params = ransac_params(cfg, pts.len());
     if pts.len() < 3 || cfg.hypotheses == 0 {
         return PlaneFit::default();
@@ -346,7 +324,7 @@ pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> P
             ..Default::default()
         };
     }
-    let (parts, xs, ys, zs) = (&mut w.parts, &w.xs, &w.ys, &w.zs);
+    let ((xs, ys, zs), parts) = (w.valid.columns(), &mut w.parts);
     let refined = refine(cfg, w.hyps[best as usize], |h| {
         Ok(cpu::plane_fit::inlier_moments_columns(h, xs, ys, zs, parts))
     });

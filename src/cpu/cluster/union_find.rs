@@ -3,8 +3,9 @@
 
 use std::sync::atomic::{AtomicU32, Ordering};
 
-/// Root of `x`, halving the path on the way (any ancestor is a valid parent,
-/// so the racy store is safe; roots only move by `union`'s CAS).
+/// Root of `x`, halving the path on the way. A plain store suffices for
+/// the halving: `x` is no root, so no `union` writes `parent[x]`, and any
+/// ancestor is a valid parent whichever of two racing finds writes last.
 pub(crate) fn find(parent: &[AtomicU32], mut x: u32) -> u32 {
     loop {
         let p = parent[x as usize].load(Ordering::Relaxed);
@@ -13,7 +14,7 @@ pub(crate) fn find(parent: &[AtomicU32], mut x: u32) -> u32 {
         }
         let g = parent[p as usize].load(Ordering::Relaxed);
         if g != p {
-            let _ = parent[x as usize].compare_exchange(p, g, Ordering::Relaxed, Ordering::Relaxed);
+            parent[x as usize].store(g, Ordering::Relaxed);
         }
         x = g;
     }

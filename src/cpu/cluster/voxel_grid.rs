@@ -111,54 +111,80 @@ impl Buckets {
         }
     }
 
-    /// Bucket `points`, the cloud's points from index `at` on (every
-    /// `stride`-th), into voxels of edge `edge` from `origin`.
-    #[allow(clippy::too_many_arguments)]
+    /// Bucket `points`, the cloud's points from index `at` on, into voxels
+    /// of edge `edge` from `origin`.
     pub(crate) fn bucket(
         &mut self,
         points: &[Vec4],
         at: usize,
-        stride: usize,
         origin: [f32; 3],
         edge: f64,
         tolerance: f32,
     ) -> Result<()> {
         let inv = 1.0 / edge;
         let o = origin.map(|c| c as f64);
+        let cell = |c: f32, a: usize| (c as f64 - o[a]) * inv;
+        // floor(t) lies in [0, MAX) exactly when t does, and there
+        // truncation is the floor (no call to libm's floor per axis). The
+        // cell is monotone in the coordinate, so the cloud's extent tells
+        // whether every point's cells lie there; if not, the first point
+        // outside (or not finite) is found for the error.
+        let inside = |t: f64| (0.0..MAX_CPU_CELLS).contains(&t);
+        let (lo, hi, finite) = extent(points);
+        if !(finite && (0..3).all(|a| inside(cell(lo[a], a)) && inside(cell(hi[a], a)))) {
+            for (k, p) in points.iter().enumerate() {
+                for (a, c) in [p.x, p.y, p.z].into_iter().enumerate() {
+                    if !inside(cell(c, a)) {
+                        return Err(outside_grid(at + k, a, c, cell(c, a), edge, tolerance));
+                    }
+                }
+            }
+        }
         // An organised cloud's neighbours in order mostly share a voxel, so
-        // the last voxel is tried before the table.
+        // the last voxel is tried before the table, and a run of points in
+        // one voxel is summed (count, box) before it is stored.
         let mut last: (Key, u32) = (([-1; 3], 0), EMPTY);
-        for (k, p) in points.iter().enumerate().step_by(stride) {
+        let (mut run, mut lo, mut hi) = (0u32, [0f32; 3], [0f32; 3]);
+        for (k, p) in points.iter().enumerate() {
             let i = at + k;
             let c = [p.x, p.y, p.z];
-            let mut cell = [0i32; 3];
-            for a in 0..3 {
-                // floor(t) lies in [0, MAX) exactly when t does, and there
-                // truncation is the floor (no call to libm's floor per axis).
-                let t = (c[a] as f64 - o[a]) * inv;
-                if !(0.0..MAX_CPU_CELLS).contains(&t) {
-                    return Err(outside_grid(i, a, c[a], t, edge, tolerance));
+            // SAFETY: every point's cell lies in [0, 2^30) (checked above),
+            // so its truncation is an i32.
+            let key = (
+                [0, 1, 2].map(|a| unsafe { cell(c[a], a).to_int_unchecked::<i32>() }),
+                p.w.to_bits(),
+            );
+            if last.1 == EMPTY || last.0 != key {
+                if last.1 != EMPTY {
+                    self.add_run(last.1, run, lo, hi);
                 }
-                cell[a] = t as i32;
+                last = (key, self.voxel(key, i as u32, c));
+                (run, lo, hi) = (0, c, c);
             }
-            let key = (cell, p.w.to_bits());
-            let v = if last.1 != EMPTY && last.0 == key {
-                last.1
-            } else {
-                let v = self.voxel(key, i as u32, c);
-                last = (key, v);
-                v
-            };
-            let vi = v as usize;
-            self.count[vi] += 1;
-            let (lo, hi) = (&mut self.lo[vi], &mut self.hi[vi]);
+            run += 1;
+            // Plain selects (minss, maxss): the points are finite (checked above).
             for a in 0..3 {
-                lo[a] = lo[a].min(c[a]);
-                hi[a] = hi[a].max(c[a]);
+                lo[a] = if c[a] < lo[a] { c[a] } else { lo[a] };
+                hi[a] = if c[a] > hi[a] { c[a] } else { hi[a] };
             }
-            self.voxel_of.push(v);
+            self.voxel_of.push(last.1);
+        }
+        if last.1 != EMPTY {
+            self.add_run(last.1, run, lo, hi);
         }
         Ok(())
+    }
+
+    /// Add a run of `n` points with box `lo..hi` to voxel `v`.
+    #[inline]
+    fn add_run(&mut self, v: u32, n: u32, lo: [f32; 3], hi: [f32; 3]) {
+        let v = v as usize;
+        self.count[v] += n;
+        let (l, h) = (&mut self.lo[v], &mut self.hi[v]);
+        for a in 0..3 {
+            l[a] = l[a].min(lo[a]);
+            h[a] = h[a].max(hi[a]);
+        }
     }
 
     /// Take in the voxels of `later`, a run of the points after this one's:
@@ -191,6 +217,20 @@ fn slot_of(k: Key, mask: usize) -> usize {
         ^ (k.0[2] as u32 as u64).wrapping_mul(0x1656_67B1_9E37_79F9)
         ^ (k.1 as u64).wrapping_mul(0x27D4_EB2F_1656_67C5);
     ((h ^ (h >> 29)) as usize) & mask
+}
+
+/// The points' bounding box, and whether every coordinate is finite (SIMD
+/// lanes; a NaN is caught by the second).
+fn extent(points: &[Vec4]) -> ([f32; 3], [f32; 3], bool) {
+    use glam::Vec3A;
+    let (mut lo, mut hi, mut finite) = (Vec3A::INFINITY, Vec3A::NEG_INFINITY, true);
+    for p in points {
+        let c = Vec3A::from_vec4(*p);
+        lo = lo.min(c);
+        hi = hi.max(c);
+        finite &= c.is_finite();
+    }
+    (lo.to_array(), hi.to_array(), finite)
 }
 
 /// Squared distance between two boxes (0 when they overlap), in f64.
