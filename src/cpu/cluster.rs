@@ -109,6 +109,30 @@ pub const SPARSE: f64 = 13.0;
 /// (3 of them). Between the two a cloud keeps the edge it had.
 pub const NARROW_SPARSE: f64 = 2.5;
 
+/// A voxel's span (last point − first + 1) summed over the voxels, in points,
+/// under which the CPU twin scans a voxel's points over its span rather than
+/// sorting the points by voxel (an organised cloud's voxel spans a few rows).
+pub const SPAN: u64 = 64;
+
+/// Whether some point of `a` and some point of `b()` pass `test`, counting
+/// the tests made into `tests`; stops at the first such pair.
+fn first_close<B: Iterator<Item = Vec4>>(
+    a: impl Iterator<Item = Vec4>,
+    b: impl Fn() -> B,
+    test: &impl Fn(Vec4, Vec4) -> bool,
+    tests: &mut u64,
+) -> bool {
+    for pa in a {
+        for pb in b() {
+            *tests += 1;
+            if test(pa, pb) {
+                return true;
+            }
+        }
+    }
+    false
+}
+
 /// Component label of every point: the smallest index in its cluster.
 /// `origin` is the voxel grid's origin (the cloud's minimum corner).
 pub fn cluster_voxel(points: &[Vec4], tolerance: f32, origin: [f32; 3]) -> Result<Vec<u32>> {
@@ -166,6 +190,8 @@ pub struct VoxelWork {
     /// (the next run's first guess).
     edge: f64,
     sparse: bool,
+    /// Whether the last run scanned voxels over their spans (no sort).
+    ranged: bool,
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
     components: components::Components,
@@ -183,6 +209,12 @@ impl VoxelWork {
     /// in no set order.
     pub fn components(&self) -> &[(u32, u32)] {
         &self.components.list
+    }
+
+    /// Whether the last run scanned voxels' points over their spans rather
+    /// than sorting the points by voxel ([`SPAN`]).
+    pub fn scanned_spans(&self) -> bool {
+        self.ranged
     }
 
     /// Pair tests (squared distances) the last run computed.
@@ -314,10 +346,21 @@ impl VoxelWork {
             acc += self.head.count[v as usize];
         }
         self.start.push(acc);
-        // Counting sort by rank (stable: ascending index inside a voxel).
-        // When the points were bucketed in two halves, the second half's
-        // points of a voxel follow the first's, and the halves are sorted
-        // in parallel.
+        // A voxel's points lie between its first and last point; when every
+        // voxel is compact (a NaN tag's matches nothing) and those spans are
+        // short, as an organised cloud's are, the few voxels whose points
+        // are scanned below are scanned over their spans, and the points
+        // are not sorted by voxel.
+        let span: u64 = (0..nv)
+            .map(|v| (self.head.last[v] - self.head.first[v]) as u64 + 1)
+            .sum();
+        let ranged =
+            span <= SPAN * n as u64 && (0..nv).all(|v| self.compact[v] || f32::from_bits(self.head.keys[v].1).is_nan());
+        self.ranged = ranged;
+        // Else a counting sort by rank (stable: ascending index inside a
+        // voxel). When the points were bucketed in two halves, the second
+        // half's points of a voxel follow the first's, and the halves are
+        // sorted in parallel.
         self.cursor.clear();
         self.cursor.extend_from_slice(&self.start[..nv]);
         let split = self.split;
@@ -327,7 +370,7 @@ impl VoxelWork {
             self.cursor2
                 .extend((0..nv).map(|r| self.start[r] + before[self.sorted[r].1 as usize]));
         }
-        {
+        if !ranged {
             let (voxel_of, rank, order) = (&self.head.voxel_of, &self.rank, &self.order[..n]);
             let fill = |from: usize, to: usize, cursor: &mut [u32]| {
                 for (i, &v) in voxel_of.iter().enumerate().take(to).skip(from) {
@@ -498,23 +541,25 @@ impl VoxelWork {
                         if vroot != EMPTY && uroot != EMPTY {
                             // One close pair joins the two components, each
                             // stood for by its voxel's first point.
-                            let (rv, ru) = (id(s0), id(s1));
+                            let (rv, ru) = (vfirst, ufirst);
                             if find(parent, rv) == find(parent, ru) {
                                 continue;
                             }
-                            'scan: for a in s0..e0 {
-                                let pa = at(a);
+                            let near = |pa: &Vec4| {
                                 let c = [pa.x, pa.y, pa.z];
-                                if box_gap2(c, c, ulo, uhi) > reach2 {
-                                    continue;
-                                }
-                                for b in s1..e1 {
-                                    tests += 1;
-                                    if test(pa, at(b)) {
-                                        union(parent, rv, ru);
-                                        break 'scan;
-                                    }
-                                }
+                                box_gap2(c, c, ulo, uhi) <= reach2
+                            };
+                            let close_pair = if ranged {
+                                let of = |x: usize| {
+                                    let (f, l) = (this.head.first[x] as usize, this.head.last[x] as usize);
+                                    (f..=l).filter(move |&i| voxel_of[i] as usize == x).map(|i| points[i])
+                                };
+                                first_close(of(v).filter(near), || of(u), &test, &mut tests)
+                            } else {
+                                first_close((s0..e0).map(at).filter(near), || (s1..e1).map(at), &test, &mut tests)
+                            };
+                            if close_pair {
+                                union(parent, rv, ru);
                             }
                         } else {
                             let rep_u = |i: u32| if ucompact { ufirst } else { i };
@@ -654,6 +699,32 @@ mod tests {
                 clusters_from_labels(&w.labels, 1, usize::MAX),
                 cluster_kdtree(&pts, 0.02, 1, usize::MAX)
             );
+        }
+    }
+
+    /// Rows 0.9 κr apart (points 0.2 κr apart along them, narrow voxels)
+    /// are joined only by a close pair found between their voxels: found
+    /// over the voxels' spans in raster order, and through the sort by
+    /// voxel when the same points are shuffled.
+    #[test]
+    fn rows_joined_by_a_scan_over_spans_or_through_the_sort() {
+        let tol = 0.02f32;
+        let raster: Vec<Vec4> = (0..3000)
+            .map(|i| Vec4::new(0.2 * tol * (i % 300) as f32, 0.9 * tol * (i / 300) as f32, 1.0, 1.0))
+            .collect();
+        let mut shuffled = raster.clone();
+        for i in (1..shuffled.len()).rev() {
+            shuffled.swap(i, (crate::rng::hash64(7, i as u64) % (i as u64 + 1)) as usize);
+        }
+        let mut w = VoxelWork::default();
+        for (pts, spans) in [(&raster, true), (&shuffled, false)] {
+            w.run(pts, tol, min_corner(pts)).unwrap();
+            assert_eq!(w.scanned_spans(), spans);
+            assert_eq!(w.edge(), tol as f64 * VOXEL_FRACTION as f64);
+            assert!(w.pair_tests() > 0);
+            let got = clusters_from_labels(&w.labels, 1, usize::MAX);
+            assert_eq!(got.len(), 1, "one sheet (spans {spans})");
+            assert_eq!(got, cluster_kdtree(pts, tol, 1, usize::MAX));
         }
     }
 

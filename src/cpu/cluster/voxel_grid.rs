@@ -31,6 +31,8 @@ pub(crate) struct Buckets {
     pub(crate) keys: Vec<Key>,
     pub(crate) count: Vec<u32>,
     pub(crate) first: Vec<u32>,
+    /// Each voxel's last (largest) point.
+    pub(crate) last: Vec<u32>,
     pub(crate) lo: Vec<[f32; 3]>,
     pub(crate) hi: Vec<[f32; 3]>,
     pub(crate) voxel_of: Vec<u32>,
@@ -48,7 +50,7 @@ impl Buckets {
         self.most = (2 * n).next_power_of_two().max(16);
         self.mask = self.most.min((2 * voxels).next_power_of_two().max(4096)) - 1;
         self.table[..=self.mask].fill(EMPTY);
-        for v in [&mut self.count, &mut self.first, &mut self.voxel_of] {
+        for v in [&mut self.count, &mut self.first, &mut self.last, &mut self.voxel_of] {
             v.clear();
         }
         self.keys.clear();
@@ -65,6 +67,7 @@ impl Buckets {
         for v in [
             &mut self.count,
             &mut self.first,
+            &mut self.last,
             &mut self.voxel_of,
             &mut self.map,
             &mut self.before,
@@ -100,6 +103,7 @@ impl Buckets {
                 self.keys.push(k);
                 self.count.push(0);
                 self.first.push(i);
+                self.last.push(i);
                 self.lo.push(c);
                 self.hi.push(c);
                 return v;
@@ -156,7 +160,7 @@ impl Buckets {
             );
             if last.1 == EMPTY || last.0 != key {
                 if last.1 != EMPTY {
-                    self.add_run(last.1, run, lo, hi);
+                    self.add_run(last.1, run, lo, hi, i as u32 - 1);
                 }
                 last = (key, self.voxel(key, i as u32, c));
                 (run, lo, hi) = (0, c, c);
@@ -170,16 +174,18 @@ impl Buckets {
             self.voxel_of.push(last.1);
         }
         if last.1 != EMPTY {
-            self.add_run(last.1, run, lo, hi);
+            self.add_run(last.1, run, lo, hi, (at + points.len()) as u32 - 1);
         }
         Ok(())
     }
 
-    /// Add a run of `n` points with box `lo..hi` to voxel `v`.
+    /// Add a run of `n` points with box `lo..hi`, ending at point `end`, to
+    /// voxel `v`.
     #[inline]
-    fn add_run(&mut self, v: u32, n: u32, lo: [f32; 3], hi: [f32; 3]) {
+    fn add_run(&mut self, v: u32, n: u32, lo: [f32; 3], hi: [f32; 3], end: u32) {
         let v = v as usize;
         self.count[v] += n;
+        self.last[v] = end;
         let (l, h) = (&mut self.lo[v], &mut self.hi[v]);
         for a in 0..3 {
             l[a] = l[a].min(lo[a]);
@@ -198,6 +204,7 @@ impl Buckets {
             let g = self.voxel(later.keys[v], later.first[v], later.lo[v]);
             let gi = g as usize;
             self.count[gi] += later.count[v];
+            self.last[gi] = later.last[v];
             for a in 0..3 {
                 self.lo[gi][a] = self.lo[gi][a].min(later.lo[v][a]);
                 self.hi[gi][a] = self.hi[gi][a].max(later.hi[v][a]);
