@@ -168,6 +168,8 @@ pub struct VoxelWork {
     /// Per rank: packed key and voxel number; first point into `order` (one
     /// more entry at the end). Each voxel's rank.
     sorted: Vec<(u128, u32)>,
+    /// The same in 64-bit keys, when they fit (a cheaper sort).
+    short: Vec<(u64, u32)>,
     start: Vec<u32>,
     rank: Vec<u32>,
     cursor: Vec<u32>,
@@ -244,6 +246,7 @@ impl VoxelWork {
         }
         more(&mut self.compact, n);
         more(&mut self.sorted, n);
+        more(&mut self.short, n);
         more(&mut self.packed, n);
         more(&mut self.whole, n);
         self.components.reserve(n);
@@ -332,10 +335,26 @@ impl VoxelWork {
         // Voxels ranked by (tag, z, y, x): the voxels of one (tag, z, y) row
         // lie together in x order, so each forward neighbour row is found by
         // a cursor that only moves forward (no table lookups).
+        // Keys are unique, so sorting by key alone is the order; when every
+        // voxel has one tag and its cells fit 21 bits an axis, by a 64-bit
+        // key of (z, y, x) in the same order (a cheaper sort).
         self.sorted.clear();
-        self.sorted
-            .extend(self.head.keys.iter().enumerate().map(|(v, &k)| (pack(k), v as u32)));
-        self.sorted.sort_unstable();
+        let keys = &self.head.keys;
+        let one_tag = keys.iter().all(|k| k.1 == keys[0].1);
+        let small = |c: i32| (0..1 << 21).contains(&c);
+        if one_tag && keys.iter().all(|k| k.0.iter().all(|&c| small(c))) {
+            let key64 = |k: &voxel_grid::Key| ((k.0[2] as u64) << 42) | ((k.0[1] as u64) << 21) | k.0[0] as u64;
+            self.short.clear();
+            self.short
+                .extend(keys.iter().enumerate().map(|(v, k)| (key64(k), v as u32)));
+            self.short.sort_unstable_by_key(|e| e.0);
+            self.sorted
+                .extend(self.short.iter().map(|&(_, v)| (pack(keys[v as usize]), v)));
+        } else {
+            self.sorted
+                .extend(keys.iter().enumerate().map(|(v, &k)| (pack(k), v as u32)));
+            self.sorted.sort_unstable_by_key(|e| e.0);
+        }
         self.rank.clear();
         self.rank.resize(nv, 0);
         self.start.clear();
