@@ -408,7 +408,7 @@ impl VoxelWork {
         // Voxels of κr are tested pair by pair: their points are copied into
         // rank order, so those tests read them in sequence.
         self.packed.clear();
-        if !narrow {
+        if !narrow && !ranged {
             let order = &self.order[..n];
             self.packed.resize(n, Vec4::ZERO);
             self.packed.par_chunks_mut(8192).enumerate().for_each(|(c, chunk)| {
@@ -745,6 +745,31 @@ mod tests {
             assert_eq!(got.len(), 1, "one sheet (spans {spans})");
             assert_eq!(got, cluster_kdtree(pts, tol, 1, usize::MAX));
         }
+    }
+
+    /// A scattered cloud after a larger one: its voxels of κr are all single
+    /// points (compact), so it is scanned over spans, and nothing reads the
+    /// larger cloud's sort (stale indices beyond this cloud).
+    #[test]
+    fn a_scattered_cloud_after_a_sorted_one_reads_nothing_stale() {
+        let tol = 0.02f32;
+        let mut big: Vec<Vec4> = (0..3000)
+            .map(|i| Vec4::new(0.2 * tol * (i % 300) as f32, 0.9 * tol * (i / 300) as f32, 1.0, 1.0))
+            .collect();
+        for i in (1..big.len()).rev() {
+            big.swap(i, (crate::rng::hash64(3, i as u64) % (i as u64 + 1)) as usize);
+        }
+        let scattered = grid(100, 3.0 * tol);
+        let mut w = VoxelWork::default();
+        w.run(&big, tol, min_corner(&big)).unwrap();
+        assert!(!w.scanned_spans());
+        w.run(&scattered, tol, min_corner(&scattered)).unwrap();
+        assert!(w.scanned_spans());
+        assert_eq!(w.edge(), tol as f64);
+        assert_eq!(
+            clusters_from_labels(&w.labels, 1, usize::MAX),
+            cluster_kdtree(&scattered, tol, 1, usize::MAX)
+        );
     }
 
     /// Root labels and arbitrary labels give the same clusters.
