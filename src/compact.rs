@@ -47,34 +47,34 @@ fn copy_from(start: usize, end: usize, counts: &[usize], keep: &(impl Fn(usize) 
     }
 }
 
-/// A plain slice sink filled by a function of the item's index.
-pub struct SliceSink<'a, T, F> {
-    pub out: &'a mut [T],
-    pub item: &'a F,
-}
-
-impl<'a, T: Send, F: Fn(usize) -> T + Sync> Sink for SliceSink<'a, T, F> {
-    fn split_at(self, k: usize) -> (Self, Self) {
-        let (a, b) = self.out.split_at_mut(k);
-        (
-            SliceSink {
-                out: a,
-                item: self.item,
-            },
-            SliceSink {
-                out: b,
-                item: self.item,
-            },
-        )
-    }
-    fn put(&mut self, k: usize, i: usize) {
-        self.out[k] = (self.item)(i);
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A plain slice sink filled by a function of the item's index.
+    struct SliceSink<'a, T, F> {
+        out: &'a mut [T],
+        item: &'a F,
+    }
+
+    impl<'a, T: Send, F: Fn(usize) -> T + Sync> Sink for SliceSink<'a, T, F> {
+        fn split_at(self, k: usize) -> (Self, Self) {
+            let (a, b) = self.out.split_at_mut(k);
+            (
+                SliceSink {
+                    out: a,
+                    item: self.item,
+                },
+                SliceSink {
+                    out: b,
+                    item: self.item,
+                },
+            )
+        }
+        fn put(&mut self, k: usize, i: usize) {
+            self.out[k] = (self.item)(i);
+        }
+    }
 
     /// The kept items in order, whatever the length against the chunks,
     /// and exactly as many as counted.
