@@ -302,12 +302,16 @@ impl VoxelWork {
         // cloud's voxels confirm it, else the cloud is bucketed again with
         // the other edge.
         let mut narrow = !self.sparse;
+        // The table is sized for twice the last run's voxels (the first
+        // try's edge is the last run's), so it seldom grows.
+        let last_voxels = 2 * self.head.keys.len();
         for again in [false, true] {
             let (edge, voxels) = if narrow {
                 (tolerance as f64 * VOXEL_FRACTION as f64, 0)
             } else {
                 (tolerance as f64, n / 4)
             };
+            let voxels = if again { voxels } else { voxels.max(last_voxels) };
             self.bucket(points, origin, edge, tolerance, voxels)?;
             self.edge = edge;
             let per_voxel = if narrow { NARROW_SPARSE } else { SPARSE };

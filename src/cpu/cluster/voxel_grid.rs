@@ -146,35 +146,41 @@ impl Buckets {
         }
         // An organised cloud's neighbours in order mostly share a voxel, so
         // the last voxel is tried before the table, and a run of points in
-        // one voxel is summed (count, box) before it is stored.
-        let mut last: (Key, u32) = (([-1; 3], 0), EMPTY);
-        let (mut run, mut lo, mut hi) = (0u32, [0f32; 3], [0f32; 3]);
-        for (k, p) in points.iter().enumerate() {
-            let i = at + k;
-            let c = [p.x, p.y, p.z];
-            // SAFETY: every point's cell lies in [0, 2^30) (checked above),
-            // so its truncation is an i32.
-            let key = (
-                [0, 1, 2].map(|a| unsafe { cell(c[a], a).to_int_unchecked::<i32>() }),
-                p.w.to_bits(),
-            );
-            if last.1 == EMPTY || last.0 != key {
-                if last.1 != EMPTY {
-                    self.add_run(last.1, run, lo, hi, i as u32 - 1);
+        // one voxel is summed (count, box) before it is stored. The keys of
+        // a block of points are computed first, in a loop without branches
+        // (vectorised), and compared as one 128-bit value each.
+        const BLOCK: usize = 256;
+        let mut keys = [[0u32; 4]; BLOCK];
+        let none = [u32::MAX; 4]; // no cell is 2^32 − 1
+        let (mut last, mut v) = (none, EMPTY);
+        let (mut run, mut lo, mut hi) = (0u32, Vec4::ZERO, Vec4::ZERO);
+        for (b, block) in points.chunks(BLOCK).enumerate() {
+            for (key, p) in keys.iter_mut().zip(block) {
+                // SAFETY: every point's cell lies in [0, 2^30) (checked above),
+                // so its truncation is an i32.
+                let t = |c: f32, a: usize| unsafe { cell(c, a).to_int_unchecked::<i32>() } as u32;
+                *key = [t(p.x, 0), t(p.y, 1), t(p.z, 2), p.w.to_bits()];
+            }
+            for (k, (&key, p)) in keys.iter().zip(block).enumerate() {
+                if key != last {
+                    let i = (at + b * BLOCK + k) as u32;
+                    if v != EMPTY {
+                        self.add_run(v, run, lo, hi, i - 1);
+                    }
+                    let c = [p.x, p.y, p.z];
+                    let cell = [key[0] as i32, key[1] as i32, key[2] as i32];
+                    (last, v) = (key, self.voxel((cell, key[3]), i, c));
+                    (run, lo, hi) = (0, *p, *p);
                 }
-                last = (key, self.voxel(key, i as u32, c));
-                (run, lo, hi) = (0, c, c);
+                run += 1;
+                // Plain selects (minps, maxps): the points are finite (checked above).
+                lo = lo.min(*p);
+                hi = hi.max(*p);
+                self.voxel_of.push(v);
             }
-            run += 1;
-            // Plain selects (minss, maxss): the points are finite (checked above).
-            for a in 0..3 {
-                lo[a] = if c[a] < lo[a] { c[a] } else { lo[a] };
-                hi[a] = if c[a] > hi[a] { c[a] } else { hi[a] };
-            }
-            self.voxel_of.push(last.1);
         }
-        if last.1 != EMPTY {
-            self.add_run(last.1, run, lo, hi, (at + points.len()) as u32 - 1);
+        if v != EMPTY {
+            self.add_run(v, run, lo, hi, (at + points.len()) as u32 - 1);
         }
         Ok(())
     }
@@ -182,7 +188,7 @@ impl Buckets {
     /// Add a run of `n` points with box `lo..hi`, ending at point `end`, to
     /// voxel `v`.
     #[inline]
-    fn add_run(&mut self, v: u32, n: u32, lo: [f32; 3], hi: [f32; 3], end: u32) {
+    fn add_run(&mut self, v: u32, n: u32, lo: Vec4, hi: Vec4, end: u32) {
         let v = v as usize;
         self.count[v] += n;
         self.last[v] = end;
