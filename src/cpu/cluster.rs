@@ -20,13 +20,14 @@ use glam::Vec4;
 use rayon::prelude::*;
 
 mod components;
+mod pairing;
 mod union_find;
 mod voxel_grid;
 
 use crate::error::{Error, Result};
 use union_find::{find, union};
 pub use voxel_grid::MAX_CPU_CELLS;
-use voxel_grid::{box_gap2, forward_rows, pack, unpack, Buckets, EMPTY, MAX_ROWS};
+use voxel_grid::{forward_rows, offset128, offset64, pack, pack64, Buckets, EMPTY, SHORT_CELLS};
 
 /// The neighbour test shared by every implementation (and the shader):
 /// closer than κr, and the same `w`. A cloud's points all have w = 1 (PCL's
@@ -168,8 +169,10 @@ pub struct VoxelWork {
     /// Per rank: packed key and voxel number; first point into `order` (one
     /// more entry at the end). Each voxel's rank.
     sorted: Vec<(u128, u32)>,
-    /// The same in 64-bit keys, when they fit (a cheaper sort).
+    /// The same in 64-bit keys, when they fit (a cheaper sort and walk);
+    /// one of the two is filled. The voxel of each rank.
     short: Vec<(u64, u32)>,
+    by_rank: Vec<u32>,
     start: Vec<u32>,
     rank: Vec<u32>,
     cursor: Vec<u32>,
@@ -241,6 +244,7 @@ impl VoxelWork {
             &mut self.cursor2,
             &mut self.roots,
             &mut self.labels,
+            &mut self.by_rank,
         ] {
             more(v, n + 1);
         }
@@ -340,30 +344,31 @@ impl VoxelWork {
         // lie together in x order, so each forward neighbour row is found by
         // a cursor that only moves forward (no table lookups).
         // Keys are unique, so sorting by key alone is the order; when every
-        // voxel has one tag and its cells fit 21 bits an axis, by a 64-bit
-        // key of (z, y, x) in the same order (a cheaper sort).
+        // voxel has one tag and small cells, by a 64-bit key of (z, y, x) in
+        // the same order (a cheaper sort and walk).
         self.sorted.clear();
+        self.short.clear();
+        self.by_rank.clear();
         let keys = &self.head.keys;
         let one_tag = keys.iter().all(|k| k.1 == keys[0].1);
-        let small = |c: i32| (0..1 << 21).contains(&c);
-        if one_tag && keys.iter().all(|k| k.0.iter().all(|&c| small(c))) {
-            let key64 = |k: &voxel_grid::Key| ((k.0[2] as u64) << 42) | ((k.0[1] as u64) << 21) | k.0[0] as u64;
-            self.short.clear();
+        let small = |c: i32| (0..SHORT_CELLS).contains(&c);
+        let walk64 = one_tag && keys.iter().all(|k| k.0.iter().all(|&c| small(c)));
+        if walk64 {
             self.short
-                .extend(keys.iter().enumerate().map(|(v, k)| (key64(k), v as u32)));
+                .extend(keys.iter().enumerate().map(|(v, k)| (pack64(k.0), v as u32)));
             self.short.sort_unstable_by_key(|e| e.0);
-            self.sorted
-                .extend(self.short.iter().map(|&(_, v)| (pack(keys[v as usize]), v)));
+            self.by_rank.extend(self.short.iter().map(|e| e.1));
         } else {
             self.sorted
                 .extend(keys.iter().enumerate().map(|(v, &k)| (pack(k), v as u32)));
             self.sorted.sort_unstable_by_key(|e| e.0);
+            self.by_rank.extend(self.sorted.iter().map(|e| e.1));
         }
         self.rank.clear();
         self.rank.resize(nv, 0);
         self.start.clear();
         let mut acc = 0u32;
-        for (r, &(_, v)) in self.sorted.iter().enumerate() {
+        for (r, &v) in self.by_rank.iter().enumerate() {
             self.rank[v as usize] = r as u32;
             self.start.push(acc);
             acc += self.head.count[v as usize];
@@ -391,7 +396,7 @@ impl VoxelWork {
             let before = &self.head.before;
             self.cursor2.clear();
             self.cursor2
-                .extend((0..nv).map(|r| self.start[r] + before[self.sorted[r].1 as usize]));
+                .extend((0..nv).map(|r| self.start[r] + before[self.by_rank[r] as usize]));
         }
         if !ranged {
             let (voxel_of, rank, order) = (&self.head.voxel_of, &self.rank, &self.order[..n]);
@@ -459,8 +464,6 @@ impl VoxelWork {
         let reach2 = r2_64 * (1.0 + 1e-5);
         // κr in voxel edges, squared, with room for the rounding of the gaps.
         let reach_cells2 = reach2 / (edge * edge) * (1.0 + 1e-3);
-        let (rows, len) = forward_rows(reach);
-        let rows = &rows[..len];
         // A voxel that is not compact (voxels of κr) is joined inside first,
         // all voxels in parallel (each union stays inside its voxel, so a
         // voxel's outcome is its own): one whose points end as one component
@@ -473,11 +476,11 @@ impl VoxelWork {
             .into_par_iter()
             .with_min_len(256)
             .map(|r| {
-                let (key, v) = this.sorted[r];
-                if this.compact[v as usize] {
-                    return find(parent, this.head.first[v as usize]);
+                let v = this.by_rank[r] as usize;
+                if this.compact[v] {
+                    return find(parent, this.head.first[v]);
                 }
-                if f32::from_bits(unpack(key).1).is_nan() {
+                if f32::from_bits(this.head.keys[v].1).is_nan() {
                     return EMPTY;
                 }
                 let (s0, e0) = (this.start[r] as usize, this.start[r + 1] as usize);
@@ -501,106 +504,30 @@ impl VoxelWork {
             })
             .collect_into_vec(&mut whole_buf);
         let whole = &whole_buf;
-        const CHUNK: usize = 256;
-        this.sorted.par_chunks(CHUNK).enumerate().for_each(|(c, chunk)| {
-            let keys = &this.sorted;
-            // Each row's cursor: the first rank whose key is at least the
-            // row's lowest neighbour key of the voxel at hand.
-            let mut cur = [0usize; MAX_ROWS];
-            for (ri, row) in rows.iter().enumerate() {
-                let low = chunk[0].0.wrapping_add(row.low);
-                cur[ri] = keys.partition_point(|k| k.0 < low);
-            }
-            let mut tests = 0u64;
-            for (j, &(key, v)) in chunk.iter().enumerate() {
-                let r = c * CHUNK + j;
-                let v = v as usize;
-                let (cell, w) = unpack(key);
-                if f32::from_bits(w).is_nan() {
-                    continue; // a NaN tag matches nothing (close's w test)
-                }
-                let (vlo, vhi, vcompact, vfirst) =
-                    (this.head.lo[v], this.head.hi[v], this.compact[v], this.head.first[v]);
-                let rep_v = |i: u32| if vcompact { vfirst } else { i };
-                // The gap, in voxel edges, from this voxel's points to the
-                // cell `d` voxels away along each axis (d = −2..=2): a cell
-                // whose gaps add up to more than κr holds no neighbour.
-                let gaps = [0, 1, 2].map(|a| {
-                    let base = origin[a] as f64 + cell[a] as f64 * edge;
-                    let l = (vlo[a] as f64 - base) / edge;
-                    let h = (vhi[a] as f64 - base) / edge;
-                    [1.0 + l, l, 0.0, 1.0 - h, 2.0 - h].map(|g: f64| g.max(0.0).powi(2))
-                });
-                let (s0, e0) = (this.start[r] as usize, this.start[r + 1] as usize);
-                for (ri, row) in rows.iter().enumerate() {
-                    let row_gap2 = gaps[1][(row.dy + 2) as usize] + gaps[2][(row.dz + 2) as usize];
-                    if row_gap2 > reach_cells2 {
-                        continue;
-                    }
-                    let (low, high) = (key.wrapping_add(row.low), key.wrapping_add(row.high));
-                    let mut q = cur[ri];
-                    while q < keys.len() && keys[q].0 < low {
-                        q += 1;
-                    }
-                    cur[ri] = q;
-                    while q < keys.len() && keys[q].0 <= high {
-                        let (qkey, u) = keys[q];
-                        let (s1, e1) = (this.start[q] as usize, this.start[q + 1] as usize);
-                        let (vroot, uroot) = (whole[r], whole[q]);
-                        q += 1;
-                        if vroot == uroot && vroot != EMPTY {
-                            continue; // joined before this pass
-                        }
-                        let dx = unpack(qkey).0[0] - cell[0];
-                        if row_gap2 + gaps[0][(dx + 2) as usize] > reach_cells2 {
-                            continue;
-                        }
-                        let u = u as usize;
-                        let (ulo, uhi) = (this.head.lo[u], this.head.hi[u]);
-                        if box_gap2(vlo, vhi, ulo, uhi) > reach2 {
-                            continue;
-                        }
-                        let (ucompact, ufirst) = (this.compact[u], this.head.first[u]);
-                        if vroot != EMPTY && uroot != EMPTY {
-                            // One close pair joins the two components, each
-                            // stood for by its voxel's first point.
-                            let (rv, ru) = (vfirst, ufirst);
-                            if find(parent, rv) == find(parent, ru) {
-                                continue;
-                            }
-                            let near = |pa: &Vec4| {
-                                let c = [pa.x, pa.y, pa.z];
-                                box_gap2(c, c, ulo, uhi) <= reach2
-                            };
-                            let close_pair = if ranged {
-                                let of = |x: usize| {
-                                    let (f, l) = (this.head.first[x] as usize, this.head.last[x] as usize);
-                                    (f..=l).filter(move |&i| voxel_of[i] as usize == x).map(|i| points[i])
-                                };
-                                first_close(of(v).filter(near), || of(u), &test, &mut tests)
-                            } else {
-                                first_close((s0..e0).map(at).filter(near), || (s1..e1).map(at), &test, &mut tests)
-                            };
-                            if close_pair {
-                                union(parent, rv, ru);
-                            }
-                        } else {
-                            let rep_u = |i: u32| if ucompact { ufirst } else { i };
-                            for a in s0..e0 {
-                                let pa = at(a);
-                                for b in s1..e1 {
-                                    tests += 1;
-                                    if test(pa, at(b)) {
-                                        union(parent, rep_v(id(a)), rep_u(id(b)));
-                                    }
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-            this.pair_tests.fetch_add(tests, Ordering::Relaxed);
-        });
+        let pairing = pairing::Pairing {
+            points,
+            order,
+            packed,
+            start: &this.start,
+            head: &this.head,
+            compact: &this.compact,
+            whole,
+            parent,
+            ranged,
+            origin,
+            edge,
+            r2,
+            reach2,
+            reach_cells2,
+            pair_tests: &this.pair_tests,
+        };
+        if walk64 {
+            let (rows, len) = forward_rows(reach, offset64);
+            pairing.run(&this.short, &rows[..len]);
+        } else {
+            let (rows, len) = forward_rows(reach, offset128);
+            pairing.run(&this.sorted, &rows[..len]);
+        }
         // Labels: a compact voxel's root, found once, for all its points.
         let mut roots = std::mem::take(&mut self.roots);
         (0..nv)

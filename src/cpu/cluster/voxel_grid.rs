@@ -80,39 +80,54 @@ impl Buckets {
     }
 
     /// The number of voxel `k`, added (empty, first point `i`, box at `c`)
-    /// when new.
+    /// when new. The lookup is small enough to inline into the bucketing
+    /// loop; a new voxel is added out of line.
     #[inline]
     fn voxel(&mut self, k: Key, i: u32, c: [f32; 3]) -> u32 {
-        if 2 * (self.keys.len() + 1) > self.mask + 1 && self.mask + 1 < self.most {
-            self.mask = 2 * self.mask + 1;
-            self.table[..=self.mask].fill(EMPTY);
-            for (v, &key) in self.keys.iter().enumerate() {
-                let mut s = slot_of(key, self.mask);
-                while self.table[s] != EMPTY {
-                    s = (s + 1) & self.mask;
-                }
-                self.table[s] = v as u32;
-            }
-        }
         let mut s = slot_of(k, self.mask);
         loop {
             let v = self.table[s];
             if v == EMPTY {
-                let v = self.keys.len() as u32;
-                self.table[s] = v;
-                self.keys.push(k);
-                self.count.push(0);
-                self.first.push(i);
-                self.last.push(i);
-                self.lo.push(c);
-                self.hi.push(c);
-                return v;
+                return self.insert(k, i, c);
             }
             if self.keys[v as usize] == k {
                 return v;
             }
             s = (s + 1) & self.mask;
         }
+    }
+
+    /// Add voxel `k`, not in the table, growing the table first when the
+    /// voxels would fill more than half of it.
+    #[inline(never)]
+    fn insert(&mut self, k: Key, i: u32, c: [f32; 3]) -> u32 {
+        if 2 * (self.keys.len() + 1) > self.mask + 1 && self.mask + 1 < self.most {
+            self.mask = 2 * self.mask + 1;
+            self.table[..=self.mask].fill(EMPTY);
+            for (v, &key) in self.keys.iter().enumerate() {
+                let s = self.free_slot(key);
+                self.table[s] = v as u32;
+            }
+        }
+        let s = self.free_slot(k);
+        let v = self.keys.len() as u32;
+        self.table[s] = v;
+        self.keys.push(k);
+        self.count.push(0);
+        self.first.push(i);
+        self.last.push(i);
+        self.lo.push(c);
+        self.hi.push(c);
+        v
+    }
+
+    /// The first empty slot on `k`'s probe sequence.
+    fn free_slot(&self, k: Key) -> usize {
+        let mut s = slot_of(k, self.mask);
+        while self.table[s] != EMPTY {
+            s = (s + 1) & self.mask;
+        }
+        s
     }
 
     /// Bucket `points`, the cloud's points from index `at` on, into voxels
@@ -295,29 +310,57 @@ pub(crate) fn unpack(k: u128) -> ([i32; 3], u32) {
     ([f(0), f(32), f(64)], (k >> 96) as u32)
 }
 
+/// Cells per axis under which a voxel key packs into 64 bits ([`pack64`]):
+/// 21 bits an axis, less room for the bias and a neighbour's offset.
+pub(crate) const SHORT_CELLS: i32 = (1 << 21) - 2 * BIAS;
+
+const FIELD: u64 = (1 << 21) - 1;
+
+/// A voxel's cell (each axis in `0..SHORT_CELLS`) as one number ordered by
+/// (z, y, x), for clouds whose voxels all have one tag.
+#[inline]
+pub(crate) fn pack64(c: [i32; 3]) -> u64 {
+    let f = |a: usize| (c[a] + BIAS) as u64;
+    (f(2) << 42) | (f(1) << 21) | f(0)
+}
+
+#[inline]
+pub(crate) fn unpack64_x(k: u64) -> i32 {
+    (k & FIELD) as i32 - BIAS
+}
+
 /// The most forward neighbour rows: reach 2 has 2·5 + 2 + 1 = 13.
 pub(crate) const MAX_ROWS: usize = 13;
 
 /// One forward neighbour row: its (dy, dz) and the key offsets of its lowest
 /// and highest neighbour cell.
 #[derive(Clone, Copy, Default)]
-pub(crate) struct Row {
+pub(crate) struct Row<K> {
     pub(crate) dy: i32,
     pub(crate) dz: i32,
-    pub(crate) low: u128,
-    pub(crate) high: u128,
+    pub(crate) low: K,
+    pub(crate) high: K,
+}
+
+/// The key offset of a cell (dx, dy, dz) away, in [`pack`]'s keys.
+pub(crate) fn offset128(dx: i32, dy: i32, dz: i32) -> u128 {
+    (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128
+}
+
+/// The same in [`pack64`]'s keys.
+pub(crate) fn offset64(dx: i32, dy: i32, dz: i32) -> u64 {
+    (((dz as i64) << 42) + ((dy as i64) << 21) + dx as i64) as u64
 }
 
 /// The rows of forward neighbours within `reach` voxels per axis, in the
 /// (z, y, x) order of their keys: the voxel's own row (x + 1..=reach), the
 /// rows above it in y (dz = 0, dy = 1..=reach) and the planes above in z
-/// (dz = 1..=reach, every dy), each row x − reach..=x + reach. Offsets are
-/// added to a packed key with wrapping arithmetic (a negative offset is its
-/// two's complement), exact because the fields never borrow ([`BIAS`]).
-/// A fixed array and its length (the frame allocates nothing).
-pub(crate) fn forward_rows(reach: i32) -> ([Row; MAX_ROWS], usize) {
-    let off =
-        |dx: i32, dy: i32, dz: i32| -> u128 { (((dz as i128) << 64) + ((dy as i128) << 32) + dx as i128) as u128 };
+/// (dz = 1..=reach, every dy), each row x − reach..=x + reach. Offsets
+/// (`off`: [`offset128`] or [`offset64`]) are added to a packed key with
+/// wrapping arithmetic (a negative offset is its two's complement), exact
+/// because the fields never borrow ([`BIAS`]). A fixed array and its length
+/// (the frame allocates nothing).
+pub(crate) fn forward_rows<K: Copy + Default>(reach: i32, off: fn(i32, i32, i32) -> K) -> ([Row<K>; MAX_ROWS], usize) {
     let mut rows = [Row::default(); MAX_ROWS];
     rows[0] = Row {
         dy: 0,
@@ -341,4 +384,27 @@ pub(crate) fn forward_rows(reach: i32) -> ([Row; MAX_ROWS], usize) {
         }
     }
     (rows, len)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn both_keys_order_cells_alike_and_offsets_reach_the_neighbour() {
+        let cells = [[0, 0, 0], [2, 0, 0], [0, 1, 0], [5, 3, 0], [0, 0, 1], [SHORT_CELLS - 1, 7, 9]];
+        for a in cells {
+            for b in cells {
+                assert_eq!(pack((a, 1)).cmp(&pack((b, 1))), pack64(a).cmp(&pack64(b)), "{a:?} {b:?}");
+            }
+            for (dx, dy, dz) in [(-2, 0, 1), (2, -2, 2), (-1, 1, 0), (1, 0, 0)] {
+                let n = [a[0] + dx, a[1] + dy, a[2] + dz];
+                if n.iter().all(|&c| c >= -2) {
+                    assert_eq!(pack64(a).wrapping_add(offset64(dx, dy, dz)), pack64(n));
+                    assert_eq!(pack((a, 1)).wrapping_add(offset128(dx, dy, dz)), pack((n, 1)));
+                    assert_eq!(unpack64_x(pack64(n)), n[0]);
+                }
+            }
+        }
+    }
 }
