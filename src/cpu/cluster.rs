@@ -16,7 +16,7 @@
 use std::collections::HashMap;
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 
-use glam::Vec4;
+use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 
 mod components;
@@ -591,14 +591,28 @@ pub fn clusters_from_labels(labels: &[u32], min: usize, max: usize) -> Vec<Vec<u
     sort_clusters(clusters)
 }
 
-/// Minimum corner of the points (the voxel origin), `[0; 3]` for none.
+/// Minimum corner of the points (the voxel origin), `[0; 3]` for none. A
+/// NaN coordinate is passed over (as `f32::min` does); SIMD lanes, chunks
+/// in parallel.
 pub fn min_corner(points: &[Vec4]) -> [f32; 3] {
     if points.is_empty() {
         return [0.0; 3];
     }
     points
-        .iter()
-        .fold([f32::INFINITY; 3], |m, p| [m[0].min(p.x), m[1].min(p.y), m[2].min(p.z)])
+        .par_chunks(16_384)
+        .map(|c| {
+            c.iter()
+                .fold(Vec3A::INFINITY, |m, p| corner_min(m, Vec3A::from_vec4(*p)))
+        })
+        .reduce(|| Vec3A::INFINITY, corner_min)
+        .to_array()
+}
+
+/// [`min_corner`]'s step: the lane-wise minimum of `m` and `q`, keeping
+/// `m`'s lane where `q`'s is NaN.
+#[inline]
+pub fn corner_min(m: Vec3A, q: Vec3A) -> Vec3A {
+    Vec3A::select(q.cmplt(m), q, m)
 }
 
 #[cfg(test)]
@@ -614,6 +628,25 @@ mod tests {
     /// The work stays linear in the points however dense the cloud or wide
     /// κr: under 16 pair tests per point (0.3 on the 1 mm grid, 7 on the
     /// 0.2 mm one, whose 2 cm voxels hold 400 and 10,000 points).
+    #[test]
+    fn min_corner_passes_over_nan_and_takes_each_axis_minimum() {
+        let mut pts: Vec<Vec4> = (0..40_000)
+            .map(|i| {
+                Vec4::new(
+                    1.0 + (i % 7) as f32,
+                    2.0 - (i % 5) as f32 * 0.5,
+                    3.0 + (i / 9000) as f32,
+                    1.0,
+                )
+            })
+            .collect();
+        pts[39_999].y = -4.0;
+        pts[20_000].z = f32::NAN;
+        pts[0].x = f32::NAN;
+        assert_eq!(min_corner(&pts), [1.0, -4.0, 3.0]);
+        assert_eq!(min_corner(&[]), [0.0; 3]);
+    }
+
     #[test]
     fn pair_tests_do_not_grow_with_density() {
         let mut w = VoxelWork::default();

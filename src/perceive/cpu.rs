@@ -25,10 +25,12 @@ pub struct FramePipeline {
     ransac: RansacWork,
     /// The residual pass's kept points, each chunk's from the chunk's start
     /// (w: the box tag with a detector's boxes, 1 otherwise), and how many
-    /// each chunk kept.
+    /// each chunk kept with their minimum corner.
     staged: Vec<glam::Vec4>,
-    counts: Vec<usize>,
+    counts: Vec<(usize, glam::Vec3A)>,
     rest: Vec<glam::Vec4>,
+    /// The kept points' minimum corner (`cpu::cluster::min_corner`).
+    origin: [f32; 3],
     voxels: cpu::cluster::VoxelWork,
     size: Vec<u32>,
     slot: Vec<u32>,
@@ -57,6 +59,7 @@ impl FramePipeline {
             staged: vec![glam::Vec4::ZERO; n],
             counts: Vec::with_capacity(n.div_ceil(32_768)),
             rest: Vec::with_capacity(n),
+            origin: [0.0; 3],
             voxels: cpu::cluster::VoxelWork::with_capacity(n),
             size: Vec::with_capacity(n),
             slot: Vec::with_capacity(n),
@@ -198,14 +201,14 @@ impl FramePipeline {
             .as_ref()
             .filter(|_| matches!(mask, BoxMask::Labels { .. }));
         // Each chunk writes the points it keeps (w: the tag) from its own
-        // start in `staged`, in parallel; the chunks' runs are then appended
-        // to `rest` in order.
+        // start in `staged`, in parallel, with their minimum corner; the
+        // chunks' runs are then appended to `rest` in order.
         const CHUNK: usize = 32_768;
         self.staged[..n]
             .par_chunks_mut(CHUNK)
             .enumerate()
             .map(|(c, out)| {
-                let mut kept = 0;
+                let (mut kept, mut lo) = (0, glam::Vec3A::INFINITY);
                 for (k, &p) in points[c * CHUNK..c * CHUNK + out.len()].iter().enumerate() {
                     let i = c * CHUNK + k;
                     let mut tag =
@@ -220,15 +223,19 @@ impl FramePipeline {
                     if tag != 0 {
                         out[kept] = p.truncate().extend(tag as f32);
                         kept += 1;
+                        lo = cpu::cluster::corner_min(lo, glam::Vec3A::from_vec4(p));
                     }
                 }
-                kept
+                (kept, lo)
             })
             .collect_into_vec(&mut self.counts);
         self.rest.clear();
-        for (c, &kept) in self.counts.iter().enumerate() {
+        let mut lo = glam::Vec3A::INFINITY;
+        for (c, &(kept, l)) in self.counts.iter().enumerate() {
             self.rest.extend_from_slice(&self.staged[c * CHUNK..c * CHUNK + kept]);
+            lo = cpu::cluster::corner_min(lo, l);
         }
+        self.origin = if self.rest.is_empty() { [0.0; 3] } else { lo.to_array() };
         self.out.residual = self.rest.len();
         Ok(())
     }
@@ -239,7 +246,8 @@ impl FramePipeline {
     fn clusters(&mut self) -> Result<()> {
         let cfg = &self.cfg.cluster;
         let n = self.rest.len();
-        let origin = cpu::cluster::min_corner(&self.rest);
+        let origin = self.origin;
+        debug_assert_eq!(origin, cpu::cluster::min_corner(&self.rest));
         self.voxels.run(&self.rest, cfg.tolerance, origin)?;
         let labels = &self.voxels.labels;
         // The components within the size limits, largest first (ties:
@@ -262,12 +270,14 @@ impl FramePipeline {
         }
         for &(r, _) in self.voxels.components() {
             self.slot[r as usize] = u32::MAX;
+            self.size[r as usize] = u32::MAX;
         }
         self.offsets.clear();
         let mut acc = 0u32;
         for (k, &(r, size)) in self.roots.iter().enumerate() {
             self.slot[r as usize] = k as u32;
-            // Fill cursors start at each cluster's offset (in `size`).
+            // Fill cursors start at each cluster's offset (in `size`;
+            // u32::MAX for a dropped one).
             self.size[r as usize] = acc;
             self.offsets.push(acc);
             acc += size;
@@ -275,11 +285,20 @@ impl FramePipeline {
         self.offsets.push(acc);
         self.members.clear();
         self.members.resize(acc as usize, 0);
+        // The cursor of the label at hand stays in a register while the
+        // label repeats (neighbouring points mostly share one), so the loop
+        // does not wait on its own last store.
+        let (mut label, mut cursor) = (u32::MAX, u32::MAX);
         for (i, &l) in labels.iter().enumerate() {
-            if self.slot[l as usize] != u32::MAX {
-                let c = &mut self.size[l as usize];
-                self.members[*c as usize] = i as u32;
-                *c += 1;
+            if l != label {
+                if label != u32::MAX {
+                    self.size[label as usize] = cursor;
+                }
+                (label, cursor) = (l, self.size[l as usize]);
+            }
+            if cursor != u32::MAX {
+                self.members[cursor as usize] = i as u32;
+                cursor += 1;
             }
         }
         self.out.clusters = self.roots.len();

@@ -9,9 +9,9 @@ use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 use glam::Vec4;
 use rayon::prelude::*;
 
+use super::first_close;
 use super::union_find::{find, union};
 use super::voxel_grid::{box_gap2, Buckets, Row, EMPTY, MAX_ROWS};
-use super::first_close;
 
 /// A packed voxel key ordered by (tag, z, y, x), whose neighbour keys are
 /// found by adding a [`Row`]'s offsets.

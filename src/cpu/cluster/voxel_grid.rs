@@ -392,10 +392,21 @@ mod tests {
 
     #[test]
     fn both_keys_order_cells_alike_and_offsets_reach_the_neighbour() {
-        let cells = [[0, 0, 0], [2, 0, 0], [0, 1, 0], [5, 3, 0], [0, 0, 1], [SHORT_CELLS - 1, 7, 9]];
+        let cells = [
+            [0, 0, 0],
+            [2, 0, 0],
+            [0, 1, 0],
+            [5, 3, 0],
+            [0, 0, 1],
+            [SHORT_CELLS - 1, 7, 9],
+        ];
         for a in cells {
             for b in cells {
-                assert_eq!(pack((a, 1)).cmp(&pack((b, 1))), pack64(a).cmp(&pack64(b)), "{a:?} {b:?}");
+                assert_eq!(
+                    pack((a, 1)).cmp(&pack((b, 1))),
+                    pack64(a).cmp(&pack64(b)),
+                    "{a:?} {b:?}"
+                );
             }
             for (dx, dy, dz) in [(-2, 0, 1), (2, -2, 2), (-1, 1, 0), (1, 0, 0)] {
                 let n = [a[0] + dx, a[1] + dy, a[2] + dz];
