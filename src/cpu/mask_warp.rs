@@ -8,6 +8,9 @@ use rayon::prelude::*;
 use crate::error::Result;
 use crate::layout::MaskWarpParams;
 
+mod grid;
+pub use grid::BoxGrid;
+
 /// The RGB pixel of every depth pixel (u, v) of a `width` x `height` image,
 /// through the inverse of `rgb_to_depth` (thesis eq. 4.7), computed in f64.
 /// A near-singular homography is an error; pixels mapped behind the RGB
@@ -97,7 +100,7 @@ pub fn tag(boxes: &[Vec4], q: Vec2, m: f32) -> u32 {
 /// |q.x − box centre x| when box `r` grown by `m` holds `q`, else `None`
 /// (common.wgsl's `box_distance`).
 #[inline]
-fn box_distance(r: Vec4, q: Vec2, m: f32) -> Option<f32> {
+pub(crate) fn box_distance(r: Vec4, q: Vec2, m: f32) -> Option<f32> {
     (r.z >= r.x && r.w >= r.y && q.x >= r.x - m && q.x <= r.z + m && q.y >= r.y - m && q.y <= r.w + m)
         .then(|| (q.x - 0.5 * (r.x + r.z)).abs())
 }

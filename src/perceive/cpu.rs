@@ -31,6 +31,8 @@ pub struct FramePipeline {
     rest: Vec<glam::Vec4>,
     /// The kept points' minimum corner (`cpu::cluster::min_corner`).
     origin: [f32; 3],
+    /// The detector's boxes by region of the RGB image (`box_tag`'s lookup).
+    box_grid: cpu::mask_warp::BoxGrid,
     voxels: cpu::cluster::VoxelWork,
     size: Vec<u32>,
     slot: Vec<u32>,
@@ -60,6 +62,7 @@ impl FramePipeline {
             counts: Vec::with_capacity(n.div_ceil(32_768)),
             rest: Vec::with_capacity(n),
             origin: [0.0; 3],
+            box_grid: cpu::mask_warp::BoxGrid::with_capacity(),
             voxels: cpu::cluster::VoxelWork::with_capacity(n),
             size: Vec::with_capacity(n),
             slot: Vec::with_capacity(n),
@@ -191,11 +194,12 @@ impl FramePipeline {
                 shift,
             } => {
                 self.mask_params.set_shift(*shift);
-                Some((*boxes, *rgb_of, *margin))
+                self.box_grid.build(boxes, *margin);
+                Some((*boxes, *rgb_of))
             }
             _ => None,
         };
-        let mask_params = &self.mask_params;
+        let (mask_params, grid) = (&self.mask_params, &self.box_grid);
         let truth = self
             .truth_mask
             .as_ref()
@@ -214,8 +218,11 @@ impl FramePipeline {
                     let mut tag =
                         (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
                     if tag != 0 {
-                        if let Some((boxes, rgb_of, m)) = boxes {
-                            tag = cpu::residual::box_tag(mask_params, p, i, rgb_of, boxes, m);
+                        if let Some((boxes, rgb_of)) = boxes {
+                            // `cpu::residual::box_tag`, through the grid.
+                            tag = cpu::residual::mask_pixel(mask_params, p, i)
+                                .and_then(|j| rgb_of.get(j))
+                                .map_or(0, |&q| grid.tag(boxes, q));
                         } else if let Some(t) = truth {
                             tag = (t.points[i].w != 0.0) as u32;
                         }
