@@ -16,6 +16,13 @@ pub const MAX_ATTEMPTS: u32 = 8;
 
 /// Hypothesis h (the shader's `main` body).
 pub fn hypothesis(params: &RansacParams, points: &[Vec4], h: u32) -> Hypothesis {
+    hypothesis_of(params, &|i| points[i as usize], h)
+}
+
+/// [`hypothesis`] with point `i` (below `params.n_points`) from `point`:
+/// only its x, y and z are read.
+#[inline]
+pub fn hypothesis_of(params: &RansacParams, point: &impl Fn(u32) -> Vec4, h: u32) -> Hypothesis {
     let n = params.n_points;
     if n < 3 {
         return Hypothesis::default();
@@ -28,7 +35,7 @@ pub fn hypothesis(params: &RansacParams, points: &[Vec4], h: u32) -> Hypothesis 
         if i0 == i1 || i1 == i2 || i0 == i2 {
             continue;
         }
-        let (p0, p1, p2) = (points[i0 as usize], points[i1 as usize], points[i2 as usize]);
+        let (p0, p1, p2) = (point(i0), point(i1), point(i2));
         let e1 = [p1.x - p0.x, p1.y - p0.y, p1.z - p0.z];
         let e2 = [p2.x - p0.x, p2.y - p0.y, p2.z - p0.z];
         let mut nv = [
@@ -63,8 +70,17 @@ pub fn hypothesis(params: &RansacParams, points: &[Vec4], h: u32) -> Hypothesis 
 
 /// Every hypothesis.
 pub fn ransac_hypotheses(params: &RansacParams, points: &[Vec4], hypotheses: &mut [Hypothesis]) {
+    ransac_hypotheses_of(params, &|i| points[i as usize], hypotheses);
+}
+
+/// [`ransac_hypotheses`] with the points from `point` ([`hypothesis_of`]).
+pub fn ransac_hypotheses_of(
+    params: &RansacParams,
+    point: &(impl Fn(u32) -> Vec4 + Sync),
+    hypotheses: &mut [Hypothesis],
+) {
     hypotheses
         .par_iter_mut()
         .enumerate()
-        .for_each(|(h, out)| *out = hypothesis(params, points, h as u32));
+        .for_each(|(h, out)| *out = hypothesis_of(params, point, h as u32));
 }

@@ -75,12 +75,18 @@ impl ScoredPoints {
 
     /// [`ScoredPoints::gather`] into these buffers.
     pub fn gather_into(&mut self, params: &RansacParams, points: &[Vec4]) {
+        self.gather_of(params, |i| points[i as usize]);
+    }
+
+    /// [`ScoredPoints::gather_into`] with point `i` (below
+    /// `params.n_points`) from `point`: only its x, y and z are read.
+    pub fn gather_of(&mut self, params: &RansacParams, point: impl Fn(u32) -> Vec4) {
         let m = params.scored_points() as usize;
         self.xs.clear();
         self.ys.clear();
         self.zs.clear();
         for j in 0..m as u32 {
-            let p = points[sample_index(params, j) as usize];
+            let p = point(sample_index(params, j));
             self.xs.push(p.x);
             self.ys.push(p.y);
             self.zs.push(p.z);

@@ -305,15 +305,17 @@ impl RansacWork {
 /// [`ransac_cpu`] with reusable buffers.
 pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> PlaneFit {
     w.valid.fill(points);
-    let pts = w.valid.points();
-    let params = ransac_params(cfg, pts.len());
-    if pts.len() < 3 || cfg.hypotheses == 0 {
+    let (xs, ys, zs) = w.valid.columns();
+    let params = ransac_params(cfg, xs.len());
+    if xs.len() < 3 || cfg.hypotheses == 0 {
         return PlaneFit::default();
     }
+    // The i-th valid point (i < params.n_points, the columns' length).
+    let point = |i: u32| Vec4::new(xs[i as usize], ys[i as usize], zs[i as usize], 1.0);
     w.hyps.clear();
     w.hyps.resize(cfg.hypotheses as usize, Hypothesis::default());
-    cpu::ransac_hypotheses::ransac_hypotheses(&params, pts, &mut w.hyps);
-    w.scored.gather_into(&params, pts);
+    cpu::ransac_hypotheses::ransac_hypotheses_of(&params, &point, &mut w.hyps);
+    w.scored.gather_of(&params, point);
     let Some((best, count)) = cpu::ransac_score::score_and_select_with(&w.scored, &mut w.counts, &w.hyps) else {
         return PlaneFit::default();
     };
@@ -324,7 +326,7 @@ pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> P
             ..Default::default()
         };
     }
-    let ((xs, ys, zs), parts) = (w.valid.columns(), &mut w.parts);
+    let parts = &mut w.parts;
     let refined = refine(cfg, w.hyps[best as usize], |h| {
         Ok(cpu::plane_fit::inlier_moments_columns(h, xs, ys, zs, parts))
     });

@@ -1,8 +1,8 @@
 //! A cloud's valid points (those `cpu::plane_filter::keep` keeps in its
-//! mode 0: w not ≤ 0) in cloud order, as points and as columns:
-//! RANSAC's hypotheses and its scored subsample index the points (thesis
-//! section 3.3.5, eqs. 3.9-3.10), its least-squares refinement reads the
-//! columns. Compacted in parallel (`crate::compact`) into buffers that keep
+//! mode 0: w not ≤ 0) in cloud order, as coordinate columns: RANSAC's
+//! hypotheses and its scored subsample index them (thesis section 3.3.5,
+//! eqs. 3.9-3.10), its least-squares refinement reads them in sequence.
+//! Compacted in parallel (`crate::compact`) into buffers that keep
 //! the largest cloud's length (a frame allocates nothing).
 
 use glam::Vec4;
@@ -12,7 +12,6 @@ use crate::compact::{self, Sink};
 /// The valid points of the last [`ValidPoints::fill`].
 #[derive(Default)]
 pub struct ValidPoints {
-    pts: Vec<Vec4>,
     xs: Vec<f32>,
     ys: Vec<f32>,
     zs: Vec<f32>,
@@ -23,7 +22,6 @@ pub struct ValidPoints {
 /// Where a run of valid points goes: the same range of each buffer.
 struct Out<'a> {
     from: &'a [Vec4],
-    pts: &'a mut [Vec4],
     xs: &'a mut [f32],
     ys: &'a mut [f32],
     zs: &'a mut [f32],
@@ -31,18 +29,16 @@ struct Out<'a> {
 
 impl Sink for Out<'_> {
     fn split_at(self, k: usize) -> (Self, Self) {
-        let (p0, p1) = self.pts.split_at_mut(k);
         let (x0, x1) = self.xs.split_at_mut(k);
         let (y0, y1) = self.ys.split_at_mut(k);
         let (z0, z1) = self.zs.split_at_mut(k);
         let from = self.from;
-        let half = |pts, xs, ys, zs| Out { from, pts, xs, ys, zs };
-        (half(p0, x0, y0, z0), half(p1, x1, y1, z1))
+        let half = |xs, ys, zs| Out { from, xs, ys, zs };
+        (half(x0, y0, z0), half(x1, y1, z1))
     }
 
     fn put(&mut self, k: usize, i: usize) {
         let p = self.from[i];
-        self.pts[k] = p;
         self.xs[k] = p.x;
         self.ys[k] = p.y;
         self.zs[k] = p.z;
@@ -58,8 +54,7 @@ impl ValidPoints {
     }
 
     fn grow(&mut self, n: usize) {
-        if self.pts.len() < n {
-            self.pts.resize(n, Vec4::ZERO);
+        if self.xs.len() < n {
             for c in [&mut self.xs, &mut self.ys, &mut self.zs] {
                 c.resize(n, 0.0);
             }
@@ -73,17 +68,11 @@ impl ValidPoints {
         self.len = compact::count(points.len(), &keep, &mut self.counts);
         let out = Out {
             from: points,
-            pts: &mut self.pts[..self.len],
             xs: &mut self.xs[..self.len],
             ys: &mut self.ys[..self.len],
             zs: &mut self.zs[..self.len],
         };
         compact::copy(points.len(), &self.counts, &keep, out);
-    }
-
-    /// The valid points.
-    pub fn points(&self) -> &[Vec4] {
-        &self.pts[..self.len]
     }
 
     /// Their x, y and z columns.
@@ -102,7 +91,7 @@ fn valid(p: &Vec4) -> bool {
 mod tests {
     use super::*;
 
-    /// Every valid point, in order, in both forms, however the chunks
+    /// Every valid point, in order, however the chunks
     /// split: the plane filter's mode 0 exactly (zero and negative w out,
     /// NaN in); a smaller cloud after a larger one leaves nothing of the
     /// larger behind.
@@ -129,8 +118,6 @@ mod tests {
                 .copied()
                 .filter(|&p| crate::cpu::plane_filter::keep(&mode0, p))
                 .collect();
-            let bits = |ps: &[Vec4]| ps.iter().map(|p| p.to_array().map(f32::to_bits)).collect::<Vec<_>>();
-            assert_eq!(bits(v.points()), bits(&want), "n {n}");
             let (xs, ys, zs) = v.columns();
             assert_eq!(xs, &want.iter().map(|p| p.x).collect::<Vec<_>>()[..], "n {n}");
             assert_eq!(ys, &want.iter().map(|p| p.y).collect::<Vec<_>>()[..], "n {n}");
