@@ -436,12 +436,23 @@ impl VoxelWork {
         // Points in a row of an organised cloud that are close join their
         // voxels at once (true edges, found in sequence), so that most
         // neighbouring voxels are already one component below and need no
-        // search for a close pair.
+        // search for a close pair. The same two voxels meet again a row of
+        // the image later, so each task remembers the pairs it has joined
+        // (a small table by voxel pair) and joins each only once.
         let (voxel_of, compact, first) = (&self.head.voxel_of, &self.compact, &self.head.first);
-        (1..n).into_par_iter().with_min_len(8192).for_each(|i| {
-            let (v, u) = (voxel_of[i - 1] as usize, voxel_of[i] as usize);
-            if v != u && compact[v] && compact[u] && close(points[i - 1], points[i], r2) {
-                union(parent, first[v], first[u]);
+        const ROW_TASK: usize = 8192;
+        (0..n.div_ceil(ROW_TASK)).into_par_iter().for_each(|t| {
+            let mut joined = [(EMPTY, EMPTY); 1024];
+            for i in (t * ROW_TASK).max(1)..((t + 1) * ROW_TASK).min(n) {
+                let (v, u) = (voxel_of[i - 1], voxel_of[i]);
+                if v == u || !compact[v as usize] || !compact[u as usize] {
+                    continue;
+                }
+                let seen = &mut joined[(v.wrapping_mul(0x9E37_79B9) ^ u) as usize % 1024];
+                if *seen != (v, u) && close(points[i - 1], points[i], r2) {
+                    union(parent, first[v as usize], first[u as usize]);
+                    *seen = (v, u);
+                }
             }
         });
         let mut whole_buf = std::mem::take(&mut self.whole);
