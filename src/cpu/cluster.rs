@@ -722,6 +722,27 @@ mod tests {
         }
     }
 
+    /// Three narrow voxels in a plane: A (cell 0, 0) and C (cell 1, 1),
+    /// joined by the row joins (consecutive and close), and B (cell 1, 0),
+    /// A's row neighbour but farther than κr from it, close to C only. A
+    /// run of one root must stop at B, whose root differs: were B walked as
+    /// part of A's run, C's row (all of A's root) would be passed over for
+    /// B too, and B would stay apart.
+    #[test]
+    fn a_run_of_one_root_stops_at_a_voxel_of_another() {
+        let tol = 1.0f32;
+        let at = |x: f32, y: f32, k: usize| Vec4::new(x + 1e-3 * k as f32, y, 0.05, 1.0);
+        let mut pts: Vec<Vec4> = (0..10).map(|k| at(1.1, 0.3, k)).collect(); // B
+        pts.extend((0..10).map(|k| at(0.05, 0.05, k))); // A
+        pts.extend((0..10).map(|k| at(0.6, 0.6, k))); // C
+        let mut w = VoxelWork::default();
+        w.run(&pts, tol, [0.0; 3]).unwrap();
+        assert_eq!(w.edge(), tol as f64 * VOXEL_FRACTION as f64);
+        let got = clusters_from_labels(&w.labels, 1, usize::MAX);
+        assert_eq!(got, cluster_kdtree(&pts, tol, 1, usize::MAX));
+        assert_eq!(got.len(), 1, "B joins C, C joins A");
+    }
+
     /// A scattered cloud after a larger one: its voxels of κr are all single
     /// points (compact), so it is scanned over spans, and nothing reads the
     /// larger cloud's sort (stale indices beyond this cloud).
