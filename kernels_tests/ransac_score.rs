@@ -37,7 +37,7 @@ fn gpu_ransac_matches_cpu_on_seeded_frames() {
     let clouds = sim_clouds(20, 100);
     let cfg = RansacConfig {
         hypotheses: 192,
-        sample_points: 4096,
+        sample_points: 4000, // not a multiple of a workgroup's block of points
         ..Default::default()
     };
     let mut explained = 0;

@@ -58,7 +58,7 @@ fn scored_points() -> u32 {
 
 @compute @workgroup_size(1)
 fn args_main() {
-    args[0] = (scored_points() + WG_SIZE - 1u) / WG_SIZE;
+    args[0] = (scored_points() + WG_SIZE * SCORE_PER - 1u) / (WG_SIZE * SCORE_PER);
     args[1] = select(params.n_hypotheses, 0u, params.n_points < 3u);
     args[2] = 1u;
 }

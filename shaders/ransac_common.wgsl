@@ -16,6 +16,12 @@ struct RansacParams {
 
 /// Point against plane: x = 1 for an inlier, y = its quantised MSAC cost
 /// (keep in sync with src/cpu/ransac_score.rs::test).
+/// Scored points per invocation of ransac_score's `score`: a workgroup
+/// scores WG_SIZE · SCORE_PER of them for one hypothesis, summing in
+/// registers, then once into its workgroup's totals. Keep in sync with
+/// `src/gpu/ransac_score.rs::SCORE_PER`.
+const SCORE_PER: u32 = 16u;
+
 fn inlier_test(h: Hypothesis, p: vec3<f32>) -> vec2<u32> {
     let e = h.n.x * (p.x - h.p0.x) + h.n.y * (p.y - h.p0.y) + h.n.z * (p.z - h.p0.z);
     let e2 = e * e;

@@ -45,19 +45,29 @@ fn sample_index(j: u32) -> u32 {
 @compute @workgroup_size(WG_SIZE)
 fn score(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     let h = wid.y;
-    let j = wid.x * WG_SIZE + lid.x;
     if lid.x == 0u {
         atomicStore(&wg_count, 0u);
         atomicStore(&wg_cost, 0u);
     }
     workgroupBarrier();
     let hyp = hypotheses[h];
-    if hyp.valid != 0u && j < scored_points() {
-        let r = inlier_test(hyp, points[sample_index(j)].xyz);
-        if r.x != 0u {
-            atomicAdd(&wg_count, 1u);
+    if hyp.valid != 0u {
+        // Points base, base + WG_SIZE, ...: SCORE_PER of them, summed here
+        // (u32 sums wrap as the atomics do), then one atomic each.
+        let m = scored_points();
+        let base = wid.x * WG_SIZE * SCORE_PER + lid.x;
+        var count = 0u;
+        var cost = 0u;
+        for (var k = 0u; k < SCORE_PER; k = k + 1u) {
+            let j = base + k * WG_SIZE;
+            if j < m {
+                let r = inlier_test(hyp, points[sample_index(j)].xyz);
+                count = count + r.x;
+                cost = cost + r.y;
+            }
         }
-        atomicAdd(&wg_cost, r.y);
+        atomicAdd(&wg_count, count);
+        atomicAdd(&wg_cost, cost);
     }
     workgroupBarrier();
     if lid.x == 0u && hyp.valid != 0u {

@@ -5,6 +5,9 @@ use crate::error::Result;
 use crate::gpu::context::{GpuContext, WG_SIZE};
 use crate::gpu::kernel::{Bind, Kernel};
 
+/// Scored points per invocation (`shaders/ransac_common.wgsl::SCORE_PER`).
+pub const SCORE_PER: u32 = 16;
+
 pub struct RansacScore {
     pub kernel: Kernel,
 }
@@ -31,8 +34,12 @@ impl RansacScore {
         scored: u32,
         n_hypotheses: u32,
     ) -> Result<()> {
-        self.kernel
-            .dispatch(enc, "score", bg, (scored.div_ceil(WG_SIZE), n_hypotheses, 1))?;
+        self.kernel.dispatch(
+            enc,
+            "score",
+            bg,
+            (scored.div_ceil(WG_SIZE * SCORE_PER), n_hypotheses, 1),
+        )?;
         self.kernel.dispatch(enc, "select_best", bg, (1, 1, 1))
     }
 }
