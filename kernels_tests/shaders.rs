@@ -63,6 +63,21 @@ fn workgroup_size_constant_matches_the_host() {
 }
 
 #[test]
+fn scored_points_per_invocation_match_the_host() {
+    let m = validate("ransac_common").unwrap();
+    let (_, c) = m
+        .constants
+        .iter()
+        .find(|(_, c)| c.name.as_deref() == Some("SCORE_PER"))
+        .expect("ransac_common.wgsl defines SCORE_PER");
+    let value = match &m.global_expressions[c.init] {
+        naga::Expression::Literal(naga::Literal::U32(v)) => *v,
+        other => panic!("SCORE_PER is {other:?}"),
+    };
+    assert_eq!(value, asparagus_vision::cpu::ransac_score::SCORE_PER);
+}
+
+#[test]
 fn a_gpu_validation_error_comes_back_as_an_error() {
     let ctx = crate::common::gpu();
     let r = ctx.scoped("deliberately bad shader", || {

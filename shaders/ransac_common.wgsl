@@ -19,7 +19,7 @@ struct RansacParams {
 /// Scored points per invocation of ransac_score's `score`: a workgroup
 /// scores WG_SIZE · SCORE_PER of them for one hypothesis, summing in
 /// registers, then once into its workgroup's totals. Keep in sync with
-/// `src/gpu/ransac_score.rs::SCORE_PER`.
+/// `src/cpu/ransac_score.rs::SCORE_PER` (a kernel test compares them).
 const SCORE_PER: u32 = 16u;
 
 fn inlier_test(h: Hypothesis, p: vec3<f32>) -> vec2<u32> {

@@ -19,10 +19,11 @@ fn scored_points(p: &PlaneSolveParams) -> u32 {
     }
 }
 
-/// `args_main`: ransac_score's grid (x over scored points, y over hypotheses).
+/// `args_main`: ransac_score's grid (x over blocks of scored points, each
+/// `WG · SCORE_PER` of them; y over hypotheses).
 pub fn args(p: &PlaneSolveParams) -> [u32; 3] {
     [
-        scored_points(p).div_ceil(WG as u32),
+        scored_points(p).div_ceil(WG as u32 * crate::cpu::ransac_score::SCORE_PER),
         if p.n_points < 3 { 0 } else { p.n_hypotheses },
         1,
     ]

@@ -58,6 +58,11 @@ pub fn ransac_score(
         });
 }
 
+/// Scored points per invocation of the shader's `score`
+/// (`shaders/ransac_common.wgsl::SCORE_PER`): its grid is over blocks of
+/// 256 · SCORE_PER points (`cpu::plane_solve::args`, `gpu::ransac_score`).
+pub const SCORE_PER: u32 = 16;
+
 /// The scored points, gathered structure-of-arrays.
 #[derive(Default)]
 pub struct ScoredPoints {

@@ -5,8 +5,7 @@ use crate::error::Result;
 use crate::gpu::context::{GpuContext, WG_SIZE};
 use crate::gpu::kernel::{Bind, Kernel};
 
-/// Scored points per invocation (`shaders/ransac_common.wgsl::SCORE_PER`).
-pub const SCORE_PER: u32 = 16;
+pub use crate::cpu::ransac_score::SCORE_PER;
 
 pub struct RansacScore {
     pub kernel: Kernel,
