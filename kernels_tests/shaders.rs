@@ -47,34 +47,34 @@ fn a_broken_shader_is_reported_not_accepted() {
     assert!(bad);
 }
 
-#[test]
-fn workgroup_size_constant_matches_the_host() {
-    let m = validate("common").unwrap();
+/// The value of `name`, a `u32` constant of shader file `file`.
+fn u32_constant(file: &str, name: &str) -> u32 {
+    let m = validate(file).unwrap();
     let (_, c) = m
         .constants
         .iter()
-        .find(|(_, c)| c.name.as_deref() == Some("WG_SIZE"))
-        .expect("common.wgsl defines WG_SIZE");
-    let value = match &m.global_expressions[c.init] {
+        .find(|(_, c)| c.name.as_deref() == Some(name))
+        .unwrap_or_else(|| panic!("{file}.wgsl defines {name}"));
+    match &m.global_expressions[c.init] {
         naga::Expression::Literal(naga::Literal::U32(v)) => *v,
-        other => panic!("WG_SIZE is {other:?}"),
-    };
-    assert_eq!(value, asparagus_vision::gpu::context::WG_SIZE);
+        other => panic!("{name} is {other:?}"),
+    }
+}
+
+#[test]
+fn workgroup_size_constant_matches_the_host() {
+    assert_eq!(
+        u32_constant("common", "WG_SIZE"),
+        asparagus_vision::gpu::context::WG_SIZE
+    );
 }
 
 #[test]
 fn scored_points_per_invocation_match_the_host() {
-    let m = validate("ransac_common").unwrap();
-    let (_, c) = m
-        .constants
-        .iter()
-        .find(|(_, c)| c.name.as_deref() == Some("SCORE_PER"))
-        .expect("ransac_common.wgsl defines SCORE_PER");
-    let value = match &m.global_expressions[c.init] {
-        naga::Expression::Literal(naga::Literal::U32(v)) => *v,
-        other => panic!("SCORE_PER is {other:?}"),
-    };
-    assert_eq!(value, asparagus_vision::cpu::ransac_score::SCORE_PER);
+    assert_eq!(
+        u32_constant("ransac_common", "SCORE_PER"),
+        asparagus_vision::cpu::ransac_score::SCORE_PER
+    );
 }
 
 #[test]
