@@ -52,9 +52,16 @@ pub fn kept(
 /// every box.
 #[inline]
 pub fn box_tag(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], boxes: &[Vec4], margin: f32) -> u32 {
+    box_tag_by(params, p, i, rgb_of, |q| crate::cpu::mask_warp::tag(boxes, q, margin))
+}
+
+/// [`box_tag`] with the RGB pixel's tag from `tag` (the CPU frame's
+/// `mask_warp::BoxGrid`, which gives the same tag).
+#[inline]
+pub fn box_tag_by(params: &ResidualParams, p: Vec4, i: usize, rgb_of: &[Vec2], tag: impl Fn(Vec2) -> u32) -> u32 {
     mask_pixel(params, p, i)
         .and_then(|j| rgb_of.get(j))
-        .map_or(0, |&q| crate::cpu::mask_warp::tag(boxes, q, margin))
+        .map_or(0, |&q| tag(q))
 }
 
 /// The shader's `mask_pixel`: the depth pixel point `p` (pixel `i` now) had

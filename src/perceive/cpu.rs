@@ -219,10 +219,7 @@ impl FramePipeline {
                         (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
                     if tag != 0 {
                         if let Some((boxes, rgb_of)) = boxes {
-                            // `cpu::residual::box_tag`, through the grid.
-                            tag = cpu::residual::mask_pixel(mask_params, p, i)
-                                .and_then(|j| rgb_of.get(j))
-                                .map_or(0, |&q| grid.tag(boxes, q));
+                            tag = cpu::residual::box_tag_by(mask_params, p, i, rgb_of, |q| grid.tag(boxes, q));
                         } else if let Some(t) = truth {
                             tag = (t.points[i].w != 0.0) as u32;
                         }
