@@ -274,14 +274,12 @@ impl FramePipeline {
         }
         for &(r, _) in self.voxels.components() {
             self.slot[r as usize] = u32::MAX;
-            self.size[r as usize] = u32::MAX;
         }
         self.offsets.clear();
         let mut acc = 0u32;
         for (k, &(r, size)) in self.roots.iter().enumerate() {
             self.slot[r as usize] = k as u32;
-            // Fill cursors start at each cluster's offset (in `size`;
-            // u32::MAX for a dropped one).
+            // Fill cursors start at each cluster's offset (in `size`).
             self.size[r as usize] = acc;
             self.offsets.push(acc);
             acc += size;
@@ -289,20 +287,11 @@ impl FramePipeline {
         self.offsets.push(acc);
         self.members.clear();
         self.members.resize(acc as usize, 0);
-        // The cursor of the label at hand stays in a register while the
-        // label repeats (neighbouring points mostly share one), so the loop
-        // does not wait on its own last store.
-        let (mut label, mut cursor) = (u32::MAX, u32::MAX);
         for (i, &l) in labels.iter().enumerate() {
-            if l != label {
-                if label != u32::MAX {
-                    self.size[label as usize] = cursor;
-                }
-                (label, cursor) = (l, self.size[l as usize]);
-            }
-            if cursor != u32::MAX {
-                self.members[cursor as usize] = i as u32;
-                cursor += 1;
+            if self.slot[l as usize] != u32::MAX {
+                let c = &mut self.size[l as usize];
+                self.members[*c as usize] = i as u32;
+                *c += 1;
             }
         }
         self.out.clusters = self.roots.len();
