@@ -200,6 +200,8 @@ pub struct VoxelWork {
     /// The result of the last run: the component label of every point.
     pub labels: Vec<u32>,
     components: components::Components,
+    /// Whether `components` holds the last run's.
+    counted: bool,
 }
 
 impl VoxelWork {
@@ -211,8 +213,14 @@ impl VoxelWork {
     }
 
     /// The last run's components: `(root, size)`, each root (a label) once,
-    /// in no set order.
-    pub fn components(&self) -> &[(u32, u32)] {
+    /// in no set order. Counted on the first call after a run (a caller
+    /// that wants only the labels, as `cluster::extract_with` does, does
+    /// not pay for it).
+    pub fn components(&mut self) -> &[(u32, u32)] {
+        if !self.counted {
+            self.components.find(&self.head, &self.roots, &self.labels);
+            self.counted = true;
+        }
         &self.components.list
     }
 
@@ -562,7 +570,7 @@ impl VoxelWork {
                 root => root,
             })
             .collect_into_vec(&mut labels);
-        self.components.find(&self.head, &roots, &labels);
+        self.counted = false;
         self.labels = labels;
         self.roots = roots;
         self.whole = whole_buf;
@@ -676,6 +684,43 @@ mod tests {
             let narrow = tol as f64 * VOXEL_FRACTION as f64;
             let want = if tol < 0.002 { tol as f64 } else { narrow };
             assert_eq!(w.edge(), want, "κr {tol}");
+        }
+    }
+
+    /// `components()` is the labels' (root, count), each root once, for a
+    /// dense cloud (compact voxels) and a scattered one (voxels of κr, loose
+    /// points), and is counted anew after each run.
+    #[test]
+    fn components_are_the_labels_roots_and_counts_after_every_run() {
+        let mut w = VoxelWork::default();
+        let u = |i: u64| crate::rng::uniform(7, i) as f32;
+        let scattered: Vec<Vec4> = (0..4000u64)
+            .map(|i| Vec4::new(u(3 * i), u(3 * i + 1) * 0.5, 1.0 + u(3 * i + 2) * 0.1, 1.0))
+            .collect();
+        // A dense grid cut into four patches by a gap of columns and one of rows.
+        let patches: Vec<Vec4> = grid(9000, 0.001)
+            .into_iter()
+            .enumerate()
+            .filter(|&(i, _)| !(100..110).contains(&(i % 300)) && !(10..14).contains(&(i / 300)))
+            .map(|(_, p)| p)
+            .collect();
+        for (pts, tol) in [
+            (patches.clone(), 0.0025f32),
+            (scattered.clone(), 0.02),
+            (patches, 0.0009),
+            (scattered, 0.015),
+        ] {
+            w.run(&pts, tol, min_corner(&pts)).unwrap();
+            let mut want: HashMap<u32, u32> = HashMap::new();
+            for &l in &w.labels {
+                *want.entry(l).or_default() += 1;
+            }
+            let mut want: Vec<(u32, u32)> = want.into_iter().collect();
+            want.sort_unstable();
+            assert!(want.len() > 1, "κr {tol}: more than one component");
+            let mut got = w.components().to_vec();
+            got.sort_unstable();
+            assert_eq!(got, want, "κr {tol}");
         }
     }
 

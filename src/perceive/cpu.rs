@@ -253,7 +253,6 @@ impl FramePipeline {
         let origin = self.origin;
         debug_assert_eq!(origin, cpu::cluster::min_corner(&self.rest));
         self.voxels.run(&self.rest, cfg.tolerance, origin)?;
-        let labels = &self.voxels.labels;
         // The components within the size limits, largest first (ties:
         // smallest root); `slot` is written at every root (every label is
         // one), so it needs no reset.
@@ -287,7 +286,7 @@ impl FramePipeline {
         self.offsets.push(acc);
         self.members.clear();
         self.members.resize(acc as usize, 0);
-        for (i, &l) in labels.iter().enumerate() {
+        for (i, &l) in self.voxels.labels.iter().enumerate() {
             if self.slot[l as usize] != u32::MAX {
                 let c = &mut self.size[l as usize];
                 self.members[*c as usize] = i as u32;
