@@ -9,10 +9,17 @@ use rayon::prelude::*;
 pub const CHUNK: usize = 32_768;
 
 /// Where kept items go: `put(k, i)` stores item `i` at output position `k`
-/// (counted from this sink's start); `split_at(k)` cuts the sink in two.
+/// (counted from this sink's start); `split_at(k)` cuts the sink in two;
+/// `put_kept` stores the kept items of a range in order from position 0
+/// (a sink may do it without a branch per item).
 pub trait Sink: Send + Sized {
     fn split_at(self, k: usize) -> (Self, Self);
     fn put(&mut self, k: usize, i: usize);
+    fn put_kept(&mut self, start: usize, end: usize, keep: &impl Fn(usize) -> bool) {
+        for (k, i) in (start..end).filter(|&i| keep(i)).enumerate() {
+            self.put(k, i);
+        }
+    }
 }
 
 /// Count the kept items of `0..n` per chunk into `counts`; return the total.
@@ -42,9 +49,7 @@ fn copy_from(start: usize, end: usize, counts: &[usize], keep: &(impl Fn(usize) 
         return;
     }
     let mut out = out;
-    for (k, i) in (start..end).filter(|&i| keep(i)).enumerate() {
-        out.put(k, i);
-    }
+    out.put_kept(start, end, keep);
 }
 
 #[cfg(test)]

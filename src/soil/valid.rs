@@ -43,6 +43,25 @@ impl Sink for Out<'_> {
         self.ys[k] = p.y;
         self.zs[k] = p.z;
     }
+
+    /// Every point is written at the next free position, which advances
+    /// only past a kept one (the next point overwrites one that is not):
+    /// no branch on validity, which is scattered along an image row. The
+    /// range keeps exactly as many points as this sink holds, so once those
+    /// are written only points that are not kept remain, and are not written.
+    fn put_kept(&mut self, start: usize, end: usize, keep: &impl Fn(usize) -> bool) {
+        let len = self.xs.len();
+        let (xs, ys, zs) = (&mut self.xs[..len], &mut self.ys[..len], &mut self.zs[..len]);
+        let mut k = 0;
+        for (i, p) in (start..end).zip(&self.from[start..end]) {
+            if k < len {
+                xs[k] = p.x;
+                ys[k] = p.y;
+                zs[k] = p.z;
+            }
+            k += keep(i) as usize;
+        }
+    }
 }
 
 impl ValidPoints {
