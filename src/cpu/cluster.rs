@@ -13,19 +13,22 @@
 //!   share a root); union-find with roots at the smallest index, so the
 //!   labels, not only the partition, are the same on both backends.
 
-use std::collections::HashMap;
 use std::sync::atomic::{AtomicU32, AtomicU64, Ordering};
 
 use glam::{Vec3A, Vec4};
 use rayon::prelude::*;
 
 mod components;
+mod kdtree;
+mod labels;
 mod pairing;
 mod union_find;
 mod voxel_grid;
 
 use crate::error::{Error, Result};
 use union_find::{find, union};
+pub use kdtree::cluster_kdtree;
+pub use labels::{clusters_from_labels, sort_clusters};
 pub use voxel_grid::MAX_CPU_CELLS;
 use voxel_grid::{forward_rows, offset128, offset64, pack, pack64, Buckets, EMPTY, SHORT_CELLS};
 
@@ -37,60 +40,6 @@ use voxel_grid::{forward_rows, offset128, offset64, pack, pack64, Buckets, EMPTY
 pub fn close(a: Vec4, b: Vec4, r2: f32) -> bool {
     let (dx, dy, dz) = (a.x - b.x, a.y - b.y, a.z - b.z);
     dx * dx + dy * dy + dz * dz < r2 && a.w == b.w
-}
-
-/// Clusters as sorted index lists, largest first (ties: smallest first index).
-pub fn sort_clusters(mut c: Vec<Vec<u32>>) -> Vec<Vec<u32>> {
-    for v in &mut c {
-        v.sort_unstable();
-    }
-    c.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
-    c
-}
-
-/// The thesis' algorithm (section 3.6, steps 1-6) on a kd-tree:
-///
-/// 1. build a kd-tree of the points;
-/// 2. start with an empty list of clusters and a queue;
-/// 3. for every point not yet processed, add it to the queue;
-/// 4. for every point in the queue, find its neighbours closer than κr and
-///    add the unprocessed ones to the queue;
-/// 5. when the queue is empty, it is a cluster;
-/// 6. repeat until every point is processed.
-pub fn cluster_kdtree(points: &[Vec4], tolerance: f32, min: usize, max: usize) -> Vec<Vec<u32>> {
-    use kiddo::float::kdtree::KdTree;
-    use kiddo::SquaredEuclidean;
-    let r2 = tolerance * tolerance;
-    let mut tree: KdTree<f32, u64, 3, 256, u32> = KdTree::with_capacity(points.len());
-    for (i, p) in points.iter().enumerate() {
-        tree.add(&[p.x, p.y, p.z], i as u64);
-    }
-    let mut processed = vec![false; points.len()];
-    let mut clusters = Vec::new();
-    for s in 0..points.len() {
-        if processed[s] {
-            continue;
-        }
-        processed[s] = true;
-        let mut queue = vec![s as u32];
-        let mut k = 0;
-        while k < queue.len() {
-            let q = points[queue[k] as usize];
-            // Query a hair wide, then apply the exact shared test.
-            for nb in tree.within_unsorted::<SquaredEuclidean>(&[q.x, q.y, q.z], r2 * 1.0001 + 1e-12) {
-                let j = nb.item as usize;
-                if !processed[j] && close(q, points[j], r2) {
-                    processed[j] = true;
-                    queue.push(j as u32);
-                }
-            }
-            k += 1;
-        }
-        if queue.len() >= min && queue.len() <= max {
-            clusters.push(queue);
-        }
-    }
-    sort_clusters(clusters)
 }
 
 /// Voxel edge as a fraction of κr: a hair under 1/√3, so any two points in
@@ -578,38 +527,6 @@ impl VoxelWork {
     }
 }
 
-/// Clusters from labels, filtered by size, largest first. Labels are point
-/// indices (each cluster's root) in an array as long as the points; any
-/// other label is grouped through a map.
-pub fn clusters_from_labels(labels: &[u32], min: usize, max: usize) -> Vec<Vec<u32>> {
-    let n = labels.len();
-    if labels.iter().any(|&l| l as usize >= n) {
-        let mut by_root: HashMap<u32, Vec<u32>> = HashMap::new();
-        for (i, &l) in labels.iter().enumerate() {
-            by_root.entry(l).or_default().push(i as u32);
-        }
-        let keep = by_root.into_values().filter(|c| c.len() >= min && c.len() <= max);
-        return sort_clusters(keep.collect());
-    }
-    let mut size = vec![0u32; n];
-    for &l in labels {
-        size[l as usize] += 1;
-    }
-    let mut slot = vec![u32::MAX; n];
-    let mut clusters: Vec<Vec<u32>> = Vec::new();
-    for (i, &l) in labels.iter().enumerate() {
-        let l = l as usize;
-        if slot[l] == u32::MAX && (min..=max).contains(&(size[l] as usize)) {
-            slot[l] = clusters.len() as u32;
-            clusters.push(Vec::with_capacity(size[l] as usize));
-        }
-        if slot[l] != u32::MAX {
-            clusters[slot[l] as usize].push(i as u32);
-        }
-    }
-    sort_clusters(clusters)
-}
-
 /// Minimum corner of the points (the voxel origin), `[0; 3]` for none. A
 /// NaN coordinate is passed over (as `f32::min` does); SIMD lanes, chunks
 /// in parallel.
@@ -711,7 +628,7 @@ mod tests {
             (scattered, 0.015),
         ] {
             w.run(&pts, tol, min_corner(&pts)).unwrap();
-            let mut want: HashMap<u32, u32> = HashMap::new();
+            let mut want: std::collections::HashMap<u32, u32> = Default::default();
             for &l in &w.labels {
                 *want.entry(l).or_default() += 1;
             }
