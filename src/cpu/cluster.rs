@@ -26,9 +26,9 @@ mod union_find;
 mod voxel_grid;
 
 use crate::error::{Error, Result};
-use union_find::{find, union};
 pub use kdtree::cluster_kdtree;
 pub use labels::{clusters_from_labels, sort_clusters};
+use union_find::{find, union};
 pub use voxel_grid::MAX_CPU_CELLS;
 use voxel_grid::{forward_rows, offset128, offset64, pack, pack64, Buckets, EMPTY, SHORT_CELLS};
 
