@@ -43,6 +43,36 @@ pub fn point(params: &DepthToPointsParams, d: u16, ray: Vec4) -> Vec4 {
     }
 }
 
+/// [`point`] of four pixels at once: the same f32 operations in the same
+/// order, four lanes wide (the rays transposed to x, y, z, w rows), each
+/// test evaluated for every pixel instead of branched on.
+#[inline]
+pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> [Vec4; 4] {
+    let r = glam::Mat4::from_cols(rays[0], rays[1], rays[2], rays[3]).transpose();
+    let z = Vec4::from_array(d.map(|d| d as f32)) * params.depth_scale;
+    let (x, y, zz) = (r.x_axis * z, r.y_axis * z, r.z_axis * z);
+    let mut valid = Vec4::from_array(d.map(|d| d as f32)).cmpne(Vec4::ZERO)
+        & r.w_axis.cmpgt(Vec4::ZERO)
+        & z.cmpge(Vec4::splat(params.z_min))
+        & z.cmple(Vec4::splat(params.z_max));
+    if params.crop_enabled != 0 {
+        let rows = [params.bed_row0, params.bed_row1, params.bed_row2];
+        for (k, row) in rows.iter().enumerate() {
+            let b = x * row[0] + y * row[1] + zz * row[2] + row[3];
+            valid &= b.cmpge(Vec4::splat(params.crop_min[k])) & b.cmple(Vec4::splat(params.crop_max[k]));
+        }
+    }
+    let sel = |v: Vec4, or: Vec4| Vec4::select(valid, v, or);
+    let out = glam::Mat4::from_cols(
+        sel(x, Vec4::ZERO),
+        sel(y, Vec4::ZERO),
+        sel(zz, Vec4::ZERO),
+        sel(Vec4::ONE, Vec4::ZERO),
+    )
+    .transpose();
+    [out.x_axis, out.y_axis, out.z_axis, out.w_axis]
+}
+
 /// The whole frame. Errors when the slices do not match `params`' size.
 pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &mut [Vec4]) -> Result<()> {
     let n = params.width as usize * params.height as usize;
@@ -62,9 +92,101 @@ pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4
         .zip(depth.par_chunks(w))
         .zip(rays.par_chunks(w))
         .for_each(|((out, d), r)| {
-            for ((o, &d), &r) in out.iter_mut().zip(d).zip(r) {
+            let full = out.len() / 4 * 4;
+            for ((o, d), r) in out[..full]
+                .chunks_exact_mut(4)
+                .zip(d.chunks_exact(4))
+                .zip(r.chunks_exact(4))
+            {
+                o.copy_from_slice(&points4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]));
+            }
+            for ((o, &d), &r) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]) {
                 *o = point(params, d, r);
             }
         });
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(crop: bool) -> DepthToPointsParams {
+        DepthToPointsParams {
+            width: 0,
+            height: 0,
+            crop_enabled: crop as u32,
+            depth_scale: 0.001,
+            z_min: 0.5,
+            z_max: 2.0,
+            // bed x = camera x, bed y = camera y, bed z = 1.5 − camera z.
+            bed_row0: [1.0, 0.0, 0.0, 0.0],
+            bed_row1: [0.0, 1.0, 0.0, 0.0],
+            bed_row2: [0.0, 0.0, -1.0, 1.5],
+            crop_min: [-0.25, -0.5, 0.0, 0.0],
+            crop_max: [0.25, 0.5, 0.75, 0.0],
+            ..Default::default()
+        }
+    }
+
+    /// Four pixels at a time give what one at a time gives, bit for bit:
+    /// on both sides of the range's and the crop box's bounds (depths of
+    /// 500 and 2000 units are 0.5 and 2.0 m; the crop's z bound is at 0.75
+    /// and 1.5 m), zero depth, rays with w ≤ 0 and NaN, with the crop on and off;
+    /// and the frame, tails of rows included, is the pixels'.
+    #[test]
+    fn four_pixels_at_a_time_are_each_pixel() {
+        let depths = [
+            0u16, 499, 500, 501, 749, 750, 751, 1000, 1499, 1500, 1501, 1999, 2000, 2001, 65535,
+        ];
+        let rays = [
+            Vec4::new(0.0, 0.0, 1.0, 1.0),
+            Vec4::new(0.25, -0.5, 1.0, 1.0),
+            Vec4::new(0.3, 0.1, 1.0, 1.0),
+            Vec4::new(-0.1, 0.6, 1.0, 0.5),
+            Vec4::new(0.1, 0.1, 1.0, 0.0),
+            Vec4::new(0.1, 0.1, 1.0, -1.0),
+            Vec4::new(f32::NAN, 0.1, 1.0, 1.0),
+            Vec4::new(0.1, 0.1, 1.0, f32::NAN),
+        ];
+        let mut pix: Vec<(u16, Vec4)> = Vec::new();
+        for &d in &depths {
+            for &r in &rays {
+                pix.push((d, r));
+            }
+        }
+        let bits = |p: Vec4| p.to_array().map(f32::to_bits);
+        let mut kept = [0; 2];
+        for crop in [false, true] {
+            let prm = params(crop);
+            for q in pix.chunks_exact(4) {
+                let got = points4(&prm, [q[0].0, q[1].0, q[2].0, q[3].0], [q[0].1, q[1].1, q[2].1, q[3].1]);
+                for (j, &(d, r)) in q.iter().enumerate() {
+                    let want = point(&prm, d, r);
+                    assert_eq!(bits(got[j]), bits(want), "depth {d}, ray {r}, crop {crop}");
+                    kept[(want.w > 0.0) as usize] += 1;
+                }
+            }
+            // Rows of 7 (a quad and a tail of 3) over 8 rows.
+            let (w, h) = (7usize, 8usize);
+            let n = w * h;
+            let frame = DepthToPointsParams {
+                width: w as u32,
+                height: h as u32,
+                ..prm
+            };
+            let depth: Vec<u16> = (0..n).map(|i| pix[(i * 5) % pix.len()].0).collect();
+            let ray: Vec<Vec4> = (0..n).map(|i| pix[(i * 3) % pix.len()].1).collect();
+            let mut out = vec![Vec4::splat(9.0); n];
+            depth_to_points(&frame, &depth, &ray, &mut out).unwrap();
+            for i in 0..n {
+                assert_eq!(
+                    bits(out[i]),
+                    bits(point(&frame, depth[i], ray[i])),
+                    "pixel {i}, crop {crop}"
+                );
+            }
+        }
+        assert!(kept[0] > 50 && kept[1] > 30, "{kept:?}");
+    }
 }
