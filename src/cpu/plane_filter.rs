@@ -24,6 +24,45 @@ pub fn keep(params: &PlaneFilterParams, p: Vec4) -> bool {
     !(s >= -params.below && s <= params.above)
 }
 
+/// [`keep`] in mode 1 of four points at once, as bits (bit j: `ps[j]`):
+/// the same f32 operations in the same order, four lanes wide, so that the
+/// soil, most of a frame, costs no branch per point.
+#[inline]
+pub fn outside_band4(params: &PlaneFilterParams, ps: [Vec4; 4]) -> u32 {
+    let c = glam::Mat4::from_cols(ps[0], ps[1], ps[2], ps[3]).transpose();
+    let (x, y, z, w) = (c.x_axis, c.y_axis, c.z_axis, c.w_axis);
+    let q = params.plane.map(Vec4::splat);
+    let s = x * q[0] + y * q[1] + z * q[2] + q[3];
+    let inside = s.cmpge(Vec4::splat(-params.below)) & s.cmple(Vec4::splat(params.above));
+    let invalid = w.cmple(Vec4::ZERO);
+    !(inside | invalid).bitmask() & 0b1111
+}
+
+/// `f(k, points[k])` for every point [`keep`] keeps in mode 1, in order:
+/// four at a time through [`outside_band4`], the last few padded with
+/// invalid points.
+#[inline]
+pub fn for_each_outside_band(params: &PlaneFilterParams, points: &[Vec4], mut f: impl FnMut(usize, Vec4)) {
+    let quads = points.chunks_exact(4);
+    let tail = quads.remainder();
+    let mut each = |at: usize, q: [Vec4; 4]| {
+        let mut bits = outside_band4(params, q);
+        while bits != 0 {
+            let j = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            f(at + j, q[j]);
+        }
+    };
+    for (g, q) in quads.enumerate() {
+        each(4 * g, [q[0], q[1], q[2], q[3]]);
+    }
+    if !tail.is_empty() {
+        let mut q = [Vec4::ZERO; 4];
+        q[..tail.len()].copy_from_slice(tail);
+        each(points.len() - tail.len(), q);
+    }
+}
+
 /// Compact the kept points of `points` (in order) into `out_points` / `out_index`.
 pub fn plane_filter(params: &PlaneFilterParams, points: &[Vec4], out_points: &mut Vec<Vec4>, out_index: &mut Vec<u32>) {
     let n = (params.n_points as usize).min(points.len());
@@ -45,6 +84,68 @@ pub fn plane_filter(params: &PlaneFilterParams, points: &[Vec4], out_points: &mu
         for (p, i) in part {
             out_points.push(p);
             out_index.push(i);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Bit j of `outside_band4` is `keep` of point j: on each side of each
+    /// bound and exactly on it (s = z − 1 is exact there), far from the
+    /// band, with NaN and infinite coordinates, zero, negative and NaN w.
+    #[test]
+    fn four_wide_band_test_is_keep() {
+        let params = PlaneFilterParams {
+            plane: [0.0, 0.0, 1.0, -1.0],
+            below: 0.25,
+            above: 0.5,
+            mode: 1,
+            n_points: 0,
+        };
+        let mut pts = Vec::new();
+        for z in [0.75f32, 1.5, 1.0, 0.2, 3.0] {
+            for z in [z.next_down(), z, z.next_up()] {
+                for (x, w) in [
+                    (0.3, 1.0),
+                    (-2.0, 0.5),
+                    (0.0, 0.0),
+                    (1.0, -1.0),
+                    (0.0, f32::NAN),
+                    (f32::NAN, 1.0),
+                ] {
+                    pts.push(Vec4::new(x, 0.1, z, w));
+                }
+            }
+        }
+        pts.extend([
+            Vec4::new(0.0, 0.0, f32::INFINITY, 1.0),
+            Vec4::new(0.0, 0.0, f32::NEG_INFINITY, 1.0),
+        ]);
+        let mut kept = [0; 2];
+        for quad in pts.chunks_exact(4) {
+            let bits = outside_band4(&params, [quad[0], quad[1], quad[2], quad[3]]);
+            assert_eq!(bits >> 4, 0);
+            for (j, &p) in quad.iter().enumerate() {
+                assert_eq!(bits >> j & 1 == 1, keep(&params, p), "{p}");
+                kept[keep(&params, p) as usize] += 1;
+            }
+        }
+        assert_eq!(pts.len() % 4, 0);
+        assert!(kept[0] > 20 && kept[1] > 20, "{kept:?}");
+        // Every length, so every tail: the kept points in order.
+        for n in 0..=pts.len().min(13) {
+            for from in [0, 3, 50] {
+                let pts = &pts[from..from + n];
+                let mut got = Vec::new();
+                for_each_outside_band(&params, pts, |k, p| got.push((k, p.to_array().map(f32::to_bits))));
+                let want: Vec<_> = (0..n)
+                    .filter(|&k| keep(&params, pts[k]))
+                    .map(|k| (k, pts[k].to_array().map(f32::to_bits)))
+                    .collect();
+                assert_eq!(got, want, "{n} points from {from}");
+            }
         }
     }
 }

@@ -213,23 +213,28 @@ impl FramePipeline {
             .enumerate()
             .map(|(c, out)| {
                 let (mut kept, mut lo) = (0, glam::Vec3A::INFINITY);
-                for (k, &p) in points[c * CHUNK..c * CHUNK + out.len()].iter().enumerate() {
+                let chunk = &points[c * CHUNK..c * CHUNK + out.len()];
+                // Point k of the chunk, outside the band.
+                let mut visit = |k: usize, p: glam::Vec4| {
+                    if !(crate::spear::height_above(&plane, p) > 0.0) {
+                        return;
+                    }
                     let i = c * CHUNK + k;
-                    let mut tag =
-                        (cpu::plane_filter::keep(&band, p) && crate::spear::height_above(&plane, p) > 0.0) as u32;
-                    if tag != 0 {
-                        if let Some((boxes, rgb_of)) = boxes {
-                            tag = cpu::residual::box_tag_by(mask_params, p, i, rgb_of, |q| grid.tag(boxes, q));
-                        } else if let Some(t) = truth {
-                            tag = (t.points[i].w != 0.0) as u32;
-                        }
+                    let mut tag = 1;
+                    if let Some((boxes, rgb_of)) = boxes {
+                        tag = cpu::residual::box_tag_by(mask_params, p, i, rgb_of, |q| grid.tag(boxes, q));
+                    } else if let Some(t) = truth {
+                        tag = (t.points[i].w != 0.0) as u32;
                     }
                     if tag != 0 {
                         out[kept] = p.truncate().extend(tag as f32);
                         kept += 1;
                         lo = cpu::cluster::corner_min(lo, glam::Vec3A::from_vec4(p));
                     }
-                }
+                };
+                // Four points a test: most are soil, rejected without a
+                // branch per point.
+                cpu::plane_filter::for_each_outside_band(&band, chunk, &mut visit);
                 (kept, lo)
             })
             .collect_into_vec(&mut self.counts);
