@@ -84,18 +84,27 @@ impl ScoredPoints {
     }
 
     /// [`ScoredPoints::gather_into`] with point `i` (below
-    /// `params.n_points`) from `point`: only its x, y and z are read.
-    pub fn gather_of(&mut self, params: &RansacParams, point: impl Fn(u32) -> Vec4) {
+    /// `params.n_points`) from `point`: only its x, y and z are read. In
+    /// parallel over runs of samples (each a hash, a division and a read
+    /// from anywhere in the cloud).
+    pub fn gather_of(&mut self, params: &RansacParams, point: impl Fn(u32) -> Vec4 + Sync) {
+        const RUN: usize = 1024;
         let m = params.scored_points() as usize;
-        self.xs.clear();
-        self.ys.clear();
-        self.zs.clear();
-        for j in 0..m as u32 {
-            let p = point(sample_index(params, j));
-            self.xs.push(p.x);
-            self.ys.push(p.y);
-            self.zs.push(p.z);
+        for v in [&mut self.xs, &mut self.ys, &mut self.zs] {
+            v.clear();
+            v.resize(m, 0.0);
         }
+        self.xs
+            .par_chunks_mut(RUN)
+            .zip(self.ys.par_chunks_mut(RUN))
+            .zip(self.zs.par_chunks_mut(RUN))
+            .enumerate()
+            .for_each(|(c, ((xs, ys), zs))| {
+                for (k, ((x, y), z)) in xs.iter_mut().zip(ys.iter_mut()).zip(zs.iter_mut()).enumerate() {
+                    let p = point(sample_index(params, (c * RUN + k) as u32));
+                    (*x, *y, *z) = (p.x, p.y, p.z);
+                }
+            });
     }
 
     /// Inliers of `h` (the count of [`test`], in a loop the compiler vectorises).
@@ -235,6 +244,29 @@ pub fn select(hypotheses: &[Hypothesis], counts: &[u32], costs: &[u32]) -> Optio
 mod tests {
     use super::*;
     use crate::rng::uniform;
+
+    /// The gathered columns hold sample j's point at j, for a subsample
+    /// longer than one run of the parallel gather and for all points.
+    #[test]
+    fn gathered_samples_in_draw_order() {
+        let pts: Vec<Vec4> = (0..5000)
+            .map(|i| Vec4::new(i as f32, -(i as f32), 0.5 * i as f32, 1.0))
+            .collect();
+        for sample_points in [0, 3000] {
+            let cfg = crate::soil::RansacConfig {
+                sample_points,
+                ..Default::default()
+            };
+            let params = crate::soil::ransac_params(&cfg, pts.len());
+            let sp = ScoredPoints::gather(&params, &pts);
+            let m = params.scored_points() as usize;
+            assert_eq!((sp.xs.len(), sp.ys.len(), sp.zs.len()), (m, m, m));
+            for j in 0..m {
+                let p = pts[sample_index(&params, j as u32) as usize];
+                assert_eq!((sp.xs[j], sp.ys[j], sp.zs[j]), (p.x, p.y, p.z), "sample {j}");
+            }
+        }
+    }
 
     /// Branch and bound picks what full scoring picks: the same winner and
     /// count as `ransac_score` + `select`, on planes with outliers (large
