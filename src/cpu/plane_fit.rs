@@ -226,6 +226,43 @@ pub fn inlier_moments_columns(
     MomentSums::from_partials(parts, plane.p0)
 }
 
+/// The count of [`inlier_moments_columns`] alone: the same inlier test
+/// (`e` as `lanes` computes it), counted in parallel over the same chunks.
+pub fn inliers_columns(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
+    xs.par_chunks(CHUNK)
+        .zip(ys.par_chunks(CHUNK))
+        .zip(zs.par_chunks(CHUNK))
+        .with_min_len(16)
+        .map(|((x, y), z)| {
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU has AVX2, checked just above.
+                return unsafe { chunk_inliers_avx2(plane, x, y, z) };
+            }
+            chunk_inliers(plane, x, y, z)
+        })
+        .sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn chunk_inliers_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
+    chunk_inliers(plane, xs, ys, zs)
+}
+
+#[inline(always)]
+fn chunk_inliers(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
+    let (nx, ny, nz) = (plane.n[0], plane.n[1], plane.n[2]);
+    let (px, py, pz) = (plane.p0[0], plane.p0[1], plane.p0[2]);
+    let mut c = 0u32;
+    for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
+        let (dx, dy, dz) = (x - px, y - py, z - pz);
+        let e = nx * dx + ny * dy + nz * dz;
+        c += (e * e <= plane.t2nn) as u32;
+    }
+    c as u64
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn chunk_moments_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Moments {
@@ -311,6 +348,42 @@ pub fn fit_points(points: impl Iterator<Item = Vec4>, origin: [f32; 3]) -> Momen
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The count-only pass counts what the moments count: a tilted plane
+    /// with outliers and points near the threshold, over lengths that end
+    /// inside a chunk and inside a lane group.
+    #[test]
+    fn inlier_count_is_the_moments_count() {
+        let h = Hypothesis::from_plane([0.1, -0.2, 0.97, -1.1], 0.01);
+        let mut parts = Vec::new();
+        for n in [0usize, 5, CHUNK, 3 * CHUNK + 13, 20_011] {
+            let (mut xs, mut ys, mut zs) = (Vec::new(), Vec::new(), Vec::new());
+            for i in 0..n {
+                let (x, y) = ((i % 97) as f32 * 0.01, (i / 97) as f32 * 0.01);
+                // Heights from −2 to +2 thresholds, with a few far off.
+                let e = ((i * 7919) % 401) as f32 / 100.0 - 2.0;
+                let off = if i % 13 == 0 { 0.3 } else { 0.01 * e };
+                xs.push(x);
+                ys.push(y);
+                zs.push((1.1 - 0.1 * x + 0.2 * y) / 0.97 + off);
+            }
+            let want = inlier_moments_columns(&h, &xs, &ys, &zs, &mut parts).count;
+            assert_eq!(inliers_columns(&h, &xs, &ys, &zs), want, "{n} points");
+            assert!(n < 1000 || (want > n as u64 / 3 && want < n as u64), "{want} of {n}");
+        }
+        // On the threshold exactly (e² = t²·|n|² = 0.25): an inlier.
+        let h = Hypothesis {
+            n: [0.0, 0.0, 1.0],
+            p0: [0.0; 3],
+            t2nn: 0.25,
+            valid: 1,
+            ..Default::default()
+        };
+        let zs: Vec<f32> = [0.5f32, -0.5, 0.5f32.next_up(), (-0.5f32).next_down(), 0.0].repeat(3);
+        let xs = vec![0.25; zs.len()];
+        assert_eq!(inliers_columns(&h, &xs, &xs, &zs), 9);
+        assert_eq!(inlier_moments_columns(&h, &xs, &xs, &zs, &mut parts).count, 9);
+    }
 
     #[test]
     fn eigen_of_a_known_matrix() {

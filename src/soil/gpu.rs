@@ -157,7 +157,7 @@ impl SoilKernels {
             let parts: Vec<Moments> = submit_and_read(ctx, enc, &partials, n_partials)?;
             Ok(MomentSums::from_partials(&parts, hyp.p0))
         };
-        let refined = soil::refine(cfg, start, moments)?;
+        let refined = soil::refine(cfg, start, |h, _| moments(h))?;
         let (plane, inliers) = match refined {
             Some((p, c)) => (Some(p), c),
             None => (None, 0),

@@ -242,15 +242,17 @@ pub fn has_consensus(cfg: &RansacConfig, count: u32, scored: u32) -> bool {
 
 /// Least-squares refinement: `rounds` times, fit the inliers of `plane` and take the fit.
 /// Returns the refined plane and its inlier count (`None` when a fit degenerates at once).
+/// `moments(h, full)` sums the inliers of `h`; when `full` is false only
+/// their count is read (the last call: a backend may count and no more).
 pub fn refine(
     cfg: &RansacConfig,
     start: Hypothesis,
-    mut moments: impl FnMut(&Hypothesis) -> Result<cpu::plane_fit::MomentSums>,
+    mut moments: impl FnMut(&Hypothesis, bool) -> Result<cpu::plane_fit::MomentSums>,
 ) -> Result<Option<([f64; 4], u64)>> {
     let mut h = start;
     let mut plane = None;
     for _ in 0..cfg.refine_rounds.max(1) {
-        match moments(&h)?.solve() {
+        match moments(&h, true)?.solve() {
             Some(p) => {
                 plane = Some(p);
                 h = Hypothesis::from_plane(p.map(|v| v as f32), cfg.threshold);
@@ -259,7 +261,7 @@ pub fn refine(
         }
     }
     match plane {
-        Some(p) => Ok(Some((p, moments(&h)?.count))),
+        Some(p) => Ok(Some((p, moments(&h, false)?.count))),
         None => Ok(None),
     }
 }
@@ -327,8 +329,15 @@ pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> P
         };
     }
     let parts = &mut w.parts;
-    let refined = refine(cfg, w.hyps[best as usize], |h| {
-        Ok(cpu::plane_fit::inlier_moments_columns(h, xs, ys, zs, parts))
+    let refined = refine(cfg, w.hyps[best as usize], |h, full| {
+        Ok(if full {
+            cpu::plane_fit::inlier_moments_columns(h, xs, ys, zs, parts)
+        } else {
+            cpu::plane_fit::MomentSums {
+                count: cpu::plane_fit::inliers_columns(h, xs, ys, zs),
+                ..Default::default()
+            }
+        })
     });
     let (plane, inliers) = match refined {
         Ok(Some((p, n))) => (Some(p), n),
