@@ -136,7 +136,8 @@ pub struct CloudStage {
 }
 
 enum CloudImpl {
-    Cpu(Vec<glam::Vec4>),
+    /// The points, and the valid ones per run of `compact::CHUNK` pixels.
+    Cpu(Vec<glam::Vec4>, Vec<usize>),
     Gpu {
         ctx: Arc<GpuContext>,
         kernel: Box<gpu::depth_to_points::DepthToPoints>,
@@ -152,7 +153,10 @@ impl CloudStage {
         let rays = calib.ray_table();
         let params = cfg.params(&rays);
         let imp = match backend {
-            Backend::Cpu => CloudImpl::Cpu(vec![glam::Vec4::ZERO; rays.rays.len()]),
+            Backend::Cpu => CloudImpl::Cpu(
+                vec![glam::Vec4::ZERO; rays.rays.len()],
+                Vec::with_capacity(rays.rays.len().div_ceil(crate::compact::CHUNK)),
+            ),
             Backend::Gpu(ctx) => {
                 let kernel = gpu::depth_to_points::DepthToPoints::new(ctx)?;
                 let bufs = kernel.buffers(ctx, calib.width, calib.height)?;
@@ -187,8 +191,8 @@ impl CloudStage {
     pub fn run(&mut self, frame: &DepthFrame) -> Result<OrganisedCloud> {
         self.check(frame)?;
         let points = match &mut self.imp {
-            CloudImpl::Cpu(out) => {
-                cpu::depth_to_points::depth_to_points(&self.params, &frame.data, &self.rays.rays, out)?;
+            CloudImpl::Cpu(out, counts) => {
+                cpu::depth_to_points::depth_to_points_counted(&self.params, &frame.data, &self.rays.rays, out, counts)?;
                 out.clone()
             }
             CloudImpl::Gpu { ctx, kernel, bufs } => kernel.run(ctx, bufs, &self.params, &frame.data)?,
@@ -203,7 +207,17 @@ impl CloudStage {
     /// The CPU backend's cloud of the last frame (`None` on the GPU backend).
     pub fn cpu_points(&self) -> Option<&[glam::Vec4]> {
         match &self.imp {
-            CloudImpl::Cpu(p) => Some(p),
+            CloudImpl::Cpu(p, _) => Some(p),
+            CloudImpl::Gpu { .. } => None,
+        }
+    }
+
+    /// The CPU backend's count of valid points (w > 0) in each run of
+    /// `compact::CHUNK` points of the last frame's cloud (`None` on the GPU
+    /// backend).
+    pub fn cpu_valid_counts(&self) -> Option<&[usize]> {
+        match &self.imp {
+            CloudImpl::Cpu(_, c) => Some(c),
             CloudImpl::Gpu { .. } => None,
         }
     }
@@ -213,8 +227,8 @@ impl CloudStage {
     pub fn run_in_place(&mut self, frame: &DepthFrame) -> Result<()> {
         self.check(frame)?;
         match &mut self.imp {
-            CloudImpl::Cpu(out) => {
-                cpu::depth_to_points::depth_to_points(&self.params, &frame.data, &self.rays.rays, out)
+            CloudImpl::Cpu(out, counts) => {
+                cpu::depth_to_points::depth_to_points_counted(&self.params, &frame.data, &self.rays.rays, out, counts)
             }
             CloudImpl::Gpu { ctx, kernel, bufs } => {
                 bufs.write_depth(ctx, &frame.data)?;

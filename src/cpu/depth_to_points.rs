@@ -45,9 +45,10 @@ pub fn point(params: &DepthToPointsParams, d: u16, ray: Vec4) -> Vec4 {
 
 /// [`point`] of four pixels at once: the same f32 operations in the same
 /// order, four lanes wide (the rays transposed to x, y, z, w rows), each
-/// test evaluated for every pixel instead of branched on.
+/// test evaluated for every pixel instead of branched on. Also how many of
+/// the four are valid.
 #[inline]
-pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> [Vec4; 4] {
+pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> ([Vec4; 4], u32) {
     let r = glam::Mat4::from_cols(rays[0], rays[1], rays[2], rays[3]).transpose();
     let z = Vec4::from_array(d.map(|d| d as f32)) * params.depth_scale;
     let (x, y, zz) = (r.x_axis * z, r.y_axis * z, r.z_axis * z);
@@ -70,11 +71,39 @@ pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> [V
         sel(Vec4::ONE, Vec4::ZERO),
     )
     .transpose();
-    [out.x_axis, out.y_axis, out.z_axis, out.w_axis]
+    (
+        [out.x_axis, out.y_axis, out.z_axis, out.w_axis],
+        valid.bitmask().count_ones(),
+    )
 }
 
 /// The whole frame. Errors when the slices do not match `params`' size.
 pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &mut [Vec4]) -> Result<()> {
+    check(params, depth, rays, points)?;
+    chunks(depth, rays, points).for_each(|((out, d), r)| {
+        run(params, d, r, out);
+    });
+    Ok(())
+}
+
+/// [`depth_to_points`], also counting the valid points (w > 0) of each
+/// run of [`crate::compact::CHUNK`] pixels into `counts`: the counts
+/// RANSAC's compaction of the valid points would take a pass to make.
+pub fn depth_to_points_counted(
+    params: &DepthToPointsParams,
+    depth: &[u16],
+    rays: &[Vec4],
+    points: &mut [Vec4],
+    counts: &mut Vec<usize>,
+) -> Result<()> {
+    check(params, depth, rays, points)?;
+    chunks(depth, rays, points)
+        .map(|((out, d), r)| run(params, d, r, out))
+        .collect_into_vec(counts);
+    Ok(())
+}
+
+fn check(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &[Vec4]) -> Result<()> {
     let n = params.width as usize * params.height as usize;
     if depth.len() != n || rays.len() != n || points.len() != n {
         return Err(Error::Frame(format!(
@@ -86,25 +115,42 @@ pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4
             points.len()
         )));
     }
-    let w = (params.width as usize).max(1);
-    points
-        .par_chunks_mut(w)
-        .zip(depth.par_chunks(w))
-        .zip(rays.par_chunks(w))
-        .for_each(|((out, d), r)| {
-            let full = out.len() / 4 * 4;
-            for ((o, d), r) in out[..full]
-                .chunks_exact_mut(4)
-                .zip(d.chunks_exact(4))
-                .zip(r.chunks_exact(4))
-            {
-                o.copy_from_slice(&points4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]));
-            }
-            for ((o, &d), &r) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]) {
-                *o = point(params, d, r);
-            }
-        });
     Ok(())
+}
+
+/// The frame in parallel runs of [`crate::compact::CHUNK`] pixels (a
+/// pixel's point depends on its depth and ray alone).
+#[allow(clippy::type_complexity)]
+fn chunks<'a>(
+    depth: &'a [u16],
+    rays: &'a [Vec4],
+    points: &'a mut [Vec4],
+) -> impl IndexedParallelIterator<Item = ((&'a mut [Vec4], &'a [u16]), &'a [Vec4])> {
+    const C: usize = crate::compact::CHUNK;
+    points
+        .par_chunks_mut(C)
+        .zip(depth.par_chunks(C))
+        .zip(rays.par_chunks(C))
+}
+
+/// One run of pixels, four at a time; returns how many are valid.
+fn run(params: &DepthToPointsParams, d: &[u16], r: &[Vec4], out: &mut [Vec4]) -> usize {
+    let full = out.len() / 4 * 4;
+    let mut valid = 0;
+    for ((o, d), r) in out[..full]
+        .chunks_exact_mut(4)
+        .zip(d.chunks_exact(4))
+        .zip(r.chunks_exact(4))
+    {
+        let (p, k) = points4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]);
+        o.copy_from_slice(&p);
+        valid += k as usize;
+    }
+    for ((o, &d), &r) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]) {
+        *o = point(params, d, r);
+        valid += (o.w > 0.0) as usize;
+    }
+    valid
 }
 
 #[cfg(test)]
@@ -160,12 +206,13 @@ mod tests {
         for crop in [false, true] {
             let prm = params(crop);
             for q in pix.chunks_exact(4) {
-                let got = points4(&prm, [q[0].0, q[1].0, q[2].0, q[3].0], [q[0].1, q[1].1, q[2].1, q[3].1]);
+                let (got, valid) = points4(&prm, [q[0].0, q[1].0, q[2].0, q[3].0], [q[0].1, q[1].1, q[2].1, q[3].1]);
                 for (j, &(d, r)) in q.iter().enumerate() {
                     let want = point(&prm, d, r);
                     assert_eq!(bits(got[j]), bits(want), "depth {d}, ray {r}, crop {crop}");
                     kept[(want.w > 0.0) as usize] += 1;
                 }
+                assert_eq!(valid as usize, got.iter().filter(|p| p.w > 0.0).count());
             }
             // Rows of 7 (a quad and a tail of 3) over 8 rows.
             let (w, h) = (7usize, 8usize);

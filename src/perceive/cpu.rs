@@ -153,7 +153,10 @@ impl FramePipeline {
         let soil = &self.cfg.soil;
         let points = self.cloud.cpu_points().unwrap_or(&[]);
         Ok(match soil.method {
-            PlaneMethod::Ransac => crate::soil::ransac_with(&soil.ransac, points, &mut self.ransac).plane,
+            PlaneMethod::Ransac => {
+                let counts = self.cloud.cpu_valid_counts();
+                crate::soil::ransac_counted(&soil.ransac, points, counts, &mut self.ransac).plane
+            }
             PlaneMethod::Mhm => {
                 crate::soil::mhm_cpu(&soil.mhm, self.cloud.size().0, self.cloud.size().1, points)?.plane
             }

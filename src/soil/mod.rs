@@ -306,7 +306,13 @@ impl RansacWork {
 
 /// [`ransac_cpu`] with reusable buffers.
 pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> PlaneFit {
-    w.valid.fill(points);
+    ransac_counted(cfg, points, None, w)
+}
+
+/// [`ransac_with`] with the valid points of each run of `compact::CHUNK`
+/// points already counted (`CloudStage::cpu_valid_counts`).
+pub fn ransac_counted(cfg: &RansacConfig, points: &[Vec4], counts: Option<&[usize]>, w: &mut RansacWork) -> PlaneFit {
+    w.valid.fill(points, counts);
     let (xs, ys, zs) = w.valid.columns();
     let params = ransac_params(cfg, xs.len());
     if xs.len() < 3 || cfg.hypotheses == 0 {

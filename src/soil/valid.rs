@@ -80,11 +80,22 @@ impl ValidPoints {
         }
     }
 
-    /// Take the valid points of `points`, in order.
-    pub fn fill(&mut self, points: &[Vec4]) {
+    /// Take the valid points of `points`, in order. The valid points of
+    /// each run of [`compact::CHUNK`] points may come counted (`counts`, as
+    /// the cloud stage counts them); they are counted here when `None` or
+    /// not one count per run.
+    pub fn fill(&mut self, points: &[Vec4], counts: Option<&[usize]>) {
         self.grow(points.len());
         let keep = |i: usize| valid(&points[i]);
-        self.len = compact::count(points.len(), &keep, &mut self.counts);
+        self.len = match counts.filter(|c| c.len() == points.len().div_ceil(compact::CHUNK)) {
+            Some(c) => {
+                self.counts.clear();
+                self.counts.extend_from_slice(c);
+                c.iter().sum()
+            }
+            None => compact::count(points.len(), &keep, &mut self.counts),
+        };
+        debug_assert_eq!(self.len, points.iter().filter(|p| valid(p)).count());
         let out = Out {
             from: points,
             xs: &mut self.xs[..self.len],
@@ -113,7 +124,8 @@ mod tests {
     /// Every valid point, in order, however the chunks
     /// split: the plane filter's mode 0 exactly (zero and negative w out,
     /// NaN in); a smaller cloud after a larger one leaves nothing of the
-    /// larger behind.
+    /// larger behind; the same with the runs' counts given, and counted
+    /// here when the counts given are not one per run.
     #[test]
     fn valid_points_in_order_across_chunks() {
         const C: usize = crate::compact::CHUNK;
@@ -130,17 +142,21 @@ mod tests {
                     Vec4::new(i as f32, 2.0 * i as f32, 3.0 * i as f32, w)
                 })
                 .collect();
-            v.fill(&cloud);
             let mode0 = crate::layout::PlaneFilterParams::default();
             let want: Vec<Vec4> = cloud
                 .iter()
                 .copied()
                 .filter(|&p| crate::cpu::plane_filter::keep(&mode0, p))
                 .collect();
-            let (xs, ys, zs) = v.columns();
-            assert_eq!(xs, &want.iter().map(|p| p.x).collect::<Vec<_>>()[..], "n {n}");
-            assert_eq!(ys, &want.iter().map(|p| p.y).collect::<Vec<_>>()[..], "n {n}");
-            assert_eq!(zs, &want.iter().map(|p| p.z).collect::<Vec<_>>()[..], "n {n}");
+            let counts: Vec<usize> = cloud.chunks(C).map(|c| c.iter().filter(|p| valid(p)).count()).collect();
+            let short = &counts[..counts.len().saturating_sub(1)];
+            for given in [None, Some(&counts[..]), Some(short)] {
+                v.fill(&cloud, given);
+                let (xs, ys, zs) = v.columns();
+                assert_eq!(xs, &want.iter().map(|p| p.x).collect::<Vec<_>>()[..], "n {n}");
+                assert_eq!(ys, &want.iter().map(|p| p.y).collect::<Vec<_>>()[..], "n {n}");
+                assert_eq!(zs, &want.iter().map(|p| p.z).collect::<Vec<_>>()[..], "n {n}");
+            }
         }
     }
 }
