@@ -47,6 +47,13 @@ pub fn for_each_outside_band(params: &PlaneFilterParams, points: &[Vec4], mut f:
     let tail = quads.remainder();
     let mut each = |at: usize, q: [Vec4; 4]| {
         let mut bits = outside_band4(params, q);
+        if bits == 0b1111 {
+            // All four (inside an object): no walk over the bits.
+            for (j, &p) in q.iter().enumerate() {
+                f(at + j, p);
+            }
+            return;
+        }
         while bits != 0 {
             let j = bits.trailing_zeros() as usize;
             bits &= bits - 1;
