@@ -209,43 +209,46 @@ pub fn inlier_moments_columns(
     parts: &mut Vec<Moments>,
 ) -> MomentSums {
     parts.clear();
-    parts.par_extend(
-        xs.par_chunks(CHUNK)
-            .zip(ys.par_chunks(CHUNK))
-            .zip(zs.par_chunks(CHUNK))
-            .with_min_len(16)
-            .map(|((x, y), z)| {
-                #[cfg(target_arch = "x86_64")]
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU has AVX2, checked just above.
-                    return unsafe { chunk_moments_avx2(plane, x, y, z) };
-                }
-                chunk_moments(plane, x, y, z)
-            }),
-    );
+    parts.par_extend(per_chunk(plane, xs, ys, zs, chunk_moments, chunk_moments_avx2));
     MomentSums::from_partials(parts, plane.p0)
 }
 
 /// The count of [`inlier_moments_columns`] alone: the same inlier test
 /// (`e` as `lanes` computes it), counted in parallel over the same chunks.
 pub fn inliers_columns(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
+    per_chunk(plane, xs, ys, zs, chunk_inliers, chunk_inliers_avx2).sum()
+}
+
+type ChunkFn<T> = fn(&Hypothesis, &[f32], &[f32], &[f32]) -> T;
+
+/// `plain` (or `avx2` where the CPU has AVX2) of every [`CHUNK`] of the
+/// columns, in parallel, in chunk order.
+fn per_chunk<'a, T: Send + 'a>(
+    plane: &'a Hypothesis,
+    xs: &'a [f32],
+    ys: &'a [f32],
+    zs: &'a [f32],
+    plain: ChunkFn<T>,
+    avx2: unsafe fn(&Hypothesis, &[f32], &[f32], &[f32]) -> T,
+) -> impl IndexedParallelIterator<Item = T> + 'a {
+    #[cfg(target_arch = "x86_64")]
+    let has_avx2 = std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    let (has_avx2, _) = (false, avx2);
     xs.par_chunks(CHUNK)
         .zip(ys.par_chunks(CHUNK))
         .zip(zs.par_chunks(CHUNK))
         .with_min_len(16)
-        .map(|((x, y), z)| {
-            #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU has AVX2, checked just above.
-                return unsafe { chunk_inliers_avx2(plane, x, y, z) };
+        .map(move |((x, y), z)| {
+            if has_avx2 {
+                // SAFETY: `avx2` is called only when the CPU has AVX2.
+                return unsafe { avx2(plane, x, y, z) };
             }
-            chunk_inliers(plane, x, y, z)
+            plain(plane, x, y, z)
         })
-        .sum()
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2"))]
 fn chunk_inliers_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
     chunk_inliers(plane, xs, ys, zs)
 }
@@ -263,8 +266,7 @@ fn chunk_inliers(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 
     c as u64
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2"))]
 fn chunk_moments_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> Moments {
     chunk_moments(plane, xs, ys, zs)
 }
