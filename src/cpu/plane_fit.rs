@@ -214,9 +214,13 @@ pub fn inlier_moments_columns(
 }
 
 /// The count of [`inlier_moments_columns`] alone: the same inlier test
-/// (`e` as `lanes` computes it), counted in parallel over the same chunks.
+/// (RANSAC's scoring count, whose `e` is `lanes`'), counted in parallel
+/// over the same chunks.
 pub fn inliers_columns(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
-    per_chunk(plane, xs, ys, zs, chunk_inliers, chunk_inliers_avx2).sum()
+    use super::ransac_score::{count_avx2, count_lanes};
+    per_chunk(plane, xs, ys, zs, count_lanes, count_avx2)
+        .map(u64::from)
+        .sum()
 }
 
 type ChunkFn<T> = fn(&Hypothesis, &[f32], &[f32], &[f32]) -> T;
@@ -246,24 +250,6 @@ fn per_chunk<'a, T: Send + 'a>(
             }
             plain(plane, x, y, z)
         })
-}
-
-#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2"))]
-fn chunk_inliers_avx2(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
-    chunk_inliers(plane, xs, ys, zs)
-}
-
-#[inline(always)]
-fn chunk_inliers(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
-    let (nx, ny, nz) = (plane.n[0], plane.n[1], plane.n[2]);
-    let (px, py, pz) = (plane.p0[0], plane.p0[1], plane.p0[2]);
-    let mut c = 0u32;
-    for ((&x, &y), &z) in xs.iter().zip(ys).zip(zs) {
-        let (dx, dy, dz) = (x - px, y - py, z - pz);
-        let e = nx * dx + ny * dy + nz * dz;
-        c += (e * e <= plane.t2nn) as u32;
-    }
-    c as u64
 }
 
 #[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2"))]

@@ -139,8 +139,10 @@ impl ScoredPoints {
 /// Points scored between two checks of the bound.
 const BLOCK: usize = 1024;
 
+/// Inliers of `h` among the points of the columns, in a loop the compiler
+/// vectorises (also the refinement's count-only pass, `plane_fit`).
 #[inline(always)]
-fn count_lanes(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
+pub(crate) fn count_lanes(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
     let (nx, ny, nz) = (h.n[0], h.n[1], h.n[2]);
     let (px, py, pz) = (h.p0[0], h.p0[1], h.p0[2]);
     let t = h.t2nn;
@@ -152,9 +154,8 @@ fn count_lanes(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
     c
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-fn count_avx2(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
+#[cfg_attr(target_arch = "x86_64", target_feature(enable = "avx2"))]
+pub(crate) fn count_avx2(h: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u32 {
     count_lanes(h, xs, ys, zs)
 }
 
