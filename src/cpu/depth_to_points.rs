@@ -50,9 +50,10 @@ pub fn point(params: &DepthToPointsParams, d: u16, ray: Vec4) -> Vec4 {
 #[inline]
 pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> ([Vec4; 4], u32) {
     let r = glam::Mat4::from_cols(rays[0], rays[1], rays[2], rays[3]).transpose();
-    let z = Vec4::from_array(d.map(|d| d as f32)) * params.depth_scale;
+    let raw = Vec4::from_array(d.map(|d| d as f32));
+    let z = raw * params.depth_scale;
     let (x, y, zz) = (r.x_axis * z, r.y_axis * z, r.z_axis * z);
-    let mut valid = Vec4::from_array(d.map(|d| d as f32)).cmpne(Vec4::ZERO)
+    let mut valid = raw.cmpne(Vec4::ZERO)
         & r.w_axis.cmpgt(Vec4::ZERO)
         & z.cmpge(Vec4::splat(params.z_min))
         & z.cmple(Vec4::splat(params.z_max));
