@@ -136,8 +136,8 @@ pub struct CloudStage {
 }
 
 enum CloudImpl {
-    /// The points, and the valid ones per run of `compact::CHUNK` pixels.
-    Cpu(Vec<glam::Vec4>, Vec<usize>),
+    /// The points, and the valid ones as columns.
+    Cpu(Vec<glam::Vec4>, crate::columns::ValidColumns),
     Gpu {
         ctx: Arc<GpuContext>,
         kernel: Box<gpu::depth_to_points::DepthToPoints>,
@@ -155,7 +155,7 @@ impl CloudStage {
         let imp = match backend {
             Backend::Cpu => CloudImpl::Cpu(
                 vec![glam::Vec4::ZERO; rays.rays.len()],
-                Vec::with_capacity(rays.rays.len().div_ceil(crate::compact::CHUNK)),
+                crate::columns::ValidColumns::with_capacity(rays.rays.len()),
             ),
             Backend::Gpu(ctx) => {
                 let kernel = gpu::depth_to_points::DepthToPoints::new(ctx)?;
@@ -191,8 +191,8 @@ impl CloudStage {
     pub fn run(&mut self, frame: &DepthFrame) -> Result<OrganisedCloud> {
         self.check(frame)?;
         let points = match &mut self.imp {
-            CloudImpl::Cpu(out, counts) => {
-                cpu::depth_to_points::depth_to_points_counted(&self.params, &frame.data, &self.rays.rays, out, counts)?;
+            CloudImpl::Cpu(out, cols) => {
+                cpu::depth_to_points::depth_to_points_columns(&self.params, &frame.data, &self.rays.rays, out, cols)?;
                 out.clone()
             }
             CloudImpl::Gpu { ctx, kernel, bufs } => kernel.run(ctx, bufs, &self.params, &frame.data)?,
@@ -212,12 +212,11 @@ impl CloudStage {
         }
     }
 
-    /// The CPU backend's count of valid points (w > 0) in each run of
-    /// `compact::CHUNK` points of the last frame's cloud (`None` on the GPU
-    /// backend).
-    pub fn cpu_valid_counts(&self) -> Option<&[usize]> {
+    /// The CPU backend's valid points of the last frame's cloud, as
+    /// columns (`None` on the GPU backend).
+    pub fn cpu_valid(&self) -> Option<crate::columns::Columns<'_>> {
         match &self.imp {
-            CloudImpl::Cpu(_, c) => Some(c),
+            CloudImpl::Cpu(_, c) => Some(c.view()),
             CloudImpl::Gpu { .. } => None,
         }
     }
@@ -227,8 +226,8 @@ impl CloudStage {
     pub fn run_in_place(&mut self, frame: &DepthFrame) -> Result<()> {
         self.check(frame)?;
         match &mut self.imp {
-            CloudImpl::Cpu(out, counts) => {
-                cpu::depth_to_points::depth_to_points_counted(&self.params, &frame.data, &self.rays.rays, out, counts)
+            CloudImpl::Cpu(out, cols) => {
+                cpu::depth_to_points::depth_to_points_columns(&self.params, &frame.data, &self.rays.rays, out, cols)
             }
             CloudImpl::Gpu { ctx, kernel, bufs } => {
                 bufs.write_depth(ctx, &frame.data)?;

@@ -17,6 +17,7 @@ pub mod calib;
 pub mod check;
 pub mod cloud;
 pub mod cluster;
+pub mod columns;
 pub mod compact;
 pub mod config;
 pub mod cpu;

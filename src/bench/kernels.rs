@@ -48,7 +48,7 @@ pub fn bench_soil_on(
             match backend {
                 Backend::Cpu if m == PlaneMethod::Ransac => {
                     // As the frame pipeline runs it: buffers reused frame after frame.
-                    let mut w = soil::RansacWork::with_capacity(&cfg.ransac, cloud.points.len());
+                    let mut w = soil::RansacWork::with_capacity(&cfg.ransac, cloud.points.len(), true);
                     time_ms(2, iters, || {
                         std::hint::black_box(soil::ransac_with(&cfg.ransac, &cloud.points, &mut w));
                         Ok(())

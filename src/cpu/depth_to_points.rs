@@ -8,6 +8,7 @@
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
+use crate::columns::{self, Run, ValidColumns};
 use crate::error::{Error, Result};
 use crate::layout::DepthToPointsParams;
 
@@ -82,25 +83,25 @@ pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> ([
 pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &mut [Vec4]) -> Result<()> {
     check(params, depth, rays, points)?;
     chunks(depth, rays, points).for_each(|((out, d), r)| {
-        run(params, d, r, out);
+        run_pixels(params, d, r, out, None);
     });
     Ok(())
 }
 
-/// [`depth_to_points`], also counting the valid points (w > 0) of each
-/// run of [`crate::compact::CHUNK`] pixels into `counts`: the counts
-/// RANSAC's compaction of the valid points would take a pass to make.
-pub fn depth_to_points_counted(
+/// [`depth_to_points`], also writing the valid points into `cols` (their
+/// runs are the pixels' runs of [`crate::compact::CHUNK`]): RANSAC's
+/// valid points without a pass of their own.
+pub fn depth_to_points_columns(
     params: &DepthToPointsParams,
     depth: &[u16],
     rays: &[Vec4],
     points: &mut [Vec4],
-    counts: &mut Vec<usize>,
+    cols: &mut ValidColumns,
 ) -> Result<()> {
     check(params, depth, rays, points)?;
-    chunks(depth, rays, points)
-        .map(|((out, d), r)| run(params, d, r, out))
-        .collect_into_vec(counts);
+    cols.fill_runs(points.len(), chunks(depth, rays, points), |((out, d), r), mut run| {
+        run_pixels(params, d, r, out, Some(&mut run))
+    });
     Ok(())
 }
 
@@ -134,8 +135,16 @@ fn chunks<'a>(
         .zip(rays.par_chunks(C))
 }
 
-/// One run of pixels, four at a time; returns how many are valid.
-fn run(params: &DepthToPointsParams, d: &[u16], r: &[Vec4], out: &mut [Vec4]) -> usize {
+/// One run of pixels, four at a time; returns how many are valid. With
+/// `cols`, each pixel's point is also written at the run's next free slot,
+/// which advances past a valid one only (no branch per pixel).
+fn run_pixels(
+    params: &DepthToPointsParams,
+    d: &[u16],
+    r: &[Vec4],
+    out: &mut [Vec4],
+    mut cols: Option<&mut Run<'_>>,
+) -> usize {
     let full = out.len() / 4 * 4;
     let mut valid = 0;
     for ((o, d), r) in out[..full]
@@ -145,11 +154,17 @@ fn run(params: &DepthToPointsParams, d: &[u16], r: &[Vec4], out: &mut [Vec4]) ->
     {
         let (p, k) = points4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]);
         o.copy_from_slice(&p);
-        valid += k as usize;
+        match cols.as_deref_mut() {
+            Some(c) => valid = c.put_valid(valid, &p),
+            None => valid += k as usize,
+        }
     }
     for ((o, &d), &r) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]) {
         *o = point(params, d, r);
-        valid += (o.w > 0.0) as usize;
+        if let Some(c) = cols.as_deref_mut() {
+            c.put(valid, *o);
+        }
+        valid += columns::valid(*o) as usize;
     }
     valid
 }
@@ -236,5 +251,44 @@ mod tests {
             }
         }
         assert!(kept[0] > 50 && kept[1] > 30, "{kept:?}");
+    }
+
+    /// The frame's valid points written as the pixels are converted are
+    /// those of the cloud it gives: a frame of more than one run whose
+    /// rows (of 181) end inside a quad and whose last run ends in a tail
+    /// of 3, its pixels valid and not in
+    /// stretches of every length.
+    #[test]
+    fn columns_are_the_clouds_valid_points() {
+        let (w, h) = (181usize, 203usize);
+        let n = w * h;
+        assert!(n > crate::compact::CHUNK);
+        let prm = DepthToPointsParams {
+            width: w as u32,
+            height: h as u32,
+            ..params(true)
+        };
+        let mut depth: Vec<u16> = (0..n).map(|i| [0, 1000, 1200, 400, 1100][(i * i / 7) % 5]).collect();
+        let mut ray: Vec<Vec4> = (0..n)
+            .map(|i| Vec4::new((i % w) as f32 * 0.004 - 0.3, (i / w) as f32 * 0.002 - 0.2, 1.0, 1.0))
+            .collect();
+        // The tail's pixels valid, each another point than in the first frame.
+        for i in n - 3..n {
+            (depth[i], ray[i].x) = (1000 + i as u16 % 7, 0.0);
+        }
+        let mut out = vec![Vec4::ZERO; n];
+        let mut cols = ValidColumns::default();
+        // Twice: the second frame's columns overwrite the first's.
+        for d in [vec![1100u16; n], depth] {
+            depth_to_points_columns(&prm, &d, &ray, &mut out, &mut cols).unwrap();
+            let mut want = ValidColumns::default();
+            want.fill(&out);
+            let (got, want) = (cols.view(), want.view());
+            assert_eq!(got.len(), want.len());
+            assert!(got.len() > n / 4 && got.len() < n, "{} of {n}", got.len());
+            for i in 0..want.len() {
+                assert_eq!(got.point(i), want.point(i), "valid point {i}");
+            }
+        }
     }
 }

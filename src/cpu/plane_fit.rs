@@ -15,6 +15,7 @@
 use glam::Vec4;
 use rayon::prelude::*;
 
+use crate::columns::Columns;
 use crate::layout::{Hypothesis, Moments};
 
 /// Points per partial (the shader's workgroup size).
@@ -196,42 +197,33 @@ pub fn inlier_moments(plane: &Hypothesis, points: &[Vec4]) -> MomentSums {
     MomentSums::from_partials(&parts, plane.p0)
 }
 
-/// [`inlier_moments`] of points given as coordinate columns (all valid): the
-/// CPU backend's refinement. The same per-256-point f32 partials, each
-/// summed in 8 interleaved lanes (so the loop vectorises, 8 wide on AVX2)
-/// instead of in point order: a different f32 rounding, well inside the
-/// tolerance the twins are held to.
-pub fn inlier_moments_columns(
-    plane: &Hypothesis,
-    xs: &[f32],
-    ys: &[f32],
-    zs: &[f32],
-    parts: &mut Vec<Moments>,
-) -> MomentSums {
+/// [`inlier_moments`] of a cloud's valid points given as coordinate
+/// columns: the CPU backend's refinement. The same per-256-point f32
+/// partials (256 consecutive valid points each, whatever runs they lie
+/// in), each summed in 8 interleaved lanes (so the loop vectorises, 8 wide
+/// on AVX2) instead of in point order: a different f32 rounding, well
+/// inside the tolerance the twins are held to.
+pub fn inlier_moments_columns(plane: &Hypothesis, cols: Columns<'_>, parts: &mut Vec<Moments>) -> MomentSums {
     parts.clear();
-    parts.par_extend(per_chunk(plane, xs, ys, zs, chunk_moments, chunk_moments_avx2));
+    parts.par_extend(per_chunk(plane, cols, chunk_moments, chunk_moments_avx2));
     MomentSums::from_partials(parts, plane.p0)
 }
 
 /// The count of [`inlier_moments_columns`] alone: the same inlier test
 /// (RANSAC's scoring count, whose `e` is `lanes`'), counted in parallel
 /// over the same chunks.
-pub fn inliers_columns(plane: &Hypothesis, xs: &[f32], ys: &[f32], zs: &[f32]) -> u64 {
+pub fn inliers_columns(plane: &Hypothesis, cols: Columns<'_>) -> u64 {
     use super::ransac_score::{count_avx2, count_lanes};
-    per_chunk(plane, xs, ys, zs, count_lanes, count_avx2)
-        .map(u64::from)
-        .sum()
+    per_chunk(plane, cols, count_lanes, count_avx2).map(u64::from).sum()
 }
 
 type ChunkFn<T> = fn(&Hypothesis, &[f32], &[f32], &[f32]) -> T;
 
 /// `plain` (or `avx2` where the CPU has AVX2) of every [`CHUNK`] of the
-/// columns, in parallel, in chunk order.
+/// valid points, in parallel, in chunk order.
 fn per_chunk<'a, T: Send + 'a>(
     plane: &'a Hypothesis,
-    xs: &'a [f32],
-    ys: &'a [f32],
-    zs: &'a [f32],
+    cols: Columns<'a>,
     plain: ChunkFn<T>,
     avx2: unsafe fn(&Hypothesis, &[f32], &[f32], &[f32]) -> T,
 ) -> impl IndexedParallelIterator<Item = T> + 'a {
@@ -239,16 +231,17 @@ fn per_chunk<'a, T: Send + 'a>(
     let has_avx2 = std::arch::is_x86_feature_detected!("avx2");
     #[cfg(not(target_arch = "x86_64"))]
     let (has_avx2, _) = (false, avx2);
-    xs.par_chunks(CHUNK)
-        .zip(ys.par_chunks(CHUNK))
-        .zip(zs.par_chunks(CHUNK))
+    (0..cols.len().div_ceil(CHUNK))
+        .into_par_iter()
         .with_min_len(16)
-        .map(move |((x, y), z)| {
-            if has_avx2 {
-                // SAFETY: `avx2` is called only when the CPU has AVX2.
-                return unsafe { avx2(plane, x, y, z) };
-            }
-            plain(plane, x, y, z)
+        .map(move |c| {
+            cols.with_range::<CHUNK, T>(c * CHUNK, (c + 1) * CHUNK, |x, y, z| {
+                if has_avx2 {
+                    // SAFETY: `avx2` is called only when the CPU has AVX2.
+                    return unsafe { avx2(plane, x, y, z) };
+                }
+                plain(plane, x, y, z)
+            })
         })
 }
 
@@ -336,15 +329,35 @@ pub fn fit_points(points: impl Iterator<Item = Vec4>, origin: [f32; 3]) -> Momen
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::columns::ValidColumns;
+
+    /// Valid points of a cloud laid out in `xs`, `ys`, `zs`, every
+    /// `gap`-th point of the cloud invalid (none when 0): its columns.
+    fn columns(xs: &[f32], ys: &[f32], zs: &[f32], gap: usize) -> ValidColumns {
+        let mut cloud = Vec::new();
+        for i in 0..xs.len() {
+            if gap > 0 && i % gap == 0 {
+                cloud.push(Vec4::ZERO);
+            }
+            cloud.push(Vec4::new(xs[i], ys[i], zs[i], 1.0));
+        }
+        let mut v = ValidColumns::default();
+        v.fill(&cloud);
+        v
+    }
 
     /// The count-only pass counts what the moments count: a tilted plane
     /// with outliers and points near the threshold, over lengths that end
-    /// inside a chunk and inside a lane group.
+    /// inside a chunk and inside a lane group. And the moments of valid
+    /// points in runs (invalid points between them, so chunks of 256 valid
+    /// points span runs) are those of the same points in one column, bit
+    /// for bit: each partial sums the same 256 points in the same lanes.
     #[test]
     fn inlier_count_is_the_moments_count() {
         let h = Hypothesis::from_plane([0.1, -0.2, 0.97, -1.1], 0.01);
         let mut parts = Vec::new();
-        for n in [0usize, 5, CHUNK, 3 * CHUNK + 13, 20_011] {
+        let c = crate::compact::CHUNK;
+        for n in [0usize, 5, CHUNK, 3 * CHUNK + 13, 20_011, 2 * c + 1001] {
             let (mut xs, mut ys, mut zs) = (Vec::new(), Vec::new(), Vec::new());
             for i in 0..n {
                 let (x, y) = ((i % 97) as f32 * 0.01, (i / 97) as f32 * 0.01);
@@ -355,9 +368,28 @@ mod tests {
                 ys.push(y);
                 zs.push((1.1 - 0.1 * x + 0.2 * y) / 0.97 + off);
             }
-            let want = inlier_moments_columns(&h, &xs, &ys, &zs, &mut parts).count;
-            assert_eq!(inliers_columns(&h, &xs, &ys, &zs), want, "{n} points");
-            assert!(n < 1000 || (want > n as u64 / 3 && want < n as u64), "{want} of {n}");
+            let one = columns(&xs, &ys, &zs, 0);
+            let want = inlier_moments_columns(&h, one.view(), &mut parts);
+            assert_eq!(inliers_columns(&h, one.view()), want.count, "{n} points");
+            assert!(
+                n < 1000 || (want.count > n as u64 / 3 && want.count < n as u64),
+                "{want:?} of {n}"
+            );
+            // In one column: the kernel's partials of each 256 in order.
+            let plain: Vec<Moments> = (0..n.div_ceil(CHUNK))
+                .map(|k| {
+                    let r = k * CHUNK..((k + 1) * CHUNK).min(n);
+                    chunk_moments(&h, &xs[r.clone()], &ys[r.clone()], &zs[r])
+                })
+                .collect();
+            assert_eq!(want, MomentSums::from_partials(&plain, h.p0), "{n} points");
+            let runs = columns(&xs, &ys, &zs, 1000);
+            assert_eq!(
+                inlier_moments_columns(&h, runs.view(), &mut parts),
+                want,
+                "{n} points in runs"
+            );
+            assert_eq!(inliers_columns(&h, runs.view()), want.count, "{n} points in runs");
         }
         // On the threshold exactly (e² = t²·|n|² = 0.25): an inlier.
         let h = Hypothesis {
@@ -369,8 +401,9 @@ mod tests {
         };
         let zs: Vec<f32> = [0.5f32, -0.5, 0.5f32.next_up(), (-0.5f32).next_down(), 0.0].repeat(3);
         let xs = vec![0.25; zs.len()];
-        assert_eq!(inliers_columns(&h, &xs, &xs, &zs), 9);
-        assert_eq!(inlier_moments_columns(&h, &xs, &xs, &zs, &mut parts).count, 9);
+        let cols = columns(&xs, &xs, &zs, 0);
+        assert_eq!(inliers_columns(&h, cols.view()), 9);
+        assert_eq!(inlier_moments_columns(&h, cols.view(), &mut parts).count, 9);
     }
 
     #[test]

@@ -57,7 +57,7 @@ impl FramePipeline {
         let c = cfg.cluster.max_size.min(n);
         Ok(FramePipeline {
             cloud: CloudStage::new(&Backend::Cpu, calib, cloud)?,
-            ransac: RansacWork::with_capacity(&cfg.soil.ransac, n),
+            ransac: RansacWork::with_capacity(&cfg.soil.ransac, n, false),
             staged: vec![glam::Vec4::ZERO; n],
             counts: Vec::with_capacity(n.div_ceil(32_768)),
             rest: Vec::with_capacity(n),
@@ -154,8 +154,10 @@ impl FramePipeline {
         let points = self.cloud.cpu_points().unwrap_or(&[]);
         Ok(match soil.method {
             PlaneMethod::Ransac => {
-                let counts = self.cloud.cpu_valid_counts();
-                crate::soil::ransac_counted(&soil.ransac, points, counts, &mut self.ransac).plane
+                let Some(cols) = self.cloud.cpu_valid() else {
+                    return Ok(None);
+                };
+                crate::soil::ransac_columns(&soil.ransac, cols, &mut self.ransac, false).plane
             }
             PlaneMethod::Mhm => {
                 crate::soil::mhm_cpu(&soil.mhm, self.cloud.size().0, self.cloud.size().1, points)?.plane

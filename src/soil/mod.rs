@@ -7,7 +7,6 @@
 //! reference, the GPU path ([`gpu`]) runs the same kernels' twins.
 
 pub mod gpu;
-mod valid;
 
 use glam::Vec4;
 use schemars::JsonSchema;
@@ -15,6 +14,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::backend::Backend;
 use crate::check;
+use crate::columns::{Columns, ValidColumns};
 use crate::cpu;
 use crate::error::{Error, Result};
 use crate::frame::OrganisedCloud;
@@ -182,7 +182,8 @@ impl SoilConfig {
 pub struct PlaneFit {
     /// `None`: no plane (too few points, all collinear, or no consensus).
     pub plane: Option<[f64; 4]>,
-    /// Cloud points within the threshold of the plane.
+    /// Cloud points within the threshold of the plane (0 from
+    /// [`ransac_columns`] when not asked to count them).
     pub inliers: u64,
     /// RANSAC: the winning hypothesis and its inliers among the scored points.
     pub hypothesis: Option<u32>,
@@ -271,11 +272,18 @@ pub fn ransac_cpu(cfg: &RansacConfig, points: &[Vec4]) -> PlaneFit {
     ransac_with(cfg, points, &mut RansacWork::default())
 }
 
-/// The buffers of [`ransac_with`], reused frame after frame (allocation-free
-/// once they have held the largest cloud).
+/// The buffers of [`ransac_with`] and [`ransac_columns`], reused frame
+/// after frame (allocation-free once they have held the largest cloud).
 #[derive(Default)]
 pub struct RansacWork {
-    valid: valid::ValidPoints,
+    /// [`ransac_with`]'s valid points (the cloud stage gives
+    /// [`ransac_columns`] its own).
+    valid: ValidColumns,
+    scratch: RansacScratch,
+}
+
+#[derive(Default)]
+struct RansacScratch {
     hyps: Vec<Hypothesis>,
     scored: cpu::ransac_score::ScoredPoints,
     counts: Vec<u32>,
@@ -283,21 +291,28 @@ pub struct RansacWork {
 }
 
 impl RansacWork {
-    /// Buffers for clouds of up to `points` points.
-    pub fn with_capacity(cfg: &RansacConfig, points: usize) -> Self {
+    /// Buffers for clouds of up to `points` points; `columns`: also for
+    /// [`ransac_with`]'s valid points.
+    pub fn with_capacity(cfg: &RansacConfig, points: usize, columns: bool) -> Self {
         let m = if cfg.sample_points == 0 {
             points
         } else {
             (cfg.sample_points as usize).min(points)
         };
         let mut w = RansacWork {
-            valid: valid::ValidPoints::with_capacity(points),
-            hyps: Vec::with_capacity(cfg.hypotheses as usize),
-            counts: Vec::with_capacity(cfg.hypotheses as usize),
-            parts: Vec::with_capacity(points / cpu::plane_fit::CHUNK + 1),
-            ..Default::default()
+            valid: ValidColumns::with_capacity(if columns { points } else { 0 }),
+            scratch: RansacScratch {
+                hyps: Vec::with_capacity(cfg.hypotheses as usize),
+                counts: Vec::with_capacity(cfg.hypotheses as usize),
+                parts: Vec::with_capacity(points / cpu::plane_fit::CHUNK + 1),
+                ..Default::default()
+            },
         };
-        for v in [&mut w.scored.xs, &mut w.scored.ys, &mut w.scored.zs] {
+        for v in [
+            &mut w.scratch.scored.xs,
+            &mut w.scratch.scored.ys,
+            &mut w.scratch.scored.zs,
+        ] {
             v.reserve(m);
         }
         w
@@ -306,20 +321,25 @@ impl RansacWork {
 
 /// [`ransac_cpu`] with reusable buffers.
 pub fn ransac_with(cfg: &RansacConfig, points: &[Vec4], w: &mut RansacWork) -> PlaneFit {
-    ransac_counted(cfg, points, None, w)
+    w.valid.fill(points);
+    ransac_on(cfg, w.valid.view(), &mut w.scratch, true)
 }
 
-/// [`ransac_with`] with the valid points of each run of `compact::CHUNK`
-/// points already counted (`CloudStage::cpu_valid_counts`).
-pub fn ransac_counted(cfg: &RansacConfig, points: &[Vec4], counts: Option<&[usize]>, w: &mut RansacWork) -> PlaneFit {
-    w.valid.fill(points, counts);
-    let (xs, ys, zs) = w.valid.columns();
-    let params = ransac_params(cfg, xs.len());
-    if xs.len() < 3 || cfg.hypotheses == 0 {
+/// RANSAC over a cloud's valid points given as columns
+/// (`CloudStage::cpu_valid`). `count_inliers`: count the cloud's inliers of
+/// the result ([`PlaneFit::inliers`], else 0: a pass over the cloud saved
+/// where only the plane is needed).
+pub fn ransac_columns(cfg: &RansacConfig, cols: Columns<'_>, w: &mut RansacWork, count_inliers: bool) -> PlaneFit {
+    ransac_on(cfg, cols, &mut w.scratch, count_inliers)
+}
+
+fn ransac_on(cfg: &RansacConfig, cols: Columns<'_>, w: &mut RansacScratch, count_inliers: bool) -> PlaneFit {
+    let params = ransac_params(cfg, cols.len());
+    if cols.len() < 3 || cfg.hypotheses == 0 {
         return PlaneFit::default();
     }
     // The i-th valid point (i < params.n_points, the columns' length).
-    let point = |i: u32| Vec4::new(xs[i as usize], ys[i as usize], zs[i as usize], 1.0);
+    let point = |i: u32| cols.point(i as usize);
     w.hyps.clear();
     w.hyps.resize(cfg.hypotheses as usize, Hypothesis::default());
     cpu::ransac_hypotheses::ransac_hypotheses_of(&params, &point, &mut w.hyps);
@@ -337,10 +357,14 @@ pub fn ransac_counted(cfg: &RansacConfig, points: &[Vec4], counts: Option<&[usiz
     let parts = &mut w.parts;
     let refined = refine(cfg, w.hyps[best as usize], |h, full| {
         Ok(if full {
-            cpu::plane_fit::inlier_moments_columns(h, xs, ys, zs, parts)
+            cpu::plane_fit::inlier_moments_columns(h, cols, parts)
         } else {
             cpu::plane_fit::MomentSums {
-                count: cpu::plane_fit::inliers_columns(h, xs, ys, zs),
+                count: if count_inliers {
+                    cpu::plane_fit::inliers_columns(h, cols)
+                } else {
+                    0
+                },
                 ..Default::default()
             }
         })
