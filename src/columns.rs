@@ -1,10 +1,11 @@
 //! A cloud's valid points (w not ≤ 0: `cpu::plane_filter`'s mode 0) as x, y
-//! and z columns, in runs: the valid points of the cloud's run r of
+//! and z columns with each point's index in the cloud, in runs: the valid points of the cloud's run r of
 //! [`compact::CHUNK`] points are stored in order from slot r·CHUNK. Each run
 //! is written by one task without counting first, so the cloud stage writes
 //! them while it makes the points (no pass of its own). RANSAC's
 //! hypotheses and scored subsample read valid point i (thesis section
-//! 3.3.5, eqs. 3.9-3.10); its refinement reads them in ranges.
+//! 3.3.5, eqs. 3.9-3.10); its refinement reads them in ranges; the
+//! residual pass reads them run by run.
 
 use glam::Vec4;
 use rayon::prelude::*;
@@ -18,6 +19,8 @@ pub struct ValidColumns {
     xs: Vec<f32>,
     ys: Vec<f32>,
     zs: Vec<f32>,
+    /// Each point's index in the cloud.
+    idx: Vec<u32>,
     /// Valid points per run.
     counts: Vec<usize>,
     /// Index of each run's first valid point, then the total.
@@ -29,26 +32,42 @@ pub struct Run<'a> {
     xs: &'a mut [f32],
     ys: &'a mut [f32],
     zs: &'a mut [f32],
+    idx: &'a mut [u32],
+    /// The cloud index of the run's first point.
+    base: u32,
 }
 
 impl Run<'_> {
-    /// Write `p` at slot `k`, which must lie inside the run (`k` counts the
-    /// valid points before it, so it is at most the point's own offset).
+    /// Write `p`, the run's point `j`, at slot `k`, which must lie inside
+    /// the run (`k` counts the valid points before it, so it is at most `j`).
     #[inline]
-    pub fn put(&mut self, k: usize, p: Vec4) {
+    pub fn put(&mut self, k: usize, p: Vec4, j: usize) {
         self.xs[k] = p.x;
         self.ys[k] = p.y;
         self.zs[k] = p.z;
+        self.idx[k] = self.base + j as u32;
     }
 
-    /// Write the valid ones of `points` (this run's next cloud points) in
-    /// order from slot `k`, the number of valid points before them; return
-    /// the number after them. Every point is written at the next free slot,
-    /// which advances only past a valid one: no branch on validity.
+    /// Write four valid points, the run's points `j..j + 4`, given as x, y
+    /// and z lanes, at slots `k..k + 4` (`k` ≤ `j`); return `k + 4`.
     #[inline]
-    pub fn put_valid(&mut self, mut k: usize, points: &[Vec4]) -> usize {
-        for &p in points {
-            self.put(k, p);
+    pub fn put4(&mut self, k: usize, [x, y, z]: [Vec4; 3], j: usize) -> usize {
+        x.write_to_slice(&mut self.xs[k..k + 4]);
+        y.write_to_slice(&mut self.ys[k..k + 4]);
+        z.write_to_slice(&mut self.zs[k..k + 4]);
+        let i = self.base + j as u32;
+        self.idx[k..k + 4].copy_from_slice(&[i, i + 1, i + 2, i + 3]);
+        k + 4
+    }
+
+    /// Write the valid ones of `points` (the run's points from its point
+    /// `j`) in order from slot `k`, the number of valid points before them;
+    /// return the number after them. Every point is written at the next
+    /// free slot, which advances only past a valid one: no branch on validity.
+    #[inline]
+    pub fn put_valid(&mut self, mut k: usize, points: &[Vec4], j: usize) -> usize {
+        for (o, &p) in points.iter().enumerate() {
+            self.put(k, p, j + o);
             k += valid(p) as usize;
         }
         k
@@ -74,13 +93,15 @@ impl ValidColumns {
             for c in [&mut self.xs, &mut self.ys, &mut self.zs] {
                 c.resize(n, 0.0);
             }
+            self.idx.resize(n, 0);
         }
         let runs = n.div_ceil(CHUNK);
         self.counts.reserve(runs);
         self.starts.reserve(runs + 1);
     }
 
-    /// The valid points of a cloud of `n` points, run by run in parallel:
+    /// The valid points of a cloud of `n` points (at most `u32::MAX`: their
+    /// indices are `u32`, as on the GPU), run by run in parallel:
     /// `write(item, run)` stores run r's valid points, where `item` is
     /// `items`' r-th (one per run), and returns their number.
     pub fn fill_runs<I>(&mut self, n: usize, items: I, write: impl Fn(I::Item, Run<'_>) -> usize + Sync + Send)
@@ -91,12 +112,15 @@ impl ValidColumns {
         let runs = self.xs[..n]
             .par_chunks_mut(CHUNK)
             .zip(self.ys[..n].par_chunks_mut(CHUNK))
-            .zip(self.zs[..n].par_chunks_mut(CHUNK));
+            .zip(self.zs[..n].par_chunks_mut(CHUNK))
+            .zip(self.idx[..n].par_chunks_mut(CHUNK));
         items
             .zip(runs)
-            .map(|(item, ((xs, ys), zs))| {
+            .enumerate()
+            .map(|(r, (item, (((xs, ys), zs), idx)))| {
                 let cap = xs.len();
-                let k = write(item, Run { xs, ys, zs });
+                let base = (r * CHUNK) as u32;
+                let k = write(item, Run { xs, ys, zs, idx, base });
                 k.min(cap)
             })
             .collect_into_vec(&mut self.counts);
@@ -111,7 +135,9 @@ impl ValidColumns {
 
     /// The valid points of `points`.
     pub fn fill(&mut self, points: &[Vec4]) {
-        self.fill_runs(points.len(), points.par_chunks(CHUNK), |p, mut run| run.put_valid(0, p));
+        self.fill_runs(points.len(), points.par_chunks(CHUNK), |p, mut run| {
+            run.put_valid(0, p, 0)
+        });
     }
 
     /// The last fill's points, to read.
@@ -120,6 +146,7 @@ impl ValidColumns {
             xs: &self.xs,
             ys: &self.ys,
             zs: &self.zs,
+            idx: &self.idx,
             starts: if self.starts.is_empty() { &[0] } else { &self.starts },
         }
     }
@@ -131,6 +158,7 @@ pub struct Columns<'a> {
     xs: &'a [f32],
     ys: &'a [f32],
     zs: &'a [f32],
+    idx: &'a [u32],
     starts: &'a [usize],
 }
 
@@ -142,6 +170,22 @@ impl<'a> Columns<'a> {
 
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+
+    /// How many runs (the cloud's runs of [`CHUNK`] points).
+    pub fn runs(&self) -> usize {
+        self.starts.len() - 1
+    }
+
+    /// Run `r`'s (< `runs()`) valid points: x, y, z and cloud index.
+    pub fn run(&self, r: usize) -> (&'a [f32], &'a [f32], &'a [f32], &'a [u32]) {
+        let s = r * CHUNK..r * CHUNK + (self.starts[r + 1] - self.starts[r]);
+        (
+            &self.xs[s.clone()],
+            &self.ys[s.clone()],
+            &self.zs[s.clone()],
+            &self.idx[s],
+        )
     }
 
     /// The slot of valid point `i` (< `len()`): its run is the last whose
@@ -239,6 +283,18 @@ mod tests {
                 for (i, p) in want.iter().enumerate() {
                     assert_eq!(cols.point(i), p.truncate().extend(1.0), "{name}, {n} points, point {i}");
                 }
+                // Run by run: the same points in order, with their cloud indices.
+                let index: Vec<u32> = (0..n as u32).filter(|&i| valid(points[i as usize])).collect();
+                let (mut xs, mut idx) = (Vec::new(), Vec::new());
+                assert_eq!(cols.runs(), n.div_ceil(C), "{name}, {n} points");
+                for r in 0..cols.runs() {
+                    let (x, _, _, i) = cols.run(r);
+                    assert!(i.iter().all(|&i| i as usize / C == r), "{name}, {n} points, run {r}");
+                    xs.extend_from_slice(x);
+                    idx.extend_from_slice(i);
+                }
+                assert_eq!(idx, index, "{name}, {n} points");
+                assert_eq!(xs, want.iter().map(|p| p.x).collect::<Vec<_>>(), "{name}, {n} points");
                 // Ranges of 256 from every 97th point, and the last ones.
                 let starts = (0..want.len()).step_by(97).chain(want.len().checked_sub(3));
                 for a in starts {

@@ -50,6 +50,15 @@ pub fn point(params: &DepthToPointsParams, d: u16, ray: Vec4) -> Vec4 {
 /// the four are valid.
 #[inline]
 pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> ([Vec4; 4], u32) {
+    let (l, valid) = lanes4(params, d, rays);
+    let out = l.transpose();
+    ([out.x_axis, out.y_axis, out.z_axis, out.w_axis], valid.count_ones())
+}
+
+/// [`points4`] as lanes: the four points' x, y, z and w rows, and a bit
+/// per valid point.
+#[inline]
+fn lanes4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> (glam::Mat4, u32) {
     let r = glam::Mat4::from_cols(rays[0], rays[1], rays[2], rays[3]).transpose();
     let raw = Vec4::from_array(d.map(|d| d as f32));
     let z = raw * params.depth_scale;
@@ -66,17 +75,13 @@ pub fn points4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> ([
         }
     }
     let sel = |v: Vec4, or: Vec4| Vec4::select(valid, v, or);
-    let out = glam::Mat4::from_cols(
+    let lanes = glam::Mat4::from_cols(
         sel(x, Vec4::ZERO),
         sel(y, Vec4::ZERO),
         sel(zz, Vec4::ZERO),
         sel(Vec4::ONE, Vec4::ZERO),
-    )
-    .transpose();
-    (
-        [out.x_axis, out.y_axis, out.z_axis, out.w_axis],
-        valid.bitmask().count_ones(),
-    )
+    );
+    (lanes, valid.bitmask())
 }
 
 /// The whole frame. Errors when the slices do not match `params`' size.
@@ -147,22 +152,27 @@ fn run_pixels(
 ) -> usize {
     let full = out.len() / 4 * 4;
     let mut valid = 0;
-    for ((o, d), r) in out[..full]
+    for (q, ((o, d), r)) in out[..full]
         .chunks_exact_mut(4)
         .zip(d.chunks_exact(4))
         .zip(r.chunks_exact(4))
+        .enumerate()
     {
-        let (p, k) = points4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]);
+        let (l, bits) = lanes4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]);
+        let t = l.transpose();
+        let p = [t.x_axis, t.y_axis, t.z_axis, t.w_axis];
         o.copy_from_slice(&p);
         match cols.as_deref_mut() {
-            Some(c) => valid = c.put_valid(valid, &p),
-            None => valid += k as usize,
+            // All four valid (most of a frame): their lanes as they are.
+            Some(c) if bits == 0b1111 => valid = c.put4(valid, [l.x_axis, l.y_axis, l.z_axis], 4 * q),
+            Some(c) => valid = c.put_valid(valid, &p, 4 * q),
+            None => valid += bits.count_ones() as usize,
         }
     }
-    for ((o, &d), &r) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]) {
+    for (j, ((o, &d), &r)) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]).enumerate() {
         *o = point(params, d, r);
         if let Some(c) = cols.as_deref_mut() {
-            c.put(valid, *o);
+            c.put(valid, *o, full + j);
         }
         valid += columns::valid(*o) as usize;
     }
@@ -253,8 +263,8 @@ mod tests {
         assert!(kept[0] > 50 && kept[1] > 30, "{kept:?}");
     }
 
-    /// The frame's valid points written as the pixels are converted are
-    /// those of the cloud it gives: a frame of more than one run whose
+    /// The frame's valid points (and their pixels) written as the pixels
+    /// are converted are those of the cloud it gives: a frame of more than one run whose
     /// rows (of 181) end inside a quad and whose last run ends in a tail
     /// of 3, its pixels valid and not in
     /// stretches of every length.
@@ -288,6 +298,9 @@ mod tests {
             assert!(got.len() > n / 4 && got.len() < n, "{} of {n}", got.len());
             for i in 0..want.len() {
                 assert_eq!(got.point(i), want.point(i), "valid point {i}");
+            }
+            for r in 0..want.runs() {
+                assert_eq!(got.run(r).3, want.run(r).3, "the cloud indices of run {r}");
             }
         }
     }

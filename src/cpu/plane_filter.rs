@@ -30,12 +30,35 @@ pub fn keep(params: &PlaneFilterParams, p: Vec4) -> bool {
 #[inline]
 pub fn outside_band4(params: &PlaneFilterParams, ps: [Vec4; 4]) -> u32 {
     let c = glam::Mat4::from_cols(ps[0], ps[1], ps[2], ps[3]).transpose();
-    let (x, y, z, w) = (c.x_axis, c.y_axis, c.z_axis, c.w_axis);
+    let invalid = c.w_axis.cmple(Vec4::ZERO).bitmask();
+    outside_band_xyz(params, c.x_axis, c.y_axis, c.z_axis) & !invalid
+}
+
+/// The band half of [`outside_band4`], of four valid points given as x, y
+/// and z lanes.
+#[inline]
+fn outside_band_xyz(params: &PlaneFilterParams, x: Vec4, y: Vec4, z: Vec4) -> u32 {
     let q = params.plane.map(Vec4::splat);
     let s = x * q[0] + y * q[1] + z * q[2] + q[3];
     let inside = s.cmpge(Vec4::splat(-params.below)) & s.cmple(Vec4::splat(params.above));
-    let invalid = w.cmple(Vec4::ZERO);
-    !(inside | invalid).bitmask() & 0b1111
+    !inside.bitmask() & 0b1111
+}
+
+/// `f(k, q[k])` for each set bit k of `bits` (four points), in order.
+#[inline]
+fn visit_bits(mut bits: u32, at: usize, q: impl Fn(usize) -> Vec4, f: &mut impl FnMut(usize, Vec4)) {
+    if bits == 0b1111 {
+        // All four (inside an object): no walk over the bits.
+        for j in 0..4 {
+            f(at + j, q(j));
+        }
+        return;
+    }
+    while bits != 0 {
+        let j = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        f(at + j, q(j));
+    }
 }
 
 /// `f(k, points[k])` for every point [`keep`] keeps in mode 1, in order:
@@ -45,28 +68,45 @@ pub fn outside_band4(params: &PlaneFilterParams, ps: [Vec4; 4]) -> u32 {
 pub fn for_each_outside_band(params: &PlaneFilterParams, points: &[Vec4], mut f: impl FnMut(usize, Vec4)) {
     let quads = points.chunks_exact(4);
     let tail = quads.remainder();
-    let mut each = |at: usize, q: [Vec4; 4]| {
-        let mut bits = outside_band4(params, q);
-        if bits == 0b1111 {
-            // All four (inside an object): no walk over the bits.
-            for (j, &p) in q.iter().enumerate() {
-                f(at + j, p);
-            }
-            return;
-        }
-        while bits != 0 {
-            let j = bits.trailing_zeros() as usize;
-            bits &= bits - 1;
-            f(at + j, q[j]);
-        }
-    };
     for (g, q) in quads.enumerate() {
-        each(4 * g, [q[0], q[1], q[2], q[3]]);
+        let q = [q[0], q[1], q[2], q[3]];
+        visit_bits(outside_band4(params, q), 4 * g, |j| q[j], &mut f);
     }
     if !tail.is_empty() {
         let mut q = [Vec4::ZERO; 4];
         q[..tail.len()].copy_from_slice(tail);
-        each(points.len() - tail.len(), q);
+        visit_bits(outside_band4(params, q), points.len() - tail.len(), |j| q[j], &mut f);
+    }
+}
+
+/// [`for_each_outside_band`] of valid points given as columns (`f(k,
+/// point k)`, w = 1): no transpose, the x, y and z of four points are
+/// already lanes; the last few masked.
+#[inline]
+pub fn for_each_outside_band_columns(
+    params: &PlaneFilterParams,
+    xs: &[f32],
+    ys: &[f32],
+    zs: &[f32],
+    mut f: impl FnMut(usize, Vec4),
+) {
+    let n = xs.len().min(ys.len()).min(zs.len());
+    let (xs, ys, zs) = (&xs[..n], &ys[..n], &zs[..n]);
+    let full = n / 4 * 4;
+    let at = |k: usize| Vec4::new(xs[k], ys[k], zs[k], 1.0);
+    for k in (0..full).step_by(4) {
+        let lanes = |c: &[f32]| Vec4::from_slice(&c[k..k + 4]);
+        let bits = outside_band_xyz(params, lanes(xs), lanes(ys), lanes(zs));
+        visit_bits(bits, k, |j| at(k + j), &mut f);
+    }
+    if full < n {
+        let lanes = |c: &[f32]| {
+            let mut l = [0.0; 4];
+            l[..n - full].copy_from_slice(&c[full..]);
+            Vec4::from_array(l)
+        };
+        let bits = outside_band_xyz(params, lanes(xs), lanes(ys), lanes(zs)) & ((1 << (n - full)) - 1);
+        visit_bits(bits, full, |j| at(full + j), &mut f);
     }
 }
 
@@ -101,7 +141,9 @@ mod tests {
 
     /// Bit j of `outside_band4` is `keep` of point j: on each side of each
     /// bound and exactly on it (s = z − 1 is exact there), far from the
-    /// band, with NaN and infinite coordinates, zero, negative and NaN w.
+    /// band, with NaN and infinite coordinates, zero, negative and NaN w;
+    /// over every tail, the visits in order, of the points and of their
+    /// valid ones as columns.
     #[test]
     fn four_wide_band_test_is_keep() {
         let params = PlaneFilterParams {
@@ -152,6 +194,19 @@ mod tests {
                     .map(|k| (k, pts[k].to_array().map(f32::to_bits)))
                     .collect();
                 assert_eq!(got, want, "{n} points from {from}");
+                // The same points' valid ones as columns: the same visits
+                // (k: the index among the valid ones, w = 1).
+                let valid: Vec<Vec4> = pts.iter().copied().filter(|p| !(p.w <= 0.0)).collect();
+                let col = |f: fn(&Vec4) -> f32| valid.iter().map(f).collect::<Vec<f32>>();
+                let mut got = Vec::new();
+                for_each_outside_band_columns(&params, &col(|p| p.x), &col(|p| p.y), &col(|p| p.z), |k, p| {
+                    got.push((k, p.to_array().map(f32::to_bits)))
+                });
+                let want: Vec<_> = (0..valid.len())
+                    .filter(|&k| keep(&params, valid[k]))
+                    .map(|k| (k, valid[k].truncate().extend(1.0).to_array().map(f32::to_bits)))
+                    .collect();
+                assert_eq!(got, want, "{n} points from {from} as columns");
             }
         }
     }

@@ -11,7 +11,7 @@ use crate::backend::Backend;
 use crate::calib::CameraCalibration;
 use crate::cloud::{CloudConfig, CloudStage};
 use crate::cpu;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::frame::{DepthFrame, OrganisedCloud};
 use crate::layout::{PlaneFilterParams, ResidualParams};
 use crate::mask::{truth_label_mask, BoxMask};
@@ -209,22 +209,28 @@ impl FramePipeline {
             .truth_mask
             .as_ref()
             .filter(|_| matches!(mask, BoxMask::Labels { .. }));
-        // Each chunk writes the points it keeps (w: the tag) from its own
-        // start in `staged`, in parallel, with their minimum corner; the
-        // chunks' runs are then appended to `rest` in order.
-        const CHUNK: usize = 32_768;
+        // Each run of the cloud's valid points (its columns) writes the
+        // points it keeps (w: the tag) from its own start in `staged`, in
+        // parallel, with their minimum corner; the runs' kept points are
+        // then appended to `rest` in order.
+        const CHUNK: usize = crate::compact::CHUNK;
+        let Some(cols) = self.cloud.cpu_valid().filter(|c| c.runs() == n.div_ceil(CHUNK)) else {
+            return Err(Error::Frame(format!(
+                "the CPU frame's valid points are not its cloud's {n}"
+            )));
+        };
         self.staged[..n]
             .par_chunks_mut(CHUNK)
             .enumerate()
             .map(|(c, out)| {
                 let (mut kept, mut lo) = (0, glam::Vec3A::INFINITY);
-                let chunk = &points[c * CHUNK..c * CHUNK + out.len()];
-                // Point k of the chunk, outside the band.
+                let (xs, ys, zs, idx) = cols.run(c);
+                // Valid point k of the run, outside the band.
                 let mut visit = |k: usize, p: glam::Vec4| {
                     if !(crate::spear::height_above(&plane, p) > 0.0) {
                         return;
                     }
-                    let i = c * CHUNK + k;
+                    let i = idx[k] as usize;
                     let mut tag = 1;
                     if let Some((boxes, rgb_of)) = boxes {
                         tag = cpu::residual::box_tag_by(mask_params, p, i, rgb_of, |q| grid.tag(boxes, q));
@@ -239,7 +245,7 @@ impl FramePipeline {
                 };
                 // Four points a test: most are soil, rejected without a
                 // branch per point.
-                cpu::plane_filter::for_each_outside_band(&band, chunk, &mut visit);
+                cpu::plane_filter::for_each_outside_band_columns(&band, xs, ys, zs, &mut visit);
                 (kept, lo)
             })
             .collect_into_vec(&mut self.counts);
