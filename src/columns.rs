@@ -1,11 +1,11 @@
 //! A cloud's valid points (w not ≤ 0: `cpu::plane_filter`'s mode 0) as x, y
-//! and z columns with each point's index in the cloud, in runs: the valid points of the cloud's run r of
-//! [`compact::CHUNK`] points are stored in order from slot r·CHUNK. Each run
-//! is written by one task without counting first, so the cloud stage writes
-//! them while it makes the points (no pass of its own). RANSAC's
-//! hypotheses and scored subsample read valid point i (thesis section
-//! 3.3.5, eqs. 3.9-3.10); its refinement reads them in ranges; the
-//! residual pass reads them run by run.
+//! and z columns with each point's index in the cloud, in runs: the valid
+//! points of the cloud's run r of [`compact::CHUNK`] points are stored in
+//! order from slot r·CHUNK. Each run is written by one task without
+//! counting first, so the cloud stage writes them while it makes the
+//! points (no pass of its own). RANSAC's hypotheses and scored subsample
+//! read valid point i (thesis section 3.3.5, eqs. 3.9-3.10); its
+//! refinement reads them in ranges; the residual pass reads them run by run.
 
 use glam::Vec4;
 use rayon::prelude::*;

@@ -484,3 +484,46 @@ pub fn fit_plane(backend: &Backend, method: PlaneMethod, cfg: &SoilConfig, cloud
         (Backend::Gpu(ctx), PlaneMethod::Mhm) => gpu::mhm(ctx, &cfg.mhm, cloud.width, cloud.height, &cloud.points),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// RANSAC on given columns is RANSAC on the cloud they come from (a
+    /// tilted plane with objects above it and invalid points, over more
+    /// than one run); without the count, the same plane and no count. The
+    /// count is the cloud's points within the threshold of the result.
+    #[test]
+    fn ransac_on_columns_is_ransac_on_the_cloud() {
+        let n = 2 * crate::compact::CHUNK + 1000;
+        let cloud: Vec<Vec4> = (0..n)
+            .map(|i| {
+                let (x, y) = ((i % 300) as f32 * 0.004 - 0.6, (i / 300) as f32 * 0.004 - 0.4);
+                let noise = ((i * 7919) % 101) as f32 * 1e-4 - 5e-3;
+                let above = if (i / 37) % 9 == 0 {
+                    0.05 + (i % 13) as f32 * 0.01
+                } else {
+                    0.0
+                };
+                let w = if i % 17 == 4 { 0.0 } else { 1.0 };
+                Vec4::new(x, y, 1.3 - 0.3 * y + 0.1 * x - above + noise, w)
+            })
+            .collect();
+        let cfg = RansacConfig::default();
+        let want = ransac_cpu(&cfg, &cloud);
+        let plane = want.plane.expect("a plane");
+        let h = Hypothesis::from_plane(plane.map(|v| v as f32), cfg.threshold);
+        let inliers = cloud
+            .iter()
+            .filter(|p| p.w > 0.0 && cpu::ransac_score::test(&h, p.x, p.y, p.z).0)
+            .count();
+        assert_eq!(want.inliers, inliers as u64);
+        assert!(want.inliers > n as u64 / 2, "{want:?}");
+        let mut cols = ValidColumns::default();
+        cols.fill(&cloud);
+        let mut w = RansacWork::with_capacity(&cfg, n, false);
+        assert_eq!(ransac_columns(&cfg, cols.view(), &mut w, true), want);
+        let plane_only = ransac_columns(&cfg, cols.view(), &mut w, false);
+        assert_eq!(plane_only, PlaneFit { inliers: 0, ..want });
+    }
+}
