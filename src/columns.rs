@@ -216,6 +216,7 @@ impl<'a> Columns<'a> {
             return f(&self.xs[s..=last], &self.ys[s..=last], &self.zs[s..=last]);
         }
         let n = b - a;
+        // ok: a caller's bug, never the data's (the refinement asks for N at most).
         assert!(n <= N, "with_range: {n} points span runs but the buffer holds {N}");
         let mut buf = [[0f32; N]; 3];
         let mut i = a;
