@@ -3,7 +3,7 @@
 //!
 //! Same operations in the same order as the shader, so the two give
 //! bit-identical points. Argument order = the shader's binding order:
-//! (params, depth, rays, points). Parallel over rows with rayon.
+//! (params, depth, rays, points). Parallel over runs of pixels with rayon.
 
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
@@ -94,8 +94,8 @@ pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4
 }
 
 /// [`depth_to_points`], also writing the valid points into `cols` (their
-/// runs are the pixels' runs of [`crate::compact::CHUNK`]): RANSAC's
-/// valid points without a pass of their own.
+/// runs are the pixels' runs of [`crate::compact::CHUNK`]): what RANSAC
+/// and the residual pass read, without a pass of their own.
 pub fn depth_to_points_columns(
     params: &DepthToPointsParams,
     depth: &[u16],
