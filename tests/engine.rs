@@ -240,7 +240,16 @@ fn eval_harvest_is_deterministic_per_seed() {
         let sum: u64 = ["tp", "fp", "fn_"].iter().map(|k| s[block][k].as_u64().unwrap()).sum();
         assert_eq!(e, sum, "{block}: {s}");
     }
-    assert_eq!(s["all_detections"]["entries"], s["spears"], "{s}");
+    // Every spear of the section, and every confirmed entry with no spear of its own.
+    let u = &s["unmatched"];
+    let unmatched = u["phantom_entries"].as_u64().unwrap() + u["duplicate_entries"].as_u64().unwrap();
+    assert_eq!(
+        s["all_detections"]["entries"].as_u64().unwrap(),
+        s["spears"].as_u64().unwrap() + unmatched,
+        "{s}"
+    );
+    assert_eq!(s["all_detections"]["unmatched"].as_u64().unwrap(), unmatched, "{s}");
+    assert_eq!(s["skipped"]["frames"], s["dropped_frames"], "{s}");
     assert!(s["spears"].as_u64().unwrap() > 5, "{s}");
     let mut other = args.to_vec();
     other.extend(["--seed", "2"]);

@@ -8,6 +8,7 @@ use serde::Serialize;
 use crate::backend::Backend;
 use crate::cloud::CloudStage;
 use crate::error::Result;
+use crate::eval::skipped::Skipped;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::spear::{cp_filter, spear_model, CpFilterConfig, SpearModelConfig};
 
@@ -30,7 +31,16 @@ pub struct CpFilterRow {
     pub truth_error_mm: f64,
 }
 
-/// Run the experiment; returns the unfiltered and filtered rows.
+/// The rows, and the frames left out of them.
+#[derive(Clone, Debug, Serialize)]
+pub struct CpFilterEval {
+    pub rows: Vec<CpFilterRow>,
+    /// Frames (numbered position x frames + frame) that gave no plane, no
+    /// cluster or no spear model: they add nothing to the rows.
+    pub skipped: Skipped,
+}
+
+/// Run the experiment: the unfiltered and filtered rows.
 pub fn run(
     frames: usize,
     seed: u64,
@@ -39,7 +49,7 @@ pub fn run(
     model: &SpearModelConfig,
     soil: &crate::soil::SoilConfig,
     mut progress: impl FnMut(usize, usize),
-) -> Result<Vec<CpFilterRow>> {
+) -> Result<CpFilterEval> {
     if frames == 0 {
         return Err(crate::Error::Config(
             "eval cp-filter needs at least one frame per position".into(),
@@ -69,6 +79,7 @@ pub fn run(
     let mut sets: [Vec<Vec<(f64, f64)>>; 4] = Default::default();
     let model_cfg = model;
     let mut axes = Vec::new();
+    let mut skipped = Skipped::default();
     for pos in 0..45 {
         progress(pos, 45);
         let sim = Simulator::new(
@@ -82,18 +93,29 @@ pub fn run(
         axes.push((dowel.base.x, dowel.base.y));
         let mut h: [Vec<(f64, f64)>; 4] = Default::default();
         for k in 0..frames {
+            let frame_no = (pos * frames + k) as u64;
             let cloud = stage.run(&sim.depth_frame(k))?;
             let Some(plane) = crate::soil::fit_plane(&Backend::Cpu, soil.method, soil, &cloud)?.plane else {
+                skipped.add(frame_no, "no soil plane");
                 continue;
             };
             let (rest, _) = crate::soil::remove_plane_cpu(plane, soil.band_below, soil.band_above, &cloud.points);
             let clusters = crate::cluster::extract(&Backend::Cpu, &cluster_cfg, &rest)?;
-            let Some(c) = clusters.first() else { continue };
+            let Some(c) = clusters.first() else {
+                skipped.add(frame_no, "no cluster");
+                continue;
+            };
             let kept = cp_filter(cp, plane, &rest, c);
             for (s, idx) in [(0, c.as_slice()), (1, kept.as_slice())] {
-                if let Some(m) = spear_model(model_cfg, plane, &rest, idx, 0) {
-                    let w = cam.to_world(glam::DVec3::from_array(m.base));
-                    h[s].push((w.x, w.y));
+                match spear_model(model_cfg, plane, &rest, idx, 0) {
+                    Some(m) => {
+                        let w = cam.to_world(glam::DVec3::from_array(m.base));
+                        h[s].push((w.x, w.y));
+                    }
+                    None => skipped.add(
+                        frame_no,
+                        ["no spear model (unfiltered)", "no spear model (filtered)"][s],
+                    ),
                 }
                 for &i in idx {
                     let p = rest[i as usize];
@@ -155,7 +177,7 @@ pub fn run(
             truth_error_mm: truth * 1e3,
         });
     }
-    Ok(rows)
+    Ok(CpFilterEval { rows, skipped })
 }
 
 /// Grid neighbours (up, down, left, right) of position `i` of the 9 x 5

@@ -5,4 +5,5 @@ pub mod detector;
 pub mod harvest;
 pub mod plane;
 pub mod plot;
+pub mod skipped;
 pub mod spears;

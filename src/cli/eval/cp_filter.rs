@@ -1,8 +1,7 @@
 //! `eval cp-filter`: the dowel-grid experiment (thesis section 3.5.4, Table 3.2).
 
-use asparagus_vision::eval::cp_filter::{self, CpFilterRow};
+use asparagus_vision::eval::cp_filter::{self, CpFilterEval};
 use asparagus_vision::sim::TofConfig;
-use serde::Serialize;
 
 use crate::cli::{progress, Ctx, Report};
 
@@ -19,12 +18,7 @@ pub struct Args {
     seed: u64,
 }
 
-#[derive(Serialize)]
-struct CpFilterReport {
-    rows: Vec<CpFilterRow>,
-}
-
-impl Report for CpFilterReport {
+impl Report for CpFilterEval {
     fn text(&self) -> String {
         let mut s = format!(
             "{:<12} {:<11} {:>15} {:>10} {:>15} {:>17}\n",
@@ -36,6 +30,7 @@ impl Report for CpFilterReport {
                 r.gathered, r.points, r.spread_mm, r.neighbour_distance_mm, r.neighbour_sigma_mm, r.truth_error_mm
             );
         }
+        s += &format!("frames left out: {}\n", self.skipped.summary());
         s
     }
 }
@@ -43,7 +38,7 @@ impl Report for CpFilterReport {
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let c = &ctx.cfg;
     let pb = progress::bar(ctx.progress, 45, "eval cp-filter: position");
-    let rows = cp_filter::run(
+    let r = cp_filter::run(
         a.frames,
         a.seed,
         &TofConfig::parse(&a.tof)?,
@@ -53,5 +48,5 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         progress::hook(&pb),
     )?;
     pb.finish_and_clear();
-    ctx.emit(&CpFilterReport { rows })
+    ctx.emit(&r)
 }

@@ -100,6 +100,25 @@ impl Report for HarvestReport {
                 r.harvested_per_m
             );
         }
+        s += "No spear of their own (false positives above):\n";
+        s += &format!(
+            "{:>11} {:>8} {:>10} {:>12} {:>7} {:>7}\n",
+            "speed m/s", "phantom", "duplicate", "harvestable", "empty", "repeat"
+        );
+        s += &format!(
+            "{:>11} {:>8} {:>10} {:>12} {:>7} {:>7}\n",
+            "", "entries", "entries", "of these", "grips", "grips"
+        );
+        for r in rows {
+            let u = &r.unmatched;
+            s += &format!(
+                "{:>11.1} {:>8} {:>10} {:>12} {:>7} {:>7}\n",
+                r.speed, u.phantom_entries, u.duplicate_entries, u.harvestable, u.empty_grips, u.repeat_grips
+            );
+        }
+        for r in rows {
+            s += &format!("{:.1} m/s: frames dropped: {}\n", r.speed, r.skipped.summary());
+        }
         for r in rows {
             let u = &r.undetected_eligible;
             s += &format!(

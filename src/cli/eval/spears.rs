@@ -1,6 +1,6 @@
 //! `eval spears`: single-frame spear models on `field-nz` against truth.
 
-use asparagus_vision::eval::spears::{self, SpearEval};
+use asparagus_vision::eval::spears::{self, Figures, SpearEval, MISS_MM};
 use asparagus_vision::perceive::PerceiveConfig;
 use asparagus_vision::sim::TofConfig;
 
@@ -30,10 +30,32 @@ pub struct Args {
 
 impl Report for SpearEval {
     fn text(&self) -> String {
+        let row = |name: &str, f: &Figures| {
+            format!(
+                "{name:<22} {:>7} {:>7} {:>12.1} {:>9.1} {:>14.1} {:>11.1}\n",
+                f.spears,
+                f.missed,
+                f.base_error_median_mm,
+                f.base_error_p95_mm,
+                f.z_height_error_median_mm,
+                f.z_height_error_p95_mm
+            )
+        };
         format!(
-            "{} spears in {} frames ({} missed): base error median {:.1} mm, p95 {:.1} mm; z-height error median {:.1} mm, p95 {:.1} mm\n",
-            self.spears, self.frames, self.missed, self.base_error_median_mm, self.base_error_p95_mm,
-            self.z_height_error_median_mm, self.z_height_error_p95_mm
+            "{} frames; a missed spear (no model within {} mm) counts at base error {} mm and z-height error its z-height\n{:<22} {:>7} {:>7} {:>12} {:>9} {:>14} {:>11}\n{}{}frames with no soil plane: {}\n",
+            self.frames,
+            MISS_MM,
+            MISS_MM,
+            "spears",
+            "count",
+            "missed",
+            "base med mm",
+            "p95 mm",
+            "z-height med mm",
+            "p95 mm",
+            row(&format!("within {:.1} m", self.max_range), &self.within),
+            row("whole view", &self.whole_view),
+            self.skipped.summary()
         )
     }
 }

@@ -4,12 +4,18 @@
 //! perspectives per ground speed. `docs/experiments.md` says how the trial
 //! and its ground truth are read.
 
+pub mod score;
+
 use std::collections::HashSet;
 
 use serde::Serialize;
 
+pub use score::{Block, Unmatched};
+use score::{Sighting, TruthSpear};
+
 use crate::engine::{Engine, EngineConfig, Mount};
 use crate::error::{Error, Result};
+use crate::eval::skipped::Skipped;
 use crate::mask::BoxMask;
 use crate::sim::scene::ObjectClass;
 use crate::sim::{Profile, Simulator, TofConfig};
@@ -36,31 +42,6 @@ pub struct HarvestEval {
     pub confidence: f32,
 }
 
-/// TP, FP, FN and the ratios.
-#[derive(Clone, Debug, Default, Serialize)]
-pub struct Block {
-    pub entries: usize,
-    pub tp: usize,
-    pub fp: usize,
-    pub fn_: usize,
-    pub precision: f64,
-    pub recall: f64,
-}
-
-impl Block {
-    fn finish(mut self) -> Self {
-        self.entries = self.tp + self.fp + self.fn_;
-        self.precision = self.tp as f64 / (self.tp + self.fp).max(1) as f64;
-        self.recall = self.tp as f64 / (self.tp + self.fn_).max(1) as f64;
-        self
-    }
-    fn add(&mut self, o: &Block) {
-        self.tp += o.tp;
-        self.fp += o.fp;
-        self.fn_ += o.fn_;
-    }
-}
-
 /// One speed's figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct SpeedResult {
@@ -75,9 +56,13 @@ pub struct SpeedResult {
     /// Mean detections per matched entry.
     pub frames_per_spear: f64,
     pub frames: u64,
+    /// Frames the engine dropped (counted in `frames`), and why.
     pub dropped_frames: u64,
+    pub skipped: Skipped,
     pub targets: u64,
     pub grips: usize,
+    /// Entries and grips with no spear of their own (in the blocks' `fp`).
+    pub unmatched: Unmatched,
     /// Eligible spears harvested per metre of test section (throughput).
     pub harvested_per_m: f64,
     /// Eligible spears never detected (Targets Only FN), by what the truth
@@ -112,6 +97,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         let (mut errs, mut dets, mut spears, mut eligible) = (Vec::new(), Vec::new(), 0, 0);
         let (mut frames, mut dropped, mut targets, mut grips) = (0, 0, 0, 0);
         let mut undetected = Undetected::default();
+        let (mut unmatched, mut skipped) = (Unmatched::default(), Skipped::default());
         for s in 0..e.sections {
             let r = section(e, cfg, speed, e.seed + 1000 * si as u64 + s as u64)?;
             for (b, o) in blocks.iter_mut().zip(&r.blocks) {
@@ -121,6 +107,8 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             undetected.hidden += r.undetected.hidden;
             undetected.malformed += r.undetected.malformed;
             undetected.other += r.undetected.other;
+            unmatched.add(&r.unmatched);
+            skipped.merge(&r.skipped);
             errs.extend(r.base_errors);
             dets.extend(r.detections);
             spears += r.spears;
@@ -145,8 +133,10 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             frames_per_spear: dets.iter().sum::<f64>() / dets.len().max(1) as f64,
             frames,
             dropped_frames: dropped,
+            skipped,
             targets,
             grips,
+            unmatched,
             harvested_per_m: h.tp as f64 / (e.sections as f64 * e.section_length),
             undetected_eligible: undetected,
         });
@@ -157,6 +147,8 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
 struct SectionResult {
     blocks: [Block; 3],
     undetected: Undetected,
+    unmatched: Unmatched,
+    skipped: Skipped,
     base_errors: Vec<f64>,
     detections: Vec<f64>,
     spears: usize,
@@ -214,6 +206,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     };
     let cam = sim.depth_camera(0);
     let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, cam.calib.width, cam.calib.height)?;
+    let mut skipped = Skipped::default();
     for k in 0..frames {
         let t = k as f64 / e.fps;
         let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
@@ -226,7 +219,9 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
                     labels: &labels,
                     spears: &spear_labels,
                 };
-                let _ = engine.frame(t, &depth, count, mask);
+                if let Err(err) = engine.frame(t, &depth, count, mask) {
+                    skipped.add(k as u64, &err.to_string());
+                }
             }
             Some(d) => {
                 let frame = sim.frame(k);
@@ -237,98 +232,64 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
                     margin: 4.0,
                     shift: [0.0; 3],
                 };
-                let _ = engine.frame(t, &frame.depth, count, mask);
+                if let Err(err) = engine.frame(t, &frame.depth, count, mask) {
+                    skipped.add(k as u64, &err.to_string());
+                }
             }
         }
         engine.tick_arm(t + 0.5 / e.fps, &mut |r: &mut SimRails, t| r.now = t)?;
     }
-    // The truth of the section.
+    // The truth: every spear of the row (entries and grips near the ends
+    // may be a neighbour's); the section's are counted.
     let h_t = cfg.register.h_t;
-    let truth: Vec<(usize, [f64; 2], bool)> = sim
+    let truth: Vec<TruthSpear> = sim
         .scene
         .spears
         .iter()
-        .enumerate()
-        .filter(|(_, s)| (a..b).contains(&s.base.x))
-        .map(|(i, s)| (i, [s.base.x, s.base.y], s.z_height >= h_t))
+        .map(|s| TruthSpear {
+            base: [s.base.x, s.base.y],
+            eligible: s.z_height >= h_t,
+        })
         .collect();
-    // Confirmed entries matched to truth spears, nearest pairs first.
-    let entries: Vec<_> = engine.all_entries().filter(|e| e.confirmed).collect();
-    let mut pairs = Vec::new();
-    for (ti, (_, tb, _)) in truth.iter().enumerate() {
-        for (ei, en) in entries.iter().enumerate() {
-            let d = ((en.base[0] - tb[0]).powi(2) + (en.base[1] - tb[1]).powi(2)).sqrt();
-            if d <= 0.05 {
-                pairs.push((d, ti, ei));
-            }
-        }
-    }
-    pairs.sort_by(|x, y| x.0.total_cmp(&y.0));
-    let (mut t_used, mut e_used) = (vec![None; truth.len()], vec![false; entries.len()]);
-    let (mut base_errors, mut detections) = (Vec::new(), Vec::new());
-    for (d, ti, ei) in pairs {
-        if t_used[ti].is_none() && !e_used[ei] {
-            t_used[ti] = Some(ei);
-            e_used[ei] = true;
-            base_errors.push(d * 1e3);
-            detections.push(entries[ei].points.len() as f64);
-        }
-    }
-    // Gripped spears: the nearest spear inside the jaws' window.
-    let mut gripped = HashSet::new();
-    for g in &engine.arm.grips {
-        let hit = sim
-            .scene
-            .spears
-            .iter()
-            .enumerate()
-            .filter(|(_, s)| (s.base.x - g.jaws[0]).abs() <= 0.03 && (s.base.y - g.jaws[1]).abs() <= 0.02)
-            .min_by(|x, y| {
-                let dx = |s: &crate::sim::scene::Spear| (s.base.x - g.jaws[0]).hypot(s.base.y - g.jaws[1]);
-                dx(x.1).total_cmp(&dx(y.1))
-            });
-        if let Some((i, _)) = hit {
-            gripped.insert(i);
-        }
-    }
-    let mut blocks = [Block::default(), Block::default(), Block::default()];
+    let confirmed: Vec<_> = engine.all_entries().filter(|e| e.confirmed).collect();
+    let sightings: Vec<Sighting> = confirmed
+        .iter()
+        .map(|e| Sighting {
+            base: [e.base[0], e.base[1]],
+            harvestable: e.harvestable,
+        })
+        .collect();
+    let grips: Vec<[f64; 2]> = engine.arm.grips.iter().map(|g| g.jaws).collect();
+    let tally = score::score(&truth, &sightings, &grips, a, b);
     let mut undetected = Undetected::default();
-    for (ti, &(si, _, elig)) in truth.iter().enumerate() {
-        let green = t_used[ti].map(|ei| entries[ei].harvestable);
-        if elig && green.is_none() {
-            let f = &sim.scene.spears[si].flags;
-            match (f.pair, f.hidden, f.malformed) {
-                (true, _, _) => undetected.pair += 1,
-                (_, true, _) => undetected.hidden += 1,
-                (_, _, true) => undetected.malformed += 1,
-                _ => undetected.other += 1,
+    let in_section: Vec<usize> = (0..truth.len())
+        .filter(|&i| (a..b).contains(&truth[i].base[0]))
+        .collect();
+    let mut detections = Vec::new();
+    for &ti in &in_section {
+        match tally.matched[ti] {
+            Some(ei) => detections.push(confirmed[ei].points.len() as f64),
+            None if truth[ti].eligible => {
+                let f = &sim.scene.spears[ti].flags;
+                match (f.pair, f.hidden, f.malformed) {
+                    (true, _, _) => undetected.pair += 1,
+                    (_, true, _) => undetected.hidden += 1,
+                    (_, _, true) => undetected.malformed += 1,
+                    _ => undetected.other += 1,
+                }
             }
-        }
-        match green {
-            Some(g) if g == elig => blocks[0].tp += 1,
-            Some(_) => blocks[0].fp += 1,
-            None => blocks[0].fn_ += 1,
-        }
-        match (elig, green) {
-            (true, Some(true)) => blocks[1].tp += 1,
-            (false, Some(true)) => blocks[1].fp += 1,
-            (true, None) => blocks[1].fn_ += 1,
-            _ => {}
-        }
-        match (elig, gripped.contains(&si)) {
-            (true, true) => blocks[2].tp += 1,
-            (false, true) => blocks[2].fp += 1,
-            (true, false) => blocks[2].fn_ += 1,
-            _ => {}
+            None => {}
         }
     }
     Ok(SectionResult {
-        blocks,
+        blocks: tally.blocks,
         undetected,
-        base_errors,
+        unmatched: tally.unmatched,
+        skipped,
+        base_errors: tally.base_errors.iter().map(|d| d * 1e3).collect(),
         detections,
-        spears: truth.len(),
-        eligible: truth.iter().filter(|t| t.2).count(),
+        spears: in_section.len(),
+        eligible: in_section.iter().filter(|&&i| truth[i].eligible).count(),
         frames: engine.stats.frames,
         dropped: engine.stats.dropped,
         targets: engine.arm.targets,
