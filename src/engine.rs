@@ -21,6 +21,7 @@ pub use crate::rig::Mount;
 use crate::sim::render::mount_rotation;
 use crate::spear::{SpearObservation, TopView, TopViewConfig};
 use crate::track::arm::{Arm, ArmConfig};
+use crate::track::fragments::{fragments, Footprint};
 use crate::track::motion::MotionController;
 use crate::track::register::{Detection, Entry, Register, RegisterConfig};
 
@@ -71,6 +72,8 @@ pub struct EngineStats {
     /// Frames that failed (a corrupt frame, a stage error): dropped and counted.
     pub dropped: u64,
     pub detections: u64,
+    /// Detections dropped as a taller one's fragments ([`crate::track::fragments`]; not in `detections`).
+    pub fragments: u64,
     /// Detections whose top may be hidden (their lengths are not averaged).
     pub hidden_tops: u64,
     pub primaries: u64,
@@ -396,12 +399,29 @@ fn register_spears(
     top_hidden: &dyn Fn([f64; 3]) -> bool,
     spears: &[SpearObservation],
 ) {
+    let bases: Vec<[f64; 3]> = spears
+        .iter()
+        .map(|m| to_world(DVec3::from_array(m.base)).to_array())
+        .collect();
+    let feet: Vec<Footprint> = bases
+        .iter()
+        .zip(spears)
+        .map(|(&base, m)| Footprint {
+            base,
+            z_height: m.z_height,
+        })
+        .collect();
+    let fragment = fragments(&feet, register.cfg.d_t, register.cfg.fragment_ratio);
+    stats.fragments += fragment.iter().filter(|&&f| f).count() as u64;
     let dets: Vec<_> = spears
         .iter()
-        .map(|m| {
+        .zip(&bases)
+        .zip(&fragment)
+        .filter(|(_, &f)| !f)
+        .map(|((m, &base), _)| {
             let length = (!top_hidden(m.top)).then_some(m.length);
             stats.hidden_tops += length.is_none() as u64;
-            (to_world(DVec3::from_array(m.base)).to_array(), length)
+            (base, length)
         })
         .collect();
     stats.detections += dets.len() as u64;
@@ -412,4 +432,38 @@ fn register_spears(
         .filter(|d| matches!(d, Detection::Primary(_)))
         .count();
     stats.primaries += primaries as u64;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn obs(x: f64, z_height: f64) -> SpearObservation {
+        SpearObservation {
+            base: [x, 0.0, 0.0],
+            top: [x, 0.0, z_height],
+            length: z_height,
+            z_height,
+            widths: Default::default(),
+            n_points: 50,
+            cluster_id: 0,
+        }
+    }
+
+    #[test]
+    fn fragments_at_a_spears_foot_do_not_reach_the_register() {
+        // A spear, a piece at its foot 20 mm away, a short spear of its own 80 mm away.
+        let spears = [obs(1.0, 0.3), obs(1.02, 0.06), obs(1.08, 0.06)];
+        for (ratio, entries, dropped) in [(0.5, 2, 1), (0.0, 3, 0)] {
+            let mut reg = Register::new(RegisterConfig {
+                fragment_ratio: ratio,
+                ..Default::default()
+            });
+            let mut stats = EngineStats::default();
+            register_spears(&mut reg, &mut stats, 0.3, &|p| p, &|_| false, &spears);
+            assert_eq!(reg.entries.len(), entries, "ratio {ratio}");
+            assert_eq!(stats.fragments, dropped, "ratio {ratio}");
+            assert_eq!(stats.detections, entries as u64, "ratio {ratio}");
+        }
+    }
 }

@@ -5,6 +5,7 @@
 
 pub mod arm;
 pub mod coords;
+pub mod fragments;
 pub mod logged;
 pub mod motion;
 pub mod register;

@@ -35,6 +35,18 @@ pub struct RegisterConfig {
     /// time, where two spears closer than d_T seen in one frame both join
     /// the first one's entry).
     pub one_per_frame: bool,
+    /// After each frame, an entry that took a detection merges with another
+    /// entry within d_T unless the two were ever seen apart in one frame
+    /// (default true; false: the thesis, whose entries never merge). One
+    /// spear's base estimates drift as it comes nearer and its range noise
+    /// falls; a detection more than d_T from the mean then opens a second
+    /// entry, and both are later confirmed (`eval harvest`'s duplicates).
+    pub merge: bool,
+    /// A detection under this fraction of the z-height of another of its
+    /// frame whose base lies within d_T is that spear's fragment and is
+    /// dropped before association (`src/track/fragments.rs`; default 0.5;
+    /// 0: every detection counts, as in the thesis).
+    pub fragment_ratio: f64,
 }
 
 impl RegisterConfig {
@@ -44,7 +56,8 @@ impl RegisterConfig {
         check::positive("register", "d_t", self.d_t)?;
         check::range("register", "t_r", self.t_r, 0, 1000)?;
         check::non_negative("register", "t_r_speed", self.t_r_speed)?;
-        check::non_negative("register", "h_t", self.h_t)
+        check::non_negative("register", "h_t", self.h_t)?;
+        check::range("register", "fragment_ratio", self.fragment_ratio, 0.0, 1.0)
     }
 }
 
@@ -56,6 +69,8 @@ impl Default for RegisterConfig {
             t_r_speed: 0.3,
             h_t: 0.23,
             one_per_frame: true,
+            merge: true,
+            fragment_ratio: 0.5,
         }
     }
 }
@@ -86,6 +101,16 @@ pub struct Register {
     next_id: u64,
     /// Ground speed, m/s, for T_R(V) ([`Register::set_ground_speed`]).
     speed: f64,
+    /// Pairs of entry ids (smaller first) that took detections in one frame
+    /// within 2 d_T of each other: two spears, never merged.
+    #[serde(skip)]
+    apart: std::collections::HashSet<(u64, u64)>,
+    /// Merged entries' ids and the entry they went into, so that an id the
+    /// arm holds still finds its spear ([`Register::get`]).
+    #[serde(skip)]
+    merged_into: std::collections::HashMap<u64, u64>,
+    /// Merges so far.
+    pub merges: u64,
 }
 
 /// What a detection did.
@@ -104,6 +129,7 @@ impl Register {
             entries: Vec::new(),
             next_id: 1,
             speed: 0.0,
+            ..Default::default()
         }
     }
 
@@ -159,6 +185,21 @@ impl Register {
     /// each detection did, in order. A length of `None` is a sighting
     /// without a length ([`Register::sighting`]).
     pub fn detect_frame(&mut self, dets: &[([f64; 3], Option<f64>)]) -> Vec<Detection> {
+        let out = self.associate(dets);
+        if self.cfg.merge {
+            let touched: Vec<u64> = out
+                .iter()
+                .filter_map(|d| match *d {
+                    Detection::Primary(id) | Detection::Secondary(id) => Some(id),
+                    Detection::Rejected => None,
+                })
+                .collect();
+            self.merge_after(&touched);
+        }
+        out
+    }
+
+    fn associate(&mut self, dets: &[([f64; 3], Option<f64>)]) -> Vec<Detection> {
         if !self.cfg.one_per_frame {
             return dets.iter().map(|&(b, l)| self.sighting(b, l)).collect();
         }
@@ -196,6 +237,82 @@ impl Register {
         out
     }
 
+    /// The frame's entries `touched` were seen apart; then each of them
+    /// takes in every entry within d_T that it was never seen apart from,
+    /// nearest first.
+    fn merge_after(&mut self, touched: &[u64]) {
+        let pos = |r: &Register, id: u64| r.entries.iter().position(|e| e.id == id);
+        let base = |r: &Register, k: usize| DVec3::from_array(r.entries[k].base);
+        for (i, &a) in touched.iter().enumerate() {
+            for &b in &touched[i + 1..] {
+                if let (Some(ka), Some(kb)) = (pos(self, a), pos(self, b)) {
+                    if base(self, ka).distance(base(self, kb)) <= 2.0 * self.cfg.d_t {
+                        self.apart.insert(key(a, b));
+                    }
+                }
+            }
+        }
+        for &id in touched {
+            while let Some(k) = pos(self, self.resolve(id)) {
+                let me = self.entries[k].id;
+                let other = (0..self.entries.len())
+                    .filter(|&m| m != k && !self.apart.contains(&key(me, self.entries[m].id)))
+                    .map(|m| (base(self, m).distance(base(self, k)), m))
+                    .filter(|(d, _)| *d <= self.cfg.d_t)
+                    .min_by(|x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+                let Some((_, m)) = other else { break };
+                self.merge_pair(k, m);
+            }
+        }
+    }
+
+    /// Merge entries `k` and `m`: the one with more detections (the older on
+    /// a tie) takes the other's detections and flags.
+    fn merge_pair(&mut self, k: usize, m: usize) {
+        let (nk, nm) = (self.entries[k].points.len(), self.entries[m].points.len());
+        let keep_k = nk > nm || (nk == nm && self.entries[k].id < self.entries[m].id);
+        let (keep, gone) = if keep_k { (k, m) } else { (m, k) };
+        let g = self.entries.remove(gone);
+        let keep = if gone < keep { keep - 1 } else { keep };
+        let t_r = self.t_r();
+        let e = &mut self.entries[keep];
+        e.points.extend(&g.points);
+        e.lengths.extend(&g.lengths);
+        let n = e.points.len() as f64;
+        e.base = (e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n).to_array();
+        e.harvestable = harvestable(&e.lengths, self.cfg.h_t);
+        e.confirmed = e.confirmed || g.confirmed || e.points.len() > t_r;
+        e.attainable = e.attainable && g.attainable;
+        e.harvested = e.harvested || g.harvested;
+        let into = e.id;
+        // What was kept of the merged entry now holds for the one it went into.
+        let pairs: Vec<(u64, u64)> = self
+            .apart
+            .iter()
+            .copied()
+            .filter(|p| p.0 == g.id || p.1 == g.id)
+            .collect();
+        for p in pairs {
+            self.apart.remove(&p);
+            let other = if p.0 == g.id { p.1 } else { p.0 };
+            if other != into {
+                self.apart.insert(key(other, into));
+            }
+        }
+        for v in self.merged_into.values_mut() {
+            if *v == g.id {
+                *v = into;
+            }
+        }
+        self.merged_into.insert(g.id, into);
+        self.merges += 1;
+    }
+
+    /// The id entry `id` lives on under (itself unless it was merged).
+    pub fn resolve(&self, id: u64) -> u64 {
+        self.merged_into.get(&id).copied().unwrap_or(id)
+    }
+
     /// A secondary detection of entry `k`.
     fn join(&mut self, k: usize, base: [f64; 3], length: Option<f64>) -> Detection {
         let t_r = self.t_r();
@@ -231,20 +348,32 @@ impl Register {
     /// Take out every entry whose base x (along the row) is below
     /// `x_behind`: behind the arm's reach. Returns them.
     pub fn crop(&mut self, x_behind: f64) -> Vec<Entry> {
-        let (gone, kept) = std::mem::take(&mut self.entries)
+        let (gone, kept): (Vec<Entry>, Vec<Entry>) = std::mem::take(&mut self.entries)
             .into_iter()
             .partition(|e| e.base[0] < x_behind);
         self.entries = kept;
+        if !gone.is_empty() {
+            let live: std::collections::HashSet<u64> = self.entries.iter().map(|e| e.id).collect();
+            self.apart.retain(|p| live.contains(&p.0) && live.contains(&p.1));
+            self.merged_into.retain(|_, v| live.contains(v));
+        }
         gone
     }
 
+    /// Entry `id`, or the entry it was merged into.
     pub fn get(&self, id: u64) -> Option<&Entry> {
+        let id = self.resolve(id);
         self.entries.iter().find(|e| e.id == id)
     }
 
     pub fn get_mut(&mut self, id: u64) -> Option<&mut Entry> {
+        let id = self.resolve(id);
         self.entries.iter_mut().find(|e| e.id == id)
     }
+}
+
+fn key(a: u64, b: u64) -> (u64, u64) {
+    (a.min(b), a.max(b))
 }
 
 /// A detection usable by the register: a finite base point and a finite
@@ -394,5 +523,83 @@ mod tests {
         // Each detection goes to the nearest entry within d_T.
         r.detect([2.05, 0.1, 0.0], 0.1);
         assert_eq!(r.detect([2.03, 0.1, 0.0], 0.1), Detection::Secondary(3));
+    }
+
+    fn frame(r: &mut Register, xs: &[f64]) -> Vec<Detection> {
+        let dets: Vec<_> = xs.iter().map(|&x| ([x, 0.0, 0.0], Some(0.3))).collect();
+        r.detect_frame(&dets)
+    }
+
+    #[test]
+    fn an_entry_split_by_drift_merges_back() {
+        let mut r = Register::new(RegisterConfig::default());
+        for _ in 0..4 {
+            frame(&mut r, &[1.0]);
+        }
+        // 35 mm on: more than d_T from entry 1, a second entry.
+        assert_eq!(frame(&mut r, &[1.035]), vec![Detection::Primary(2)]);
+        assert_eq!(r.entries.len(), 2);
+        // 20 mm on joins entry 2 (15 mm), whose mean 1.0275 is then within d_T of entry 1.
+        assert_eq!(frame(&mut r, &[1.02]), vec![Detection::Secondary(2)]);
+        assert_eq!(r.entries.len(), 1);
+        assert_eq!(r.merges, 1);
+        let e = r.get(2).expect("entry 2 lives on in entry 1");
+        assert_eq!(e.id, 1);
+        assert_eq!(e.points.len(), 6);
+        assert!((e.base[0] - (4.0 + 1.035 + 1.02) / 6.0).abs() < 1e-12);
+        assert!(e.confirmed);
+        // Without merging, the thesis' register keeps both.
+        let mut t = Register::new(RegisterConfig {
+            merge: false,
+            ..Default::default()
+        });
+        for xs in [[1.0]; 4].iter().chain(&[[1.035], [1.02]]) {
+            frame(&mut t, xs);
+        }
+        assert_eq!(t.entries.len(), 2);
+        assert!(t.get(3).is_none());
+    }
+
+    #[test]
+    fn entries_seen_apart_in_one_frame_never_merge() {
+        let mut r = Register::new(RegisterConfig::default());
+        // Two spears 25 mm apart, seen apart once.
+        frame(&mut r, &[1.0, 1.025]);
+        // Then seen one at a time, each pulled towards the other.
+        for _ in 0..5 {
+            frame(&mut r, &[1.01]);
+            frame(&mut r, &[1.015]);
+        }
+        assert_eq!(r.entries.len(), 2);
+        assert_eq!(r.merges, 0);
+        // Seen apart 55 mm apart (within 2 d_T, so remembered), then drawn within d_T.
+        let mut q = Register::new(RegisterConfig::default());
+        frame(&mut q, &[1.0, 1.055]);
+        frame(&mut q, &[1.028]); // joins entry 2: 1.0415
+        frame(&mut q, &[1.02]); // joins entry 1: 1.01
+        frame(&mut q, &[1.02]); // entry 1 at 1.0133, 28 mm from entry 2
+        let gap = q.entries[1].base[0] - q.entries[0].base[0];
+        assert!(gap < q.cfg.d_t, "{gap}");
+        assert_eq!(q.entries.len(), 2, "{:?}", q.entries);
+    }
+
+    #[test]
+    fn a_merge_keeps_flags_and_crop_forgets_merged_ids() {
+        let mut r = Register::new(RegisterConfig::default());
+        frame(&mut r, &[1.0]);
+        frame(&mut r, &[1.035]);
+        r.get_mut(1).unwrap().attainable = false;
+        r.get_mut(2).unwrap().harvested = true;
+        frame(&mut r, &[1.02]);
+        assert_eq!(r.entries.len(), 1);
+        // Entry 2 had more detections after this frame's: it stays.
+        let e = r.get(1).unwrap();
+        assert_eq!(e.id, 2);
+        assert!(e.harvested && !e.attainable);
+        assert_eq!(r.resolve(1), 2);
+        // A merged entry's id goes with the entry it went into.
+        assert_eq!(r.crop(2.0).len(), 1);
+        assert!(r.get(1).is_none());
+        assert_eq!(r.resolve(1), 1);
     }
 }
