@@ -198,17 +198,20 @@ pub fn run_images(images: &Path, labels: &Path, model: &Path, min_iou: f64) -> R
 
 /// The PR curve as a PNG (recall across, precision up).
 pub fn plot(e: &DetectorEval, path: &Path) -> Result<()> {
-    use super::plot::{write_panels, Panel, Series};
+    use super::plot::{write_panels, Marker, Panel, Series};
     write_panels(
         path,
         &[Panel {
             title: format!("PR CURVE, MAX F1 {:.3} AT CT {:.3}", e.best.f1, e.best.ct),
             x_label: "RECALL".into(),
             y_label: "PRECISION".into(),
+            y_max: Some(1.0),
             series: vec![Series {
                 label: "DETECTOR".into(),
                 color: [40, 120, 40],
                 dashed: false,
+                marker: Marker::None,
+                no_line: false,
                 points: e.curve.iter().map(|p| (p.recall, p.precision)).collect(),
             }],
         }],

@@ -192,7 +192,7 @@ pub fn run(e: &PlaneEval, cfg: &SoilConfig, mut progress: impl FnMut(usize, usiz
 /// Figure 3.5's analogue: RMSE (against truth) and σRMSE against Cl, a line
 /// per θ, RANSAC solid, MHM dashed.
 pub fn plot(path: &std::path::Path, rows: &[PlaneEvalRow]) -> Result<()> {
-    use super::plot::{write_panels, Panel, Series};
+    use super::plot::{write_panels, Marker, Panel, Series};
     let colors = [
         [200, 0, 0],
         [230, 140, 0],
@@ -211,6 +211,8 @@ pub fn plot(path: &std::path::Path, rows: &[PlaneEvalRow]) -> Result<()> {
                     label: format!("{} {a:.0}", if m == PlaneMethod::Ransac { "R" } else { "M" }),
                     color: colors[ai % colors.len()],
                     dashed: m == PlaneMethod::Mhm,
+                    marker: Marker::None,
+                    no_line: false,
                     points: rows
                         .iter()
                         .filter(|r| r.theta_deg == a && r.method == m)
@@ -228,12 +230,14 @@ pub fn plot(path: &std::path::Path, rows: &[PlaneEvalRow]) -> Result<()> {
                 title: "RMSE VS TRUE PLANE (MM)".into(),
                 x_label: "CL".into(),
                 y_label: "MM".into(),
+                y_max: None,
                 series: series(|r| r.rmse_true),
             },
             Panel {
                 title: "SIGMA RMSE (MM)".into(),
                 x_label: "CL".into(),
                 y_label: "MM".into(),
+                y_max: None,
                 series: series(|r| r.sigma_rmse_true),
             },
         ],

@@ -11,7 +11,21 @@ pub struct Series {
     pub label: String,
     pub color: [u8; 3],
     pub dashed: bool,
+    /// Drawn at each point.
+    pub marker: Marker,
+    /// Without a line between the points (markers only).
+    pub no_line: bool,
     pub points: Vec<(f64, f64)>,
+}
+
+/// A point marker.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Marker {
+    None,
+    /// A filled 7x7 square.
+    Square,
+    /// A 9x9 diagonal cross.
+    Cross,
 }
 
 /// One panel: title, axis labels, series.
@@ -19,6 +33,8 @@ pub struct Panel {
     pub title: String,
     pub x_label: String,
     pub y_label: String,
+    /// The y axis' top (from 0); `None`: from the data.
+    pub y_max: Option<f64>,
     pub series: Vec<Series>,
 }
 
@@ -98,6 +114,27 @@ impl Canvas {
         }
     }
 
+    fn marker(&mut self, (x, y): (i64, i64), m: Marker, c: [u8; 3]) {
+        match m {
+            Marker::None => {}
+            Marker::Square => {
+                for dy in -3..=3 {
+                    for dx in -3..=3 {
+                        self.put(x + dx, y + dy, c);
+                    }
+                }
+            }
+            Marker::Cross => {
+                for d in -4..=4 {
+                    for w in 0..2 {
+                        self.put(x + d + w, y + d, c);
+                        self.put(x + d + w, y - d, c);
+                    }
+                }
+            }
+        }
+    }
+
     /// Text at (x, y), scale 2 (6x10 pixel glyphs).
     fn text(&mut self, x: i64, y: i64, s: &str, c: [u8; 3]) {
         for (k, ch) in s.to_ascii_uppercase().chars().enumerate() {
@@ -144,7 +181,7 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
     let black = [0, 0, 0];
     for (k, p) in panels.iter().enumerate() {
         let ox = (k * pw) as i64;
-        let (l, r, t, b) = (ox + 70, ox + pw as i64 - 150, 40i64, ph as i64 - 50);
+        let (l, r, t, b) = (ox + 70, ox + pw as i64 - 170, 40i64, ph as i64 - 50);
         let pts = p.series.iter().flat_map(|s| s.points.iter());
         let (mut x0, mut x1, mut y1) = (f64::INFINITY, f64::NEG_INFINITY, 0f64);
         for &(x, y) in pts {
@@ -160,8 +197,13 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
         if x1 <= x0 {
             x1 = x0 + 1.0;
         }
-        // Four y ticks at a round step; x ticks at a round step over the data's range.
-        let (ystep, ydec) = nice_step(if y1 > 0.0 { y1 * 1.05 / 4.0 } else { 0.25 });
+        // Four y ticks at a round step (of the fixed top, or over the data);
+        // x ticks at a round step over the data's range.
+        let y1 = match p.y_max {
+            Some(m) if m > 0.0 && m.is_finite() => m,
+            _ => y1 * 1.05,
+        };
+        let (ystep, ydec) = nice_step(if y1 > 0.0 { y1 / 4.0 } else { 0.25 });
         let y1 = 4.0 * ystep;
         let map = |x: f64, y: f64| {
             (
@@ -191,12 +233,18 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
         cv.text(ox + 4, t - 22, &p.y_label, black);
         for (si, s) in p.series.iter().enumerate() {
             for w in s.points.windows(2) {
-                if w[0].1.is_finite() && w[1].1.is_finite() {
+                if !s.no_line && w[0].1.is_finite() && w[1].1.is_finite() {
                     cv.line(map(w[0].0, w[0].1), map(w[1].0, w[1].1), s.color, s.dashed);
                 }
             }
+            for &(x, y) in s.points.iter().filter(|p| p.1.is_finite()) {
+                cv.marker(map(x, y), s.marker, s.color);
+            }
             let ly = t + 14 * si as i64;
-            cv.line((r + 10, ly + 4), (r + 30, ly + 4), s.color, s.dashed);
+            if !s.no_line {
+                cv.line((r + 10, ly + 4), (r + 30, ly + 4), s.color, s.dashed);
+            }
+            cv.marker((r + 20, ly + 4), s.marker, s.color);
             cv.text(r + 36, ly, &s.label, black);
         }
     }
@@ -209,6 +257,47 @@ pub fn write_panels(path: &Path, panels: &[Panel]) -> Result<()> {
         .map_err(|e| Error::format(path, format!("PNG: {e}")))?;
     wr.write_image_data(&cv.px)
         .map_err(|e| Error::format(path, format!("PNG: {e}")))
+}
+
+#[cfg(test)]
+mod y_axis_tests {
+    use super::*;
+
+    fn pixel(path: &Path, x: usize, y: usize) -> [u8; 3] {
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size().unwrap()];
+        let info = r.next_frame(&mut buf).unwrap();
+        let o = (y * info.width as usize + x) * 3;
+        [buf[o], buf[o + 1], buf[o + 2]]
+    }
+
+    #[test]
+    fn a_fixed_top_places_points_against_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let red = [200, 0, 0];
+        for (y_max, y_px) in [(Some(1.0), 304), (None, 205)] {
+            let p = dir.path().join("p.png");
+            let panel = Panel {
+                title: String::new(),
+                x_label: String::new(),
+                y_label: String::new(),
+                y_max,
+                series: vec![Series {
+                    label: String::new(),
+                    color: red,
+                    dashed: false,
+                    marker: Marker::Square,
+                    no_line: true,
+                    points: vec![(0.0, 0.2), (1.0, 0.2)],
+                }],
+            };
+            write_panels(&p, &[panel]).unwrap();
+            // The axes run from (70, 370) to (390, 40); y = 0.2 of a top of 1.0, or of 0.4 (the data's).
+            assert_eq!(pixel(&p, 72, y_px), red, "{y_max:?}");
+            assert_eq!(pixel(&p, 230, y_px), [255; 3], "no line between the markers");
+        }
+    }
 }
 
 #[cfg(test)]

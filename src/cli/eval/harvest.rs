@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use asparagus_vision::eval::harvest::{self, Block, HarvestEval, SpeedResult};
+use asparagus_vision::eval::harvest::{self, table_5_4, Block, HarvestEval, SpeedResult};
 use serde::Serialize;
 
 use crate::cli::{progress, Ctx, Report};
@@ -39,10 +39,11 @@ pub struct Args {
     /// C_t for the detector's boxes (where `eval detector --sim-profile thesis` measures its max F1).
     #[arg(long, default_value_t = 0.94)]
     confidence: f32,
-    /// Seed of the first section's row.
+    /// Seed of the rows (each section its own row; no two seeds share one).
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// Write recall and precision against speed here (PNG).
+    /// Write recall and precision against speed here (PNG), beside the
+    /// thesis' Table 5.4, and the same figures as CSV (the path with `.csv`).
     #[arg(long)]
     plot: Option<PathBuf>,
 }
@@ -65,21 +66,18 @@ impl Report for HarvestReport {
             self.strategy, self.detector, self.confidence
         );
         type Pick = fn(&SpeedResult) -> &Block;
-        let blocks: [(&str, Pick); 3] = [
-            ("All Detections", |r| &r.all_detections),
-            ("Targets Only", |r| &r.targets_only),
-            ("Harvests", |r| &r.harvests),
-        ];
-        for (name, f) in blocks {
+        let blocks: [Pick; 3] = [|r| &r.all_detections, |r| &r.targets_only, |r| &r.harvests];
+        for ((name, table), f) in table_5_4::PERSPECTIVES.iter().zip(blocks) {
             s += &format!(
-                "{name}\n{:>11} {:>8} {:>10} {:>8}\n",
-                "speed m/s", "entries", "precision", "recall"
+                "{name} (fp: of which no spear of their own; thesis: Table 5.4)\n{:>11} {:>8} {:>5} {:>5} {:>5} {:>10} {:>10} {:>8} {:>8}\n",
+                "speed m/s", "entries", "tp", "fp", "fn", "(no spear)", "precision", "recall", "thesis"
             );
             for r in rows {
                 let b = f(r);
+                let th = table_5_4::at(table, r.speed).map_or("-".to_string(), |t| format!("{:.3}/{:.3}", t.2, t.3));
                 s += &format!(
-                    "{:>11.1} {:>8} {:>10.3} {:>8.3}\n",
-                    r.speed, b.entries, b.precision, b.recall
+                    "{:>11.1} {:>8} {:>5} {:>5} {:>5} {:>10} {:>10.3} {:>8.3} {:>8}\n",
+                    r.speed, b.entries, b.tp, b.fp, b.fn_, b.unmatched, b.precision, b.recall, th
                 );
             }
         }
@@ -159,6 +157,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     pb.finish_and_clear();
     if let Some(p) = &a.plot {
         harvest::plot(&rows, p)?;
+        let csv = p.with_extension("csv");
+        std::fs::write(&csv, harvest::csv(&rows)).map_err(|e| anyhow::anyhow!("{}: {e}", csv.display()))?;
     }
     ctx.emit(&HarvestReport {
         strategy,

@@ -5,6 +5,7 @@
 //! and its ground truth are read.
 
 pub mod score;
+pub mod table_5_4;
 
 use std::collections::HashSet;
 
@@ -87,6 +88,11 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             "eval harvest needs speeds, at least one section, a positive fps and section length".into(),
         ));
     }
+    if e.sections > 1000 || e.speeds.len() > 100 {
+        return Err(Error::Config(
+            "eval harvest takes at most 1000 sections and 100 speeds".into(),
+        ));
+    }
     let total = e.speeds.len() * e.sections;
     let mut out = Vec::new();
     for (si, &speed) in e.speeds.iter().enumerate() {
@@ -99,7 +105,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         let mut undetected = Undetected::default();
         let (mut unmatched, mut skipped) = (Unmatched::default(), Skipped::default());
         for s in 0..e.sections {
-            let r = section(e, cfg, speed, e.seed + 1000 * si as u64 + s as u64)?;
+            let r = section(e, cfg, speed, section_seed(e.seed, si, s))?;
             for (b, o) in blocks.iter_mut().zip(&r.blocks) {
                 b.add(o);
             }
@@ -142,6 +148,13 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         });
     }
     Ok(out)
+}
+
+/// The row of section `s` at the `si`-th speed: no two seeds share a row
+/// (for up to 1000 sections and 100 speeds), so that seeds chosen for
+/// tuning and seeds held out are different rows.
+fn section_seed(seed: u64, si: usize, s: usize) -> u64 {
+    seed.wrapping_mul(100_000).wrapping_add(1000 * si as u64 + s as u64)
 }
 
 struct SectionResult {
@@ -297,37 +310,105 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     })
 }
 
-/// Recall and precision against speed, one panel per perspective.
+/// Recall and precision against speed, one panel per perspective, ours
+/// (lines with markers) and the thesis' Table 5.4 (crosses); y from 0 to 1.
 pub fn plot(results: &[SpeedResult], path: &std::path::Path) -> Result<()> {
-    use super::plot::{write_panels, Panel, Series};
-    let series = |f: &dyn Fn(&SpeedResult) -> &Block| {
-        vec![
-            Series {
-                label: "RECALL".into(),
-                color: [200, 40, 40],
-                dashed: false,
-                points: results.iter().map(|r| (r.speed, f(r).recall)).collect(),
-            },
-            Series {
-                label: "PRECISION".into(),
-                color: [40, 40, 200],
-                dashed: true,
-                points: results.iter().map(|r| (r.speed, f(r).precision)).collect(),
-            },
-        ]
+    use super::plot::{write_panels, Marker, Panel, Series};
+    let ours = |f: &dyn Fn(&SpeedResult) -> &Block, recall: bool| Series {
+        label: if recall { "RECALL" } else { "PRECISION" }.into(),
+        color: if recall { [200, 40, 40] } else { [40, 40, 200] },
+        dashed: !recall,
+        marker: Marker::Square,
+        no_line: false,
+        points: results
+            .iter()
+            .map(|r| (r.speed, if recall { f(r).recall } else { f(r).precision }))
+            .collect(),
     };
-    let panel = |title: &str, f: &dyn Fn(&SpeedResult) -> &Block| Panel {
-        title: title.into(),
-        x_label: "SPEED M/S".into(),
-        y_label: "RATIO".into(),
-        series: series(f),
+    let thesis = |t: &[table_5_4::Row; 3], recall: bool| Series {
+        label: if recall { "THESIS RECALL" } else { "THESIS PRECISION" }.into(),
+        color: if recall { [230, 140, 140] } else { [130, 130, 230] },
+        dashed: false,
+        marker: Marker::Cross,
+        no_line: true,
+        points: t.iter().map(|r| (r.0, if recall { r.3 } else { r.2 })).collect(),
     };
-    write_panels(
-        path,
-        &[
-            panel("ALL DETECTIONS", &|r| &r.all_detections),
-            panel("TARGETS ONLY", &|r| &r.targets_only),
-            panel("HARVESTS", &|r| &r.harvests),
-        ],
-    )
+    let picks: [&dyn Fn(&SpeedResult) -> &Block; 3] = [&|r| &r.all_detections, &|r| &r.targets_only, &|r| &r.harvests];
+    let panels: Vec<Panel> = table_5_4::PERSPECTIVES
+        .iter()
+        .zip(picks)
+        .map(|((name, t), f)| Panel {
+            title: name.to_uppercase(),
+            x_label: "SPEED M/S".into(),
+            y_label: "RATIO".into(),
+            y_max: Some(1.0),
+            series: vec![ours(f, true), ours(f, false), thesis(t, true), thesis(t, false)],
+        })
+        .collect();
+    write_panels(path, &panels)
+}
+
+/// The figures the plot draws, ours and the thesis', one row per
+/// perspective, speed and source.
+pub fn csv(results: &[SpeedResult]) -> String {
+    let mut s = String::from("perspective,speed_m_s,source,entries,tp,fp,fn,unmatched,precision,recall\n");
+    let picks: [fn(&SpeedResult) -> &Block; 3] = [|r| &r.all_detections, |r| &r.targets_only, |r| &r.harvests];
+    for ((name, t), f) in table_5_4::PERSPECTIVES.iter().zip(picks) {
+        for r in results {
+            let b = f(r);
+            s += &format!(
+                "{name},{},ours,{},{},{},{},{},{:.4},{:.4}\n",
+                r.speed, b.entries, b.tp, b.fp, b.fn_, b.unmatched, b.precision, b.recall
+            );
+        }
+        for row in t {
+            s += &format!("{name},{},thesis,{},,,,,{:.3},{:.3}\n", row.0, row.1, row.2, row.3);
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_csv_holds_ours_and_the_thesis() {
+        let b = |tp, fp, fn_| {
+            Block {
+                tp,
+                fp,
+                fn_,
+                ..Default::default()
+            }
+            .finish()
+        };
+        let r = SpeedResult {
+            speed: 0.5,
+            spears: 10,
+            eligible: 4,
+            all_detections: b(8, 2, 1),
+            targets_only: b(3, 1, 0),
+            harvests: b(2, 0, 2),
+            base_error_median_mm: 3.0,
+            frames_per_spear: 10.0,
+            frames: 100,
+            dropped_frames: 0,
+            skipped: Skipped::default(),
+            targets: 3,
+            grips: 2,
+            unmatched: Unmatched::default(),
+            harvested_per_m: 0.2,
+            undetected_eligible: Undetected::default(),
+        };
+        let csv = csv(&[r]);
+        let lines: Vec<&str> = csv.lines().collect();
+        assert_eq!(lines.len(), 1 + 3 * (1 + 3));
+        assert_eq!(lines[1], "All Detections,0.5,ours,11,8,2,1,0,0.8000,0.8889");
+        assert!(lines.contains(&"Harvests,0.5,ours,4,2,0,2,0,1.0000,0.5000"));
+        assert!(lines.contains(&"Targets Only,0.3,thesis,96,,,,,0.745,0.972"));
+        assert!(lines.contains(&"Harvests,0.7,thesis,86,,,,,0.905,0.226"));
+        assert_eq!(table_5_4::at(&table_5_4::HARVESTS, 0.5).map(|t| t.2), Some(0.957));
+        assert!(table_5_4::at(&table_5_4::HARVESTS, 0.4).is_none());
+    }
 }
