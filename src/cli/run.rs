@@ -50,8 +50,8 @@ pub struct Args {
     /// auto (a hardware GPU when there is one, else the CPU), cpu, or gpu (any adapter, lavapipe included).
     #[arg(long, value_enum, default_value_t = BackendChoice::Auto)]
     backend: BackendChoice,
-    /// Detector: thesis or perfect (simulated boxes through the homography),
-    /// truth (the simulator's labels), recorded (a recording's boxes),
+    /// Detector: thesis, thesis-independent or perfect (simulated boxes
+    /// through the homography), truth (the simulator's labels), recorded (a recording's boxes),
     /// onnx:MODEL.onnx, none (no mask: every cluster a candidate), or auto
     /// (recorded boxes when the source has them, else thesis on simulated
     /// sources, else none on a source with no RGB camera).

@@ -81,6 +81,10 @@ pub struct TruthBoxes {
     pub distractors: Vec<[u32; 4]>,
     /// A per-frame seed for the error model.
     pub seed: u64,
+    /// Each spear box's instance label (stable from frame to frame), and a
+    /// per-row seed: what the error model keeps of a spear across frames.
+    pub spear_ids: Vec<u16>,
+    pub row_seed: u64,
 }
 
 /// Anything that turns an RGB frame into boxes.

@@ -5,7 +5,15 @@
 //! jitter — with a score per box. Profiles: `perfect` (the truth boxes,
 //! score 1) and `thesis`, calibrated so that `eval detector --sim-profile
 //! thesis` measures the maximum F1 of the thesis' frcnn_usaNet1 (0.73,
-//! line ~5370).
+//! line ~5370); `thesis-independent` is `thesis` with every frame's errors
+//! drawn afresh (today's ideal field, for comparison).
+//!
+//! A real CNN misses the same spear again and again (the same leaf over it,
+//! the same light): with probability `persistence` a spear's miss and
+//! partial-box draws in a frame are its own for the whole row, otherwise
+//! the frame's. Each draw stays uniform, so every single frame's error
+//! rates, and `eval detector`'s F1, are those without persistence; two
+//! frames share a spear's draws with probability `persistence`².
 
 use serde::{Deserialize, Serialize};
 
@@ -35,6 +43,9 @@ pub struct SimDetectorConfig {
     /// Scores of boxes on spears: 1 − `spread_tp` · u³; on distractors: 1 − `spread_fp` · u^0.5.
     pub spread_tp: f64,
     pub spread_fp: f64,
+    /// Probability that a spear's miss and partial-box draws in a frame are
+    /// its own for the row rather than the frame's (0: independent frames).
+    pub persistence: f64,
 }
 
 impl SimDetectorConfig {
@@ -51,10 +62,15 @@ impl SimDetectorConfig {
                 jitter: 0.0,
                 spread_tp: 0.0,
                 spread_fp: 0.0,
+                persistence: 0.0,
             }),
             "thesis" => Ok(SimDetectorConfig::default()),
+            "thesis-independent" => Ok(SimDetectorConfig {
+                persistence: 0.0,
+                ..Default::default()
+            }),
             other => Err(Error::Config(format!(
-                "simulated detector profile {other:?}: expected thesis or perfect"
+                "simulated detector profile {other:?}: expected thesis, thesis-independent or perfect"
             ))),
         }
     }
@@ -73,6 +89,9 @@ impl Default for SimDetectorConfig {
             jitter: 0.06,
             spread_tp: 0.06,
             spread_fp: 0.3,
+            // An assumption: the thesis says the most pronounced spears are
+            // the most consistently detected (line ~8010) but gives no rate.
+            persistence: 0.7,
         }
     }
 }
@@ -125,6 +144,12 @@ pub fn truth_boxes_of(truth: &crate::sim::FrameTruth, rgb_labels: &[u16], width:
         .filter(|o| matches!(o.class, ObjectClass::Weed | ObjectClass::Clod | ObjectClass::Stone))
         .map(|o| o.label)
         .collect();
+    let spear_ids = truth
+        .spears
+        .iter()
+        .filter(|s| s.rgb_pixels >= MIN_BOX_PIXELS && s.rgb_box.is_some())
+        .map(|s| s.label)
+        .collect();
     let w = (width as usize).max(1);
     let mut boxes: std::collections::BTreeMap<u16, ([u32; 4], usize)> = Default::default();
     for (i, &l) in rgb_labels.iter().enumerate() {
@@ -143,6 +168,8 @@ pub fn truth_boxes_of(truth: &crate::sim::FrameTruth, rgb_labels: &[u16], width:
             .map(|(b, _)| b)
             .collect(),
         seed: rng::hash64(seed, truth.frame as u64),
+        spear_ids,
+        row_seed: rng::hash64(seed, 0x5EED_0F_A0_u64),
     }
 }
 
@@ -169,14 +196,21 @@ impl BoxSource for SimDetector {
             }
         };
         let mut out = Vec::new();
+        // A spear's own draw (stream, label) for the row, or the frame's.
+        let own = |stream: u64, id: u64| rng::uniform(t.row_seed ^ stream.wrapping_mul(0xD6E8_FEB8_6659_FD93), id);
         for (k, &sb) in t.spears.iter().enumerate() {
+            let id = t.spear_ids.get(k).copied();
             let k = k as u64;
+            let draw = |stream: u64| match id {
+                Some(id) if u(20 + stream, k) < c.persistence => own(stream, id as u64),
+                _ => u(stream, k),
+            };
             let mut b = DetBox::from_voc(sb, 1.0, 1);
             let height = (b.y1 - b.y0) as f64;
-            if u(1, k) < c.miss + c.miss_small * (-height / c.small_px).exp() {
+            if draw(1) < c.miss + c.miss_small * (-height / c.small_px).exp() {
                 continue; // SE1
             }
-            if u(2, k) < c.partial {
+            if draw(2) < c.partial {
                 // SE2: only the top of the spear (small y is up in the image).
                 let f = c.partial_fraction.0 + (c.partial_fraction.1 - c.partial_fraction.0) * u(3, k);
                 b.y1 = b.y0 + (height * f) as f32;
@@ -193,5 +227,81 @@ impl BoxSource for SimDetector {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Per spear (400, each 100 px tall) and frame (50), whether the detector missed it.
+    fn misses(persistence: f64) -> Vec<Vec<bool>> {
+        let mut det = SimDetector {
+            cfg: SimDetectorConfig {
+                partial: 0.0,
+                jitter: 0.0,
+                false_positive: 0.0,
+                persistence,
+                ..Default::default()
+            },
+            profile: "test".into(),
+        };
+        let rgb = RgbFrame {
+            width: 2000,
+            height: 200,
+            data: vec![0; 2000 * 200 * 3],
+            timestamp: 0.0,
+        };
+        let n = 400;
+        let mut out = vec![vec![false; 50]; n];
+        for f in 0..50 {
+            let t = TruthBoxes {
+                spears: (0..n as u32).map(|k| [k, 0, k, 99]).collect(),
+                distractors: vec![],
+                seed: rng::hash64(7, f),
+                spear_ids: (0..n as u16).collect(),
+                row_seed: 99,
+            };
+            let boxes = det.detect(&rgb, Some(&t)).unwrap();
+            for (k, row) in out.iter_mut().enumerate() {
+                row[f as usize] = !boxes.iter().any(|b| b.x0 == k as f32);
+            }
+        }
+        out
+    }
+
+    fn rates(m: &[Vec<bool>]) -> (f64, f64) {
+        let (mut miss, mut pairs, mut both) = (0, 0, 0);
+        for row in m {
+            miss += row.iter().filter(|&&x| x).count();
+            for w in row.windows(2) {
+                if w[0] {
+                    pairs += 1;
+                    both += w[1] as usize;
+                }
+            }
+        }
+        (
+            miss as f64 / (m.len() * m[0].len()) as f64,
+            both as f64 / pairs.max(1) as f64,
+        )
+    }
+
+    #[test]
+    fn persistent_misses_keep_the_single_frame_rate() {
+        // Miss probability of a 100 px spear: 0.13 + 0.5 exp(-4) = 0.139.
+        let p = 0.13 + 0.5 * (-4.0f64).exp();
+        let (rate0, again0) = rates(&misses(0.0));
+        let (rate7, again7) = rates(&misses(0.7));
+        // 20,000 draws each: a standard error of 0.0025 on the rate.
+        assert!((rate0 - p).abs() < 0.012, "{rate0}");
+        assert!((rate7 - p).abs() < 0.02, "{rate7}");
+        // Missed again in the next frame: p independently, 0.49 + 0.51 p persistent.
+        assert!((again0 - p).abs() < 0.03, "{again0}");
+        assert!((again7 - (0.49 + 0.51 * p)).abs() < 0.05, "{again7}");
+        // Fully persistent: a spear is missed in every frame or in none.
+        let all = misses(1.0);
+        assert!(all.iter().all(|row| row.iter().all(|&x| x == row[0])));
+        assert!(all.iter().any(|row| row[0]) && all.iter().any(|row| !row[0]));
     }
 }

@@ -42,7 +42,7 @@ pub struct RunOptions {
     /// `sim` (the Galil simulator on loopback, real time), `model` (the
     /// rails' kinematic model on the frames' clock) or the HOST:PORT of a Galil DMC.
     pub galil: String,
-    /// `thesis` or `perfect` (the simulated detector), `truth` (the
+    /// `thesis`, `thesis-independent` or `perfect` (the simulated detector), `truth` (the
     /// simulator's labels, no detector), `recorded` (a recording's boxes),
     /// `onnx:MODEL.onnx`, `none` (no mask: every cluster a candidate), or
     /// `auto`: recorded boxes when the source has them, else the simulated

@@ -9,7 +9,7 @@ use crate::cli::{progress, Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Simulated detector profile on simulated field-nz frames: thesis or perfect.
+    /// Simulated detector profile on simulated field-nz frames: thesis, thesis-independent or perfect.
     #[arg(long)]
     sim_profile: Option<String>,
     /// Simulated frames (0.3 m apart).
@@ -70,7 +70,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         }
         (None, Some(i), Some(l), Some(m)) => detector::run_images(&i, &l, &m, a.min_iou)?,
         _ => bail!(
-            "eval detector needs either --sim-profile thesis|perfect, or --images DIR --labels DIR --model M.onnx"
+            "eval detector needs either --sim-profile thesis|thesis-independent|perfect, or --images DIR --labels DIR --model M.onnx"
         ),
     };
     if let Some(p) = &a.plot {

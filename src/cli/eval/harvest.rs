@@ -33,7 +33,8 @@ pub struct Args {
     /// Target strategy, thesis or lookahead (default: `[arm] strategy`, thesis).
     #[arg(long)]
     strategy: Option<String>,
-    /// Detector: thesis or perfect (simulated boxes through the homography), or truth.
+    /// Detector: thesis, thesis-independent (its errors fresh every frame) or perfect
+    /// (simulated boxes through the homography), or truth.
     #[arg(long, default_value = "thesis")]
     detector: String,
     /// C_t for the detector's boxes (where `eval detector --sim-profile thesis` measures its max F1).
