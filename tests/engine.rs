@@ -381,7 +381,10 @@ fn eval_detector_on_simulated_frames() {
     let f1 = v["best"]["f1"].as_f64().unwrap();
     assert!((0.6..0.86).contains(&f1), "{f1}");
     let (ok, _, err) = run(&["eval", "detector", "--sim-profile", "clairvoyant", "--frames", "1"]);
-    assert!(!ok && err.contains("expected thesis or perfect"), "{err}");
+    assert!(
+        !ok && err.contains("expected thesis, thesis-independent or perfect"),
+        "{err}"
+    );
 }
 
 /// The ONNX path end to end: two simulated frames written by `sim`, the
