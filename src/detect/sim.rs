@@ -169,7 +169,7 @@ pub fn truth_boxes_of(truth: &crate::sim::FrameTruth, rgb_labels: &[u16], width:
             .collect(),
         seed: rng::hash64(seed, truth.frame as u64),
         spear_ids,
-        row_seed: rng::hash64(seed, 0x5EED_0F_A0_u64),
+        row_seed: rng::hash64(seed, 0x5EED_0FA0_u64),
     }
 }
 

@@ -27,7 +27,8 @@ pub struct DetectorJob {
     pub robot_x: f64,
     pub rgb: RgbFrame,
     /// The simulator's truth (only the simulated detector reads it).
-    pub truth: Option<TruthBoxes>,
+    /// Boxed: it holds vectors, and a job is moved through a channel.
+    pub truth: Option<Box<TruthBoxes>>,
 }
 
 /// The newest boxes: inclusive pixel boxes (x0, y0, x1, y1), as
@@ -63,7 +64,7 @@ impl DetectorWorker {
                 while let Ok(job) = rx.recv() {
                     // A detector that panics is a failed frame, not a dead thread.
                     let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-                        det.detect(&job.rgb, job.truth.as_ref())
+                        det.detect(&job.rgb, job.truth.as_deref())
                     }));
                     let result = run.unwrap_or_else(|_| Err(Error::Frame("the detector panicked".into())));
                     match result {

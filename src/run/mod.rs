@@ -570,7 +570,7 @@ fn perceive<M: MotionController>(
                     frame: frame.seq,
                     robot_x: engine.robot_x,
                     rgb,
-                    truth: frame.truth_boxes.take(),
+                    truth: frame.truth_boxes.take().map(Box::new),
                 });
             }
             r
