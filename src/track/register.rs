@@ -5,7 +5,8 @@
 //! otherwise it is a secondary detection of the nearest entry and joins its
 //! point and length lists (a frame's detections are associated together,
 //! at most one per entry: [`Register::detect_frame`]). The base point is the mean of the point list;
-//! harvestable when the mean length reaches h_t (the mean of the lengths
+//! harvestable when the mean length reaches h_t (the thesis; by default a
+//! high quantile of the lengths, [`RegisterConfig::length_rule`]; of the lengths
 //! measured: a spear whose top may be hidden is a sighting whose base counts
 //! and whose length does not, [`Register::sighting`]); confirmed when the entry
 //! has more than T_R detections (T_R shrinking with ground speed:
@@ -47,6 +48,23 @@ pub struct RegisterConfig {
     /// dropped before association (`src/track/fragments.rs`; default 0.5;
     /// 0: every detection counts, as in the thesis).
     pub fragment_ratio: f64,
+    /// How an entry's measured lengths are read against h_t: "quantile"
+    /// (default: the `length_quantile` quantile) or "mean" (the thesis).
+    /// A length is cut short far more often than it is stretched (a
+    /// partial box, a tip lost to the CP filter or the view's edge), so
+    /// the mean sits under the true length and a high quantile does not.
+    pub length_rule: LengthRule,
+    /// The quantile of "quantile" (default 0.75, chosen on seeds 1-5:
+    /// `docs/experiments.md`, "The harvest test's length rule").
+    pub length_quantile: f64,
+}
+
+/// See [`RegisterConfig::length_rule`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum LengthRule {
+    Mean,
+    Quantile,
 }
 
 impl RegisterConfig {
@@ -57,7 +75,24 @@ impl RegisterConfig {
         check::range("register", "t_r", self.t_r, 0, 1000)?;
         check::non_negative("register", "t_r_speed", self.t_r_speed)?;
         check::non_negative("register", "h_t", self.h_t)?;
-        check::range("register", "fragment_ratio", self.fragment_ratio, 0.0, 1.0)
+        check::range("register", "fragment_ratio", self.fragment_ratio, 0.0, 1.0)?;
+        check::range("register", "length_quantile", self.length_quantile, 0.0, 1.0)
+    }
+
+    /// Is an entry with these measured lengths harvestable (none measured: not yet)?
+    pub fn harvestable(&self, lengths: &[f64]) -> bool {
+        if lengths.is_empty() {
+            return false;
+        }
+        let l = match self.length_rule {
+            LengthRule::Mean => lengths.iter().sum::<f64>() / lengths.len() as f64,
+            LengthRule::Quantile => {
+                let mut v = lengths.to_vec();
+                v.sort_by(f64::total_cmp);
+                v[((v.len() - 1) as f64 * self.length_quantile).round() as usize]
+            }
+        };
+        l >= self.h_t
     }
 }
 
@@ -71,6 +106,8 @@ impl Default for RegisterConfig {
             one_per_frame: true,
             merge: true,
             fragment_ratio: 0.5,
+            length_rule: LengthRule::Quantile,
+            length_quantile: 0.75,
         }
     }
 }
@@ -280,7 +317,7 @@ impl Register {
         e.lengths.extend(&g.lengths);
         let n = e.points.len() as f64;
         e.base = (e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n).to_array();
-        e.harvestable = harvestable(&e.lengths, self.cfg.h_t);
+        e.harvestable = self.cfg.harvestable(&e.lengths);
         e.confirmed = e.confirmed || g.confirmed || e.points.len() > t_r;
         e.attainable = e.attainable && g.attainable;
         e.harvested = e.harvested || g.harvested;
@@ -322,7 +359,7 @@ impl Register {
         let n = e.points.len() as f64;
         let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
         e.base = m.to_array();
-        e.harvestable = harvestable(&e.lengths, self.cfg.h_t);
+        e.harvestable = self.cfg.harvestable(&e.lengths);
         e.confirmed = e.points.len() > t_r;
         Detection::Secondary(e.id)
     }
@@ -335,7 +372,7 @@ impl Register {
         self.entries.push(Entry {
             id,
             points: vec![base],
-            harvestable: harvestable(&lengths, self.cfg.h_t),
+            harvestable: self.cfg.harvestable(&lengths),
             lengths,
             base,
             confirmed: 1 > self.t_r(),
@@ -380,11 +417,6 @@ fn key(a: u64, b: u64) -> (u64, u64) {
 /// length, or none.
 fn finite(&(b, l): &([f64; 3], Option<f64>)) -> bool {
     b.iter().all(|v| v.is_finite()) && l.is_none_or(f64::is_finite)
-}
-
-/// Harvestable: the mean of the measured lengths reaches h_t (none measured: not yet).
-fn harvestable(lengths: &[f64], h_t: f64) -> bool {
-    !lengths.is_empty() && lengths.iter().sum::<f64>() / lengths.len() as f64 >= h_t
 }
 
 #[cfg(test)]
@@ -601,5 +633,37 @@ mod tests {
         assert_eq!(r.crop(2.0).len(), 1);
         assert!(r.get(1).is_none());
         assert_eq!(r.resolve(1), 1);
+    }
+
+    #[test]
+    fn a_high_quantile_reads_through_lengths_cut_short() {
+        let mut cfg = RegisterConfig::default();
+        // Eight sightings of a 0.25 m spear, four of them cut short (a partial box).
+        let lengths = [0.10, 0.12, 0.15, 0.25, 0.18, 0.251, 0.249, 0.25];
+        // Sorted: .10 .12 .15 .18 .249 .25 .25 .251; the 0.75 quantile is index round(5.25) = 5.
+        assert!(cfg.harvestable(&lengths));
+        assert!(
+            !cfg.harvestable(&lengths[..4]),
+            "one full length of four: quantile index 2"
+        );
+        cfg.length_quantile = 0.25;
+        assert!(!cfg.harvestable(&lengths), "index round(1.75) = 2: 0.15");
+        // The median: index round(3.5) = 4, 0.249; at least h_t is harvestable.
+        cfg.length_quantile = 0.5;
+        cfg.h_t = 0.249;
+        assert!(cfg.harvestable(&lengths));
+        cfg.h_t = 0.2495;
+        assert!(!cfg.harvestable(&lengths));
+        cfg.length_rule = LengthRule::Mean;
+        cfg.h_t = 0.23;
+        assert!(!cfg.harvestable(&lengths), "the thesis' mean, 0.196");
+        assert!(!cfg.harvestable(&[]));
+        let mut r = Register::new(RegisterConfig::default());
+        for (i, &l) in lengths.iter().enumerate() {
+            r.detect([1.0 + 0.001 * i as f64, 0.0, 0.0], l);
+        }
+        assert!(r.get(1).unwrap().harvestable);
+        cfg.length_quantile = 1.5;
+        assert!(cfg.validate().unwrap_err().to_string().contains("length_quantile"));
     }
 }
