@@ -44,6 +44,8 @@ pub struct Config {
     pub arm: ArmConfig,
     /// The engine's run loop.
     pub engine: EngineSettings,
+    /// Ground-speed regulation: constant (the vehicle's own) or adaptive.
+    pub ground_speed: crate::track::ground_speed::GroundSpeedConfig,
     /// The GPU backend's adapter.
     pub gpu: GpuConfig,
     /// The depth camera's calibration (default: the source's, when it has one).
@@ -93,6 +95,7 @@ impl Config {
         self.top_view.validate()?;
         self.register.validate()?;
         self.engine().arm.validate()?;
+        self.ground_speed.validate()?;
         self.genicam.validate()?;
         if let Some(m) = &self.mount {
             m.validate()?;
@@ -141,6 +144,7 @@ impl Config {
             arm,
             top_view: self.top_view.clone(),
             engine: self.engine.clone(),
+            ground_speed: self.ground_speed.clone(),
         }
     }
 

@@ -63,6 +63,8 @@ pub struct EngineConfig {
     /// When a detection's top may be hidden, its length is not averaged.
     pub top_view: TopViewConfig,
     pub engine: EngineSettings,
+    /// Ground-speed regulation ([`Engine::ground_speed_command`]).
+    pub ground_speed: crate::track::ground_speed::GroundSpeedConfig,
 }
 
 /// Running counts.
@@ -225,6 +227,37 @@ impl<M: MotionController> Engine<M> {
             self.arm.grips.clear();
         }
         Ok(())
+    }
+
+    /// The ground speed to command at time `t`, m/s
+    /// ([`crate::track::ground_speed`]; `None` under constant control): the
+    /// register's qualifying targets where dead reckoning puts them now.
+    pub fn ground_speed_command(&self, t: f64) -> Option<f64> {
+        use crate::track::ground_speed::{self as gs, SpeedControl};
+        let cfg = &self.cfg.ground_speed;
+        if cfg.control == SpeedControl::Constant {
+            return None;
+        }
+        let (t0, x0) = self.last.unwrap_or((t, self.robot_x));
+        let bl = self.arm.base_link_x(x0 + self.speed * (t - t0).max(0.0));
+        let at = |e: &Entry| (e.base[0] - bl, e.base[1]);
+        let targets: Vec<(f64, f64)> = self
+            .register
+            .entries
+            .iter()
+            .filter(|e| e.harvestable && e.attainable && e.confirmed && !e.harvested)
+            .map(at)
+            .collect();
+        let current = self.arm.target().and_then(|id| self.register.get(id)).map(at);
+        let from = self.arm.heading().map_or((0.0, 0.0), |p| (p[0], p[1]));
+        let s = gs::Situation {
+            targets: &targets,
+            current,
+            busy_for: gs::busy_for(&self.arm.state, t, &self.cfg.arm),
+            from,
+            speed_now: self.speed,
+        };
+        Some(gs::command(cfg, &self.cfg.arm, &s))
     }
 
     /// Keep every cropped register entry in [`Engine::archive`] and every grip

@@ -14,6 +14,7 @@ pub mod scene;
 pub mod shapes;
 pub mod tof;
 pub mod truth;
+pub mod vehicle;
 
 use glam::DVec3;
 use rayon::prelude::*;
@@ -82,6 +83,9 @@ pub struct Simulator {
     ray_len: Vec<f32>,
     /// RGB pixel → depth pixel homography of the nominal soil plane (row-major).
     pub homography: [[f64; 3]; 3],
+    /// Robot x of frames 0..len() where a vehicle drove them
+    /// ([`Simulator::drive`]); later frames at the profile's constant speed.
+    path: Vec<f64>,
 }
 
 impl Simulator {
@@ -142,6 +146,7 @@ impl Simulator {
             rgb_cam,
             ray_len,
             homography,
+            path: Vec::new(),
         }
     }
 
@@ -152,7 +157,31 @@ impl Simulator {
 
     /// Robot (depth camera) x at frame k.
     pub fn robot_x(&self, k: usize) -> f64 {
-        self.profile.start_x + self.profile.speed * k as f64 / self.profile.fps
+        match self.path.get(k) {
+            Some(&x) => x,
+            None => self.profile.start_x + self.profile.speed * k as f64 / self.profile.fps,
+        }
+    }
+
+    /// Ground speed into frame k, m/s (the profile's, where not driven).
+    pub fn speed_at(&self, k: usize) -> f64 {
+        match (k.checked_sub(1).and_then(|j| self.path.get(j)), self.path.get(k)) {
+            (Some(a), Some(b)) => (b - a) * self.profile.fps,
+            _ => self.profile.speed,
+        }
+    }
+
+    /// Put the robot at world x `x` for frame `k`, the next frame not yet
+    /// driven (a vehicle under speed control; frames are driven in order).
+    pub fn drive(&mut self, k: usize, x: f64) -> Result<()> {
+        if k != self.path.len() || !x.is_finite() {
+            return Err(Error::Config(format!(
+                "sim: frame {k} driven to x {x} after {} frames driven",
+                self.path.len()
+            )));
+        }
+        self.path.push(x);
+        Ok(())
     }
 
     /// The depth camera's pose at frame k.

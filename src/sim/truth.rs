@@ -12,7 +12,7 @@ use super::{SimFrame, Simulator};
 use crate::error::{Error, Result};
 
 /// One spear in view.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct SpearTruth {
     pub label: u16,
     pub base_world: [f64; 3],
@@ -179,7 +179,7 @@ pub fn frame_truth(
         frame: k,
         time: k as f64 / sim.profile.fps,
         robot_x: sim.robot_x(k),
-        speed: sim.profile.speed,
+        speed: sim.speed_at(k),
         encoder_counts: ((sim.robot_x(k) - sim.profile.start_x) * sim.profile.counts_per_metre).round() as i64,
         depth_camera_position: arr(dcam.position),
         depth_camera_axes: [arr(c.x_axis), arr(c.y_axis), arr(c.z_axis)],

@@ -207,6 +207,23 @@ impl Arm {
         }
     }
 
+    /// The target the arm is on (approaching, waiting, down or gripping).
+    pub fn target(&self) -> Option<u64> {
+        match self.state {
+            ArmState::Approach { id }
+            | ArmState::WaitDown { id }
+            | ArmState::Down { id }
+            | ArmState::WaitGrab { id }
+            | ArmState::Grabbing { id, .. } => Some(id),
+            ArmState::Idle | ArmState::DropOff { .. } => None,
+        }
+    }
+
+    /// Where the end-effector was last sent (rail frame), if anywhere yet.
+    pub fn heading(&self) -> Option<[f64; 3]> {
+        self.last_target
+    }
+
     /// World x of the Base Link.
     pub fn base_link_x(&self, robot_x: f64) -> f64 {
         robot_x - self.cfg.camera_ahead

@@ -6,6 +6,7 @@
 pub mod arm;
 pub mod coords;
 pub mod fragments;
+pub mod ground_speed;
 pub mod logged;
 pub mod motion;
 pub mod register;

@@ -63,7 +63,13 @@ pub fn select_thesis(reg: &mut Register, arm_x: f64, zone: [f64; 3]) -> Option<u
 /// end-effector at (x_e, y_e) (Base Link) for a spear at (x, y) now; returns
 /// when the cycle ends and where the end-effector is then, or `None` when
 /// the spear cannot be gripped (X_r off the rails, or the spear passes).
-fn plan_cycle(cfg: &ArmConfig, v: f64, tau: f64, from: (f64, f64), spear: (f64, f64)) -> Option<(f64, f64, f64)> {
+pub(crate) fn plan_cycle(
+    cfg: &ArmConfig,
+    v: f64,
+    tau: f64,
+    from: (f64, f64),
+    spear: (f64, f64),
+) -> Option<(f64, f64, f64)> {
     let r = &cfg.rails;
     let xs_tau = spear.0 - v * tau;
     // Beyond the rails' front the arm waits at the front.

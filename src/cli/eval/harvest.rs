@@ -40,6 +40,14 @@ pub struct Args {
     /// C_t for the detector's boxes (where `eval detector --sim-profile thesis` measures its max F1).
     #[arg(long, default_value_t = 0.94)]
     confidence: f32,
+    /// Ground speed: constant (each of --speeds), adaptive (the engine
+    /// commands it, up to --max-speed, on the rows of the first of --speeds),
+    /// or both, comma-separated (default `[ground_speed] control`).
+    #[arg(long, value_delimiter = ',')]
+    speed_control: Vec<String>,
+    /// Top speeds under adaptive control, m/s, comma-separated (default `[ground_speed] max_speed`).
+    #[arg(long, value_delimiter = ',')]
+    max_speed: Vec<f64>,
     /// Seed of the rows (each section its own row; no two seeds share one).
     #[arg(long, default_value_t = 1)]
     seed: u64,
@@ -75,28 +83,51 @@ impl Report for HarvestReport {
             );
             for r in rows {
                 let b = f(r);
-                let th = table_5_4::at(table, r.speed).map_or("-".to_string(), |t| format!("{:.3}/{:.3}", t.2, t.3));
+                let th = table_5_4::at(table, r.speed)
+                    .filter(|_| r.control == "constant")
+                    .map_or("-".to_string(), |t| format!("{:.3}/{:.3}", t.2, t.3));
                 s += &format!(
-                    "{:>11.1} {:>8} {:>5} {:>5} {:>5} {:>10} {:>10.3} {:>8.3} {:>8}\n",
-                    r.speed, b.entries, b.tp, b.fp, b.fn_, b.unmatched, b.precision, b.recall, th
+                    "{:>11} {:>8} {:>5} {:>5} {:>5} {:>10} {:>10.3} {:>8.3} {:>8}\n",
+                    row_label(r),
+                    b.entries,
+                    b.tp,
+                    b.fp,
+                    b.fn_,
+                    b.unmatched,
+                    b.precision,
+                    b.recall,
+                    th
                 );
             }
         }
         s += &format!(
-            "{:>11} {:>7} {:>9} {:>14} {:>16} {:>8} {:>6} {:>12}\n",
-            "speed m/s", "spears", "eligible", "base err mm", "frames/spear", "targets", "grips", "harvested/m"
+            "{:>11} {:>9} {:>10} {:>7} {:>9} {:>14} {:>16} {:>8} {:>6} {:>12} {:>12}\n",
+            "speed m/s",
+            "control",
+            "mean m/s",
+            "spears",
+            "eligible",
+            "base err mm",
+            "frames/spear",
+            "targets",
+            "grips",
+            "harvested/m",
+            "harvested/h"
         );
         for r in rows {
             s += &format!(
-                "{:>11.1} {:>7} {:>9} {:>14.1} {:>16.1} {:>8} {:>6} {:>12.2}\n",
-                r.speed,
+                "{:>11} {:>9} {:>10.3} {:>7} {:>9} {:>14.1} {:>16.1} {:>8} {:>6} {:>12.2} {:>12.0}\n",
+                row_label(r),
+                r.control,
+                r.mean_speed,
                 r.spears,
                 r.eligible,
                 r.base_error_median_mm,
                 r.frames_per_spear,
                 r.targets,
                 r.grips,
-                r.harvested_per_m
+                r.harvested_per_m,
+                r.harvested_per_hour
             );
         }
         s += "No spear of their own (false positives above):\n";
@@ -111,21 +142,35 @@ impl Report for HarvestReport {
         for r in rows {
             let u = &r.unmatched;
             s += &format!(
-                "{:>11.1} {:>8} {:>10} {:>12} {:>7} {:>7}\n",
-                r.speed, u.phantom_entries, u.duplicate_entries, u.harvestable, u.empty_grips, u.repeat_grips
+                "{:>11} {:>8} {:>10} {:>12} {:>7} {:>7}\n",
+                row_label(r),
+                u.phantom_entries,
+                u.duplicate_entries,
+                u.harvestable,
+                u.empty_grips,
+                u.repeat_grips
             );
         }
         for r in rows {
-            s += &format!("{:.1} m/s: frames dropped: {}\n", r.speed, r.skipped.summary());
+            s += &format!("{} m/s: frames dropped: {}\n", row_label(r), r.skipped.summary());
         }
         for r in rows {
             let u = &r.undetected_eligible;
             s += &format!(
-                "{:.1} m/s: eligible spears never detected: {} in pairs (CE2), {} hidden (CE1), {} malformed (CE3), {} other\n",
-                r.speed, u.pair, u.hidden, u.malformed, u.other
+                "{} m/s: eligible spears never detected: {} in pairs (CE2), {} hidden (CE1), {} malformed (CE3), {} other\n",
+                row_label(r), u.pair, u.hidden, u.malformed, u.other
             );
         }
         s
+    }
+}
+
+/// A row's speed: the constant speed, or "<=V" for a regulated run up to V.
+fn row_label(r: &SpeedResult) -> String {
+    if r.control == "adaptive" {
+        format!("<={:.1}", r.speed)
+    } else {
+        format!("{:.1}", r.speed)
     }
 }
 
@@ -138,8 +183,36 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         .as_str()
         .unwrap_or("?")
         .to_string();
+    use asparagus_vision::track::ground_speed::SpeedControl;
+    let controls: Vec<SpeedControl> = if a.speed_control.is_empty() {
+        vec![cfg.ground_speed.control]
+    } else {
+        a.speed_control
+            .iter()
+            .map(|c| c.parse())
+            .collect::<Result<_, String>>()
+            .map_err(anyhow::Error::msg)?
+    };
+    let adaptive = if controls.contains(&SpeedControl::Adaptive) {
+        if a.max_speed.is_empty() {
+            vec![cfg.ground_speed.max_speed]
+        } else {
+            a.max_speed
+        }
+    } else if a.max_speed.is_empty() {
+        Vec::new()
+    } else {
+        anyhow::bail!("--max-speed is the top speed of --speed-control adaptive")
+    };
+    // The regulated runs take the rows of the first constant speed (run or not).
+    let speeds = if controls.contains(&SpeedControl::Constant) {
+        a.speeds
+    } else {
+        Vec::new()
+    };
     let e = HarvestEval {
-        speeds: a.speeds,
+        speeds,
+        adaptive,
         sections: a.sections,
         section_length: a.length,
         cleared: a.cleared,
@@ -151,7 +224,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     };
     let pb = progress::bar(
         ctx.progress,
-        (e.speeds.len() * e.sections) as u64,
+        ((e.speeds.len() + e.adaptive.len()) * e.sections) as u64,
         "eval harvest: section",
     );
     let rows = harvest::run(&e, &cfg.engine(), progress::hook(&pb))?;

@@ -7,8 +7,6 @@
 pub mod score;
 pub mod table_5_4;
 
-use std::collections::HashSet;
-
 use serde::Serialize;
 
 pub use score::{Block, Unmatched};
@@ -18,9 +16,10 @@ use crate::engine::{Engine, EngineConfig, Mount};
 use crate::error::{Error, Result};
 use crate::eval::skipped::Skipped;
 use crate::mask::BoxMask;
-use crate::sim::scene::ObjectClass;
+use crate::sim::vehicle::SimVehicle;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::track::arm::SimRails;
+use crate::track::ground_speed::{GroundSpeed, SpeedControl};
 
 /// What to run.
 #[derive(Clone, Debug)]
@@ -41,12 +40,24 @@ pub struct HarvestEval {
     pub detector: String,
     /// C_t for the simulated detector's boxes.
     pub confidence: f32,
+    /// Top speeds of runs under ground-speed regulation
+    /// ([`crate::track::ground_speed`]): the engine commands the speed and
+    /// the simulated vehicle follows within `[ground_speed] accel`. They
+    /// run on the first constant speed's rows (compared on the same spears).
+    pub adaptive: Vec<f64>,
 }
 
 /// One speed's figures.
 #[derive(Clone, Debug, Serialize)]
 pub struct SpeedResult {
+    /// The constant ground speed, or the top speed under regulation, m/s.
     pub speed: f64,
+    /// "constant" or "adaptive".
+    pub control: &'static str,
+    /// Mean ground speed while the arm's home crossed the sections, m/s.
+    pub mean_speed: f64,
+    /// Eligible spears harvested per hour the arm's home spent in the sections.
+    pub harvested_per_hour: f64,
     pub spears: usize,
     pub eligible: usize,
     pub all_detections: Block,
@@ -83,19 +94,24 @@ pub struct Undetected {
 
 /// Run every speed; `progress(done, total)` after each section.
 pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, usize)) -> Result<Vec<SpeedResult>> {
-    if e.speeds.is_empty() || e.sections == 0 || !(e.fps > 0.0) || !(e.section_length > 0.0) {
+    if (e.speeds.is_empty() && e.adaptive.is_empty()) || e.sections == 0 || !(e.fps > 0.0) || !(e.section_length > 0.0)
+    {
         return Err(Error::Config(
             "eval harvest needs speeds, at least one section, a positive fps and section length".into(),
         ));
     }
-    if e.sections > 1000 || e.speeds.len() > 100 {
+    if e.sections > 1000 || e.speeds.len() + e.adaptive.len() > 100 {
         return Err(Error::Config(
             "eval harvest takes at most 1000 sections and 100 speeds".into(),
         ));
     }
-    let total = e.speeds.len() * e.sections;
+    // (speed, regulated, rows): the regulated runs take the first speed's rows.
+    let runs: Vec<(f64, bool, usize)> = (e.speeds.iter().enumerate().map(|(si, &v)| (v, false, si)))
+        .chain(e.adaptive.iter().map(|&v| (v, true, 0)))
+        .collect();
+    let total = runs.len() * e.sections;
     let mut out = Vec::new();
-    for (si, &speed) in e.speeds.iter().enumerate() {
+    for (ri, &(speed, adaptive, si)) in runs.iter().enumerate() {
         if !(speed > 0.0 && speed < 3.0) {
             return Err(Error::Config(format!("speed {speed} m/s is outside (0, 3)")));
         }
@@ -104,8 +120,9 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         let (mut frames, mut dropped, mut targets, mut grips) = (0, 0, 0, 0);
         let mut undetected = Undetected::default();
         let (mut unmatched, mut skipped) = (Unmatched::default(), Skipped::default());
+        let mut seconds = 0.0;
         for s in 0..e.sections {
-            let r = section(e, cfg, speed, section_seed(e.seed, si, s))?;
+            let r = section(e, cfg, speed, adaptive, section_seed(e.seed, si, s))?;
             for (b, o) in blocks.iter_mut().zip(&r.blocks) {
                 b.add(o);
             }
@@ -123,13 +140,18 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             dropped += r.dropped;
             targets += r.targets;
             grips += r.grips;
-            progress(si * e.sections + s + 1, total);
+            seconds += r.seconds;
+            progress(ri * e.sections + s + 1, total);
         }
         errs.sort_by(f64::total_cmp);
         let [a, t, h] = blocks;
         let h = h.finish();
+        let metres = e.sections as f64 * e.section_length;
         out.push(SpeedResult {
             speed,
+            control: if adaptive { "adaptive" } else { "constant" },
+            mean_speed: metres / seconds,
+            harvested_per_hour: h.tp as f64 / seconds * 3600.0,
             spears,
             eligible,
             all_detections: a.finish(),
@@ -143,7 +165,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             targets,
             grips,
             unmatched,
-            harvested_per_m: h.tp as f64 / (e.sections as f64 * e.section_length),
+            harvested_per_m: h.tp as f64 / metres,
             undetected_eligible: undetected,
         });
     }
@@ -170,9 +192,11 @@ struct SectionResult {
     dropped: u64,
     targets: u64,
     grips: usize,
+    /// Seconds the arm's home took from the section's start to its end.
+    seconds: f64,
 }
 
-fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result<SectionResult> {
+fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed: u64) -> Result<SectionResult> {
     let run_up = 3.0;
     let (a, b) = (run_up, run_up + e.section_length);
     // Run until the arm's home has passed the section's end.
@@ -191,28 +215,33 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
         x_end + 4.0,
         a - cleared,
     ))?;
-    let sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
-    let p = &sim.profile;
-    let mount = Mount::of(p);
+    let mut sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
+    let (start_x, counts_per_metre) = (sim.profile.start_x, sim.profile.counts_per_metre);
+    let mount = Mount::of(&sim.profile);
     let modulus = 1u32 << 24;
     let rails = SimRails::new(cfg.arm.rails.clone());
+    let mut cfg = cfg.clone();
+    // Under regulation the vehicle starts at the top speed and follows the engine.
+    let mut vehicle = None;
+    let mut last_frame = frames;
+    if adaptive {
+        cfg.ground_speed.control = SpeedControl::Adaptive;
+        cfg.ground_speed.max_speed = speed;
+        cfg.ground_speed.validate()?;
+        vehicle = Some(SimVehicle::new(start_x, speed, cfg.ground_speed.accel, speed));
+        last_frame = (x_end / cfg.ground_speed.min_speed * e.fps).ceil() as usize + 1;
+    }
     let mut engine = Engine::new(
         cfg.clone(),
         crate::backend::Backend::Cpu,
         crate::sim::kinect_v2(),
         mount,
-        1.0 / p.counts_per_metre,
+        1.0 / counts_per_metre,
         modulus,
         rails,
     )?;
     engine.keep_history(true); // the entries and grips are matched against the truth
-    let spear_labels: HashSet<u16> = sim
-        .scene
-        .objects
-        .iter()
-        .filter(|o| o.class == ObjectClass::Spear)
-        .map(|o| o.label)
-        .collect();
+    let spear_labels = sim.spear_labels();
     let mut detector = match e.detector.as_str() {
         "truth" => None,
         other => Some(crate::detect::sim::SimDetector::new(other)?),
@@ -220,9 +249,25 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
     let cam = sim.depth_camera(0);
     let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, cam.calib.width, cam.calib.height)?;
     let mut skipped = Skipped::default();
-    for k in 0..frames {
+    // When the arm's home crosses the section's start and end.
+    let (mut t_a, mut t_b) = (None, None);
+    for k in 0..last_frame {
+        if let Some(v) = &vehicle {
+            if v.x > x_end {
+                break;
+            }
+            sim.drive(k, v.x)?;
+        }
         let t = k as f64 / e.fps;
-        let counts = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as i64;
+        let robot_x = sim.robot_x(k);
+        let home = robot_x - cfg.arm.camera_ahead;
+        if home >= a && t_a.is_none() {
+            t_a = Some(t);
+        }
+        if home >= b && t_b.is_none() {
+            t_b = Some(t);
+        }
+        let counts = ((robot_x - start_x) * counts_per_metre).round() as i64;
         let count = counts.rem_euclid(modulus as i64) as u32;
         // A dropped frame is counted by the engine; the run goes on.
         match detector.as_mut() {
@@ -250,8 +295,23 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
                 }
             }
         }
-        engine.tick_arm(t + 0.5 / e.fps, &mut |r: &mut SimRails, t| r.now = t)?;
+        let t_tick = t + 0.5 / e.fps;
+        engine.tick_arm(t_tick, &mut |r: &mut SimRails, t| r.now = t)?;
+        if let Some(v) = vehicle.as_mut() {
+            if let Some(c) = engine.ground_speed_command(t_tick) {
+                v.command(c)?;
+            }
+            v.advance(1.0 / e.fps);
+        }
     }
+    let seconds = match (t_a, t_b) {
+        (Some(ta), Some(tb)) if tb > ta => tb - ta,
+        _ => {
+            return Err(Error::Config(format!(
+                "eval harvest: the arm did not cross the section {a:.1}-{b:.1} m within {last_frame} frames"
+            )))
+        }
+    };
     // The truth: every spear of the row (entries and grips near the ends
     // may be a neighbour's); the section's are counted.
     let h_t = cfg.register.h_t;
@@ -307,6 +367,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
         dropped: engine.stats.dropped,
         targets: engine.arm.targets,
         grips: engine.arm.grips.len(),
+        seconds,
     })
 }
 
@@ -314,15 +375,29 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, seed: u64) -> Result
 /// (lines with markers) and the thesis' Table 5.4 (crosses); y from 0 to 1.
 pub fn plot(results: &[SpeedResult], path: &std::path::Path) -> Result<()> {
     use super::plot::{write_panels, Marker, Panel, Series};
-    let ours = |f: &dyn Fn(&SpeedResult) -> &Block, recall: bool| Series {
-        label: if recall { "RECALL" } else { "PRECISION" }.into(),
-        color: if recall { [200, 40, 40] } else { [40, 40, 200] },
+    // Constant speeds as lines; regulated runs as points at their mean speed.
+    let ours = |f: &dyn Fn(&SpeedResult) -> &Block, recall: bool, adaptive: bool| Series {
+        label: format!(
+            "{}{}",
+            if adaptive { "ADAPTIVE " } else { "" },
+            if recall { "RECALL" } else { "PRECISION" }
+        ),
+        color: match (adaptive, recall) {
+            (false, true) => [200, 40, 40],
+            (false, false) => [40, 40, 200],
+            (true, true) => [230, 130, 0],
+            (true, false) => [0, 150, 150],
+        },
         dashed: !recall,
         marker: Marker::Square,
-        no_line: false,
+        no_line: adaptive,
         points: results
             .iter()
-            .map(|r| (r.speed, if recall { f(r).recall } else { f(r).precision }))
+            .filter(|r| (r.control == "adaptive") == adaptive)
+            .map(|r| {
+                let x = if adaptive { r.mean_speed } else { r.speed };
+                (x, if recall { f(r).recall } else { f(r).precision })
+            })
             .collect(),
     };
     let thesis = |t: &[table_5_4::Row; 3], recall: bool| Series {
@@ -342,27 +417,53 @@ pub fn plot(results: &[SpeedResult], path: &std::path::Path) -> Result<()> {
             x_label: "SPEED M/S".into(),
             y_label: "RATIO".into(),
             y_max: Some(1.0),
-            series: vec![ours(f, true), ours(f, false), thesis(t, true), thesis(t, false)],
+            series: [
+                ours(f, true, false),
+                ours(f, false, false),
+                ours(f, true, true),
+                ours(f, false, true),
+                thesis(t, true),
+                thesis(t, false),
+            ]
+            .into_iter()
+            .filter(|s| !s.points.is_empty())
+            .collect(),
         })
         .collect();
     write_panels(path, &panels)
 }
 
 /// The figures the plot draws, ours and the thesis', one row per
-/// perspective, speed and source.
+/// perspective, run and source (`speed_m_s`: the constant speed, or the
+/// top speed of a regulated run).
 pub fn csv(results: &[SpeedResult]) -> String {
-    let mut s = String::from("perspective,speed_m_s,source,entries,tp,fp,fn,unmatched,precision,recall\n");
+    let mut s = String::from(
+        "perspective,speed_m_s,control,mean_speed_m_s,harvested_per_hour,source,entries,tp,fp,fn,unmatched,precision,recall\n",
+    );
     let picks: [fn(&SpeedResult) -> &Block; 3] = [|r| &r.all_detections, |r| &r.targets_only, |r| &r.harvests];
     for ((name, t), f) in table_5_4::PERSPECTIVES.iter().zip(picks) {
         for r in results {
             let b = f(r);
             s += &format!(
-                "{name},{},ours,{},{},{},{},{},{:.4},{:.4}\n",
-                r.speed, b.entries, b.tp, b.fp, b.fn_, b.unmatched, b.precision, b.recall
+                "{name},{},{},{:.4},{:.1},ours,{},{},{},{},{},{:.4},{:.4}\n",
+                r.speed,
+                r.control,
+                r.mean_speed,
+                r.harvested_per_hour,
+                b.entries,
+                b.tp,
+                b.fp,
+                b.fn_,
+                b.unmatched,
+                b.precision,
+                b.recall
             );
         }
         for row in t {
-            s += &format!("{name},{},thesis,{},,,,,{:.3},{:.3}\n", row.0, row.1, row.2, row.3);
+            s += &format!(
+                "{name},{},constant,{},,thesis,{},,,,,{:.3},{:.3}\n",
+                row.0, row.0, row.1, row.2, row.3
+            );
         }
     }
     s
@@ -385,6 +486,9 @@ mod tests {
         };
         let r = SpeedResult {
             speed: 0.5,
+            control: "constant",
+            mean_speed: 0.5,
+            harvested_per_hour: 3600.0,
             spears: 10,
             eligible: 4,
             all_detections: b(8, 2, 1),
@@ -404,10 +508,13 @@ mod tests {
         let csv = csv(&[r]);
         let lines: Vec<&str> = csv.lines().collect();
         assert_eq!(lines.len(), 1 + 3 * (1 + 3));
-        assert_eq!(lines[1], "All Detections,0.5,ours,11,8,2,1,0,0.8000,0.8889");
-        assert!(lines.contains(&"Harvests,0.5,ours,4,2,0,2,0,1.0000,0.5000"));
-        assert!(lines.contains(&"Targets Only,0.3,thesis,96,,,,,0.745,0.972"));
-        assert!(lines.contains(&"Harvests,0.7,thesis,86,,,,,0.905,0.226"));
+        assert_eq!(
+            lines[1],
+            "All Detections,0.5,constant,0.5000,3600.0,ours,11,8,2,1,0,0.8000,0.8889"
+        );
+        assert!(lines.contains(&"Harvests,0.5,constant,0.5000,3600.0,ours,4,2,0,2,0,1.0000,0.5000"));
+        assert!(lines.contains(&"Targets Only,0.3,constant,0.3,,thesis,96,,,,,0.745,0.972"));
+        assert!(lines.contains(&"Harvests,0.7,constant,0.7,,thesis,86,,,,,0.905,0.226"));
         assert_eq!(table_5_4::at(&table_5_4::HARVESTS, 0.5).map(|t| t.2), Some(0.957));
         assert!(table_5_4::at(&table_5_4::HARVESTS, 0.4).is_none());
     }
