@@ -2,6 +2,7 @@
 
 pub mod cp_filter;
 pub mod detector;
+pub mod failures;
 pub mod harvest;
 pub mod plane;
 pub mod plot;

@@ -31,12 +31,38 @@ pub fn observe(
     Ok((out.plane, out.spears))
 }
 
+/// [`observe`], and each cluster's pixels (indices into the organised
+/// cloud, by cluster id; a model's `cluster_id` picks its list), before the
+/// CP filter: what `eval failures` reads the truth's labels through.
+pub fn observe_traced(
+    cfg: &PerceiveConfig,
+    backend: &Backend,
+    cloud: &OrganisedCloud,
+    masked: &OrganisedCloud,
+) -> Result<(Option<[f64; 4]>, Vec<SpearObservation>, Vec<Vec<u32>>)> {
+    let mut out = FrameOutput::default();
+    let mut pixels = Vec::new();
+    observe_with(cfg, backend, cloud, masked, &mut out, Some(&mut pixels))?;
+    Ok((out.plane, out.spears, pixels))
+}
+
 fn observe_into(
     cfg: &PerceiveConfig,
     backend: &Backend,
     cloud: &OrganisedCloud,
     masked: &OrganisedCloud,
     out: &mut FrameOutput,
+) -> Result<()> {
+    observe_with(cfg, backend, cloud, masked, out, None)
+}
+
+fn observe_with(
+    cfg: &PerceiveConfig,
+    backend: &Backend,
+    cloud: &OrganisedCloud,
+    masked: &OrganisedCloud,
+    out: &mut FrameOutput,
+    pixels: Option<&mut Vec<Vec<u32>>>,
 ) -> Result<()> {
     *out = FrameOutput::default();
     // Sections 3.3.4-3.3.5: the soil plane.
@@ -46,12 +72,22 @@ fn observe_into(
     };
     out.plane = Some(plane);
     // The soil band, and the points below it (not spears), removed.
-    let (rest, _) = soil::remove_plane_cpu(plane, cfg.soil.band_below, cfg.soil.band_above, &masked.points);
-    let rest: Vec<Vec4> = rest.into_iter().filter(|p| height_above(&plane, *p) > 0.0).collect();
+    let (rest, idx) = soil::remove_plane_cpu(plane, cfg.soil.band_below, cfg.soil.band_above, &masked.points);
+    let (rest, idx): (Vec<Vec4>, Vec<u32>) = rest
+        .into_iter()
+        .zip(idx)
+        .filter(|(p, _)| height_above(&plane, *p) > 0.0)
+        .unzip();
     out.residual = rest.len();
     // Section 3.6: Euclidean clusters.
     let clusters = cluster::extract(backend, &cfg.cluster, &rest)?;
     out.clusters = clusters.len();
+    if let Some(px) = pixels {
+        *px = clusters
+            .iter()
+            .map(|c| c.iter().map(|&i| idx[i as usize]).collect())
+            .collect();
+    }
     // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per cluster.
     for (id, c) in clusters.iter().enumerate() {
         let kept = if cfg.no_cp_filter {
@@ -64,6 +100,17 @@ fn observe_into(
         }
     }
     Ok(())
+}
+
+/// One frame traced through the stages ([`StagedPipeline::run_traced`]).
+#[derive(Clone, Debug)]
+pub struct Traced {
+    pub plane: Option<[f64; 4]>,
+    pub spears: Vec<SpearObservation>,
+    /// Each cluster's pixels, by cluster id, before the CP filter.
+    pub clusters: Vec<Vec<u32>>,
+    /// Per pixel: a valid point the mask kept.
+    pub kept: Vec<bool>,
 }
 
 /// The staged path for one camera: its cloud stage and, on a GPU, the
@@ -102,6 +149,21 @@ impl StagedPipeline {
         let masked = self.masked(&cloud, mask)?;
         observe_into(&self.cfg, &self.backend, &cloud, &masked, &mut self.out)?;
         Ok(&self.out)
+    }
+
+    /// [`StagedPipeline::run`] traced: each cluster's pixels
+    /// ([`observe_traced`]) and which pixels the mask kept.
+    pub fn run_traced(&mut self, depth: &DepthFrame, mask: &BoxMask) -> Result<Traced> {
+        let cloud = self.cloud.run(depth)?;
+        mask.check(cloud.points.len())?;
+        let masked = self.masked(&cloud, mask)?;
+        let (plane, spears, clusters) = observe_traced(&self.cfg, &self.backend, &cloud, &masked)?;
+        Ok(Traced {
+            plane,
+            spears,
+            clusters,
+            kept: masked.points.iter().map(|p| p.w > 0.0).collect(),
+        })
     }
 
     /// The cloud with the points outside the mask removed, box tags in `w`.

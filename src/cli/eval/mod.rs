@@ -2,6 +2,7 @@
 
 pub mod cp_filter;
 pub mod detector;
+pub mod failures;
 pub mod harvest;
 pub mod plane;
 pub mod spears;
@@ -12,6 +13,8 @@ use super::Ctx;
 pub enum EvalCmd {
     /// Section 4.3.2.2: the detector's precision-recall over C_t and its maximum F1.
     Detector(detector::Args),
+    /// Section 5.6: Table 5.5's failure classes (CE1-3, SE1-4) per frame, from the truth.
+    Failures(failures::Args),
     /// Section 5.4.2: the field trial, Table 5.4's three perspectives per ground speed.
     Harvest(harvest::Args),
     /// Section 3.5.4: the dowel-grid experiment, before and after the CP filter (Table 3.2).
@@ -25,6 +28,7 @@ pub enum EvalCmd {
 pub fn run(what: EvalCmd, ctx: &Ctx) -> anyhow::Result<()> {
     match what {
         EvalCmd::Detector(a) => detector::run(a, ctx),
+        EvalCmd::Failures(a) => failures::run(a, ctx),
         EvalCmd::Harvest(a) => harvest::run(a, ctx),
         EvalCmd::CpFilter(a) => cp_filter::run(a, ctx),
         EvalCmd::Spears(a) => spears::run(a, ctx),
