@@ -195,7 +195,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let report = asparagus_vision::run::run(&cfg, &opts, &halt, &mut |p: &Progress| {
         if live {
             eprintln!(
-                "t {:6.1} s  {:5.1} fps (engine {:.1} ms a frame)  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}{}",
+                "t {:6.1} s  {:5.1} fps (engine {:.1} ms a frame)  dropped {}  skipped {}  confirmed {}  targets {}  harvested {}{}{}",
                 p.seconds,
                 p.frames as f64 / p.seconds,
                 p.engine_ms.median,
@@ -204,7 +204,8 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
                 p.confirmed,
                 p.targets,
                 p.harvested,
-                p.rss_mb.map(|m| format!("  rss {m:.0} MB")).unwrap_or_default()
+                p.rss_mb.map(|m| format!("  rss {m:.0} MB")).unwrap_or_default(),
+                p.speed_advice.map(|v| format!("  ground speed advice {v:.2} m/s")).unwrap_or_default()
             );
         }
     })?;

@@ -123,6 +123,9 @@ pub struct Progress {
     pub rss_mb: Option<f64>,
     /// The engine's own time per frame so far (perception, register, arm).
     pub engine_ms: Quantiles,
+    /// The ground speed the engine advises, m/s, under `[ground_speed]
+    /// control = "adaptive"` (a driver or a vehicle controller follows it).
+    pub speed_advice: Option<f64>,
 }
 
 /// The detector's boxes over the run.
@@ -470,6 +473,7 @@ fn frame_loop<M: MotionController>(l: Loop<'_, M>, counts: &mut Counts) -> Resul
                 harvested: engine.harvested(),
                 rss_mb: resident_mb().map(|m| m.0),
                 engine_ms: times.engine.quantiles(),
+                speed_advice: engine.ground_speed_command(t_arm),
             });
         }
     }
