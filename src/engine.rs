@@ -380,6 +380,9 @@ impl<M: MotionController> Engine<M> {
             &hidden,
             spears,
         );
+        let range = self.register.cfg.rate_range;
+        let seen = in_view(&self.calib, self.mount.tilt_deg, self.mount.height, robot_x, range);
+        self.register.in_view(&seen);
         Ok(())
     }
 
@@ -420,6 +423,30 @@ impl<M: MotionController> Engine<M> {
 pub fn camera_shift(tilt_deg: f64, travel: f64) -> [f32; 3] {
     let d = mount_rotation(tilt_deg).transpose() * DVec3::new(travel, 0.0, 0.0);
     [d.x as f32, d.y as f32, d.z as f32]
+}
+
+/// Is a world point in view of the camera at `robot_x` on a mount of
+/// `tilt_deg` and `height`: in front of it within `range` along the
+/// optical axis, and projecting (pinhole, no distortion) at least 5 px
+/// inside the image?
+pub fn in_view(
+    calib: &CameraCalibration,
+    tilt_deg: f64,
+    height: f64,
+    robot_x: f64,
+    range: f64,
+) -> impl Fn([f64; 3]) -> bool + '_ {
+    let rt = mount_rotation(tilt_deg).transpose();
+    let t = DVec3::new(robot_x, 0.0, height);
+    let (w, h) = (calib.width as f64, calib.height as f64);
+    move |b| {
+        let p = rt * (DVec3::from_array(b) - t);
+        if !(p.z > 0.0 && p.z <= range) {
+            return false;
+        }
+        let (u, v) = (calib.fx * p.x / p.z + calib.cx, calib.fy * p.y / p.z + calib.cy);
+        (5.0..w - 5.0).contains(&u) && (5.0..h - 5.0).contains(&v)
+    }
 }
 
 /// One frame's spears (camera frame) into the register at ground speed
@@ -498,5 +525,28 @@ mod tests {
             assert_eq!(stats.fragments, dropped, "ratio {ratio}");
             assert_eq!(stats.detections, entries as u64, "ratio {ratio}");
         }
+    }
+
+    #[test]
+    fn a_base_is_in_view_where_its_pixel_is() {
+        let c = crate::sim::kinect_v2();
+        let (tilt, height, x) = (30.0, 1.2, 4.0);
+        let r = mount_rotation(tilt);
+        // The world point a camera pixel sees at 1.3 m.
+        let world = |u: f64, v: f64| {
+            let p = DVec3::new((u - c.cx) / c.fx * 1.3, (v - c.cy) / c.fy * 1.3, 1.3);
+            (r * p + DVec3::new(x, 0.0, height)).to_array()
+        };
+        let seen = in_view(&c, tilt, height, x, 2.0);
+        let (w, h) = (c.width as f64, c.height as f64);
+        assert!(seen(world(w / 2.0, h / 2.0)));
+        assert!(seen(world(5.5, h / 2.0)) && !seen(world(4.5, h / 2.0)));
+        assert!(seen(world(w / 2.0, h - 5.5)) && !seen(world(w / 2.0, h - 4.5)));
+        assert!(!seen([x - 1.0, 0.0, 0.0]), "behind the camera");
+        // Another camera position, another view.
+        assert!(!in_view(&c, tilt, height, x + 3.0, 2.0)(world(w / 2.0, h / 2.0)));
+        // At 1.3 m: inside a 1.31 m range, not a 1.29 m one.
+        assert!(in_view(&c, tilt, height, x, 1.31)(world(w / 2.0, h / 2.0)));
+        assert!(!in_view(&c, tilt, height, x, 1.29)(world(w / 2.0, h / 2.0)));
     }
 }

@@ -277,7 +277,10 @@ fn eval_harvest_regulated_runs_on_the_constant_rows_and_slows_for_targets() {
     ];
     let a = json(&args);
     let (c, r) = (&a["speeds"][0], &a["speeds"][1]);
-    assert_eq!((c["control"].as_str(), r["control"].as_str()), (Some("constant"), Some("adaptive")));
+    assert_eq!(
+        (c["control"].as_str(), r["control"].as_str()),
+        (Some("constant"), Some("adaptive"))
+    );
     // The same spears: the regulated run takes the constant run's rows.
     assert_eq!(c["spears"], r["spears"], "{a}");
     assert_eq!(c["eligible"], r["eligible"], "{a}");
@@ -287,7 +290,10 @@ fn eval_harvest_regulated_runs_on_the_constant_rows_and_slows_for_targets() {
     assert!(v(r) < 0.65 && v(r) > 0.05, "it slowed down for its targets: {r}");
     let per_hour = |x: &serde_json::Value| x["harvested_per_hour"].as_f64().unwrap();
     let h = |x: &serde_json::Value| x["harvests"]["tp"].as_f64().unwrap();
-    assert!((per_hour(r) - h(r) * 3600.0 * v(r) / 3.0).abs() < 1e-6 * per_hour(r).max(1.0), "{r}");
+    assert!(
+        (per_hour(r) - h(r) * 3600.0 * v(r) / 3.0).abs() < 1e-6 * per_hour(r).max(1.0),
+        "{r}"
+    );
     assert!(h(r) >= h(c), "{a}");
     let (ok, _, err) = run(&["eval", "harvest", "--max-speed", "0.5"]);
     assert!(!ok && err.contains("--speed-control adaptive"), "{err}");
@@ -300,7 +306,11 @@ fn eval_failures_prints_the_seven_classes_beside_the_thesis() {
     let names: Vec<&str> = rows.iter().map(|r| r["class"].as_str().unwrap()).collect();
     assert_eq!(names, ["CE1", "CE2", "CE3", "SE1", "SE2", "SE3", "SE4", "Unknown"]);
     let counted: u64 = rows.iter().map(|r| r["count"].as_u64().unwrap()).sum();
-    assert_eq!(counted, a["missed"].as_u64().unwrap() + a["false_models"].as_u64().unwrap(), "{a}");
+    assert_eq!(
+        counted,
+        a["missed"].as_u64().unwrap() + a["false_models"].as_u64().unwrap(),
+        "{a}"
+    );
     assert!(counted > 0 && a["spears"].as_u64().unwrap() > 10, "{a}");
     let share: f64 = rows.iter().map(|r| r["share"].as_f64().unwrap()).sum();
     assert!((share - 100.0).abs() < 1e-6, "{a}");

@@ -54,6 +54,18 @@ pub struct RegisterConfig {
     /// partial box, a tip lost to the CP filter or the view's edge), so
     /// the mean sits under the true length and a high quantile does not.
     pub length_rule: LengthRule,
+    /// An entry is confirmed only while its detections are at least this
+    /// share of the frames its base was in view ([`Register::in_view`];
+    /// default 0.3, chosen on seeds 1-5: `docs/experiments.md`; 0: T_R
+    /// alone, the thesis). A spear is detected in most
+    /// frames it is in view; a clod's false box, a fragment or a stray base
+    /// in few.
+    pub min_rate: f64,
+    /// Only frames with the base within this range of the camera (along
+    /// its optical axis) count as in view for `min_rate`, metres (default
+    /// 2.0, an assumption: beyond it range noise and flying pixels break
+    /// a thin spear's cluster in many frames, `eval spears --max-range`).
+    pub rate_range: f64,
     /// The quantile of "quantile" (default 0.75, chosen on seeds 1-5:
     /// `docs/experiments.md`, "The harvest test's length rule").
     pub length_quantile: f64,
@@ -76,7 +88,15 @@ impl RegisterConfig {
         check::non_negative("register", "t_r_speed", self.t_r_speed)?;
         check::non_negative("register", "h_t", self.h_t)?;
         check::range("register", "fragment_ratio", self.fragment_ratio, 0.0, 1.0)?;
-        check::range("register", "length_quantile", self.length_quantile, 0.0, 1.0)
+        check::range("register", "length_quantile", self.length_quantile, 0.0, 1.0)?;
+        check::range("register", "min_rate", self.min_rate, 0.0, 1.0)?;
+        check::positive("register", "rate_range", self.rate_range)
+    }
+
+    /// Confirmed: more than `t_r` detections, and at least `min_rate` of
+    /// the frames in view.
+    pub fn confirmed(&self, detections: usize, seen: u32, t_r: usize) -> bool {
+        detections > t_r && detections as f64 >= self.min_rate * seen as f64
     }
 
     /// Is an entry with these measured lengths harvestable (none measured: not yet)?
@@ -106,6 +126,8 @@ impl Default for RegisterConfig {
             one_per_frame: true,
             merge: true,
             fragment_ratio: 0.5,
+            min_rate: 0.3,
+            rate_range: 2.0,
             length_rule: LengthRule::Quantile,
             length_quantile: 0.75,
         }
@@ -128,6 +150,8 @@ pub struct Entry {
     pub attainable: bool,
     /// The arm has gripped it (it stays until cropped, for the record).
     pub harvested: bool,
+    /// Frames its base was in the camera's view ([`Register::in_view`]).
+    pub seen: u32,
 }
 
 /// The register.
@@ -182,6 +206,18 @@ impl Register {
             ((t_r as f64 * v0 / v).round() as usize).clamp(1, t_r.max(1))
         } else {
             t_r
+        }
+    }
+
+    /// After a frame: each entry whose base `inside` says was in the
+    /// camera's view counts the frame, and confirmation is read again.
+    pub fn in_view(&mut self, inside: &dyn Fn([f64; 3]) -> bool) {
+        let t_r = self.t_r();
+        for e in &mut self.entries {
+            if inside(e.base) {
+                e.seen = e.seen.saturating_add(1);
+            }
+            e.confirmed = self.cfg.confirmed(e.points.len(), e.seen, t_r);
         }
     }
 
@@ -318,7 +354,8 @@ impl Register {
         let n = e.points.len() as f64;
         e.base = (e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n).to_array();
         e.harvestable = self.cfg.harvestable(&e.lengths);
-        e.confirmed = e.confirmed || g.confirmed || e.points.len() > t_r;
+        e.seen = e.seen.max(g.seen);
+        e.confirmed = self.cfg.confirmed(e.points.len(), e.seen, t_r);
         e.attainable = e.attainable && g.attainable;
         e.harvested = e.harvested || g.harvested;
         let into = e.id;
@@ -360,7 +397,7 @@ impl Register {
         let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
         e.base = m.to_array();
         e.harvestable = self.cfg.harvestable(&e.lengths);
-        e.confirmed = e.points.len() > t_r;
+        e.confirmed = self.cfg.confirmed(e.points.len(), e.seen, t_r);
         Detection::Secondary(e.id)
     }
 
@@ -375,9 +412,10 @@ impl Register {
             harvestable: self.cfg.harvestable(&lengths),
             lengths,
             base,
-            confirmed: 1 > self.t_r(),
+            confirmed: self.cfg.confirmed(1, 0, self.t_r()),
             attainable: true,
             harvested: false,
+            seen: 0,
         });
         Detection::Primary(id)
     }
@@ -665,5 +703,47 @@ mod tests {
         assert!(r.get(1).unwrap().harvestable);
         cfg.length_quantile = 1.5;
         assert!(cfg.validate().unwrap_err().to_string().contains("length_quantile"));
+    }
+
+    #[test]
+    fn an_entry_detected_in_few_of_its_frames_in_view_is_not_confirmed() {
+        let mut r = Register::new(RegisterConfig::default());
+        let at = |k: usize| [1.0 + 0.001 * k as f64, 0.0, 0.0];
+        // Eight frames in view, detected in four (more than T_R = 3): half of them.
+        for k in 0..8 {
+            if k % 2 == 0 {
+                r.detect_frame(&[(at(k), Some(0.25))]);
+            }
+            r.in_view(&|_| true);
+        }
+        let e = r.get(1).unwrap();
+        assert_eq!((e.points.len(), e.seen), (4, 8));
+        assert!(e.confirmed, "4 >= 0.5 x 8");
+        // One more frame in view without a detection: 4 < 4.5.
+        r.in_view(&|_| true);
+        assert!(!r.get(1).unwrap().confirmed);
+        // Out of view, frames do not count against it.
+        r.in_view(&|_| false);
+        assert_eq!(r.get(1).unwrap().seen, 9);
+        r.detect_frame(&[(at(9), Some(0.25))]);
+        assert!(r.get(1).unwrap().confirmed, "5 of 9");
+        // With min_rate 0 (the thesis) T_R alone decides.
+        let mut t = Register::new(RegisterConfig {
+            min_rate: 0.0,
+            ..Default::default()
+        });
+        for k in 0..4 {
+            t.detect_frame(&[(at(k), None)]);
+        }
+        for _ in 0..100 {
+            t.in_view(&|_| true);
+        }
+        assert!(t.get(1).unwrap().confirmed);
+        assert!(RegisterConfig {
+            min_rate: 1.1,
+            ..Default::default()
+        }
+        .validate()
+        .is_err());
     }
 }
