@@ -31,19 +31,25 @@ pub fn observe(
     Ok((out.plane, out.spears))
 }
 
-/// [`observe`], and each cluster's pixels (indices into the organised
-/// cloud, by cluster id; a model's `cluster_id` picks its list), before the
-/// CP filter: what `eval failures` reads the truth's labels through.
+/// [`observe`], with each cluster's pixels (indices into the organised
+/// cloud, by cluster id; a model's `cluster_id` picks its list) before the
+/// CP filter, and the pixels the mask kept: what `eval failures` reads
+/// the truth's labels through.
 pub fn observe_traced(
     cfg: &PerceiveConfig,
     backend: &Backend,
     cloud: &OrganisedCloud,
     masked: &OrganisedCloud,
-) -> Result<(Option<[f64; 4]>, Vec<SpearObservation>, Vec<Vec<u32>>)> {
+) -> Result<Traced> {
     let mut out = FrameOutput::default();
-    let mut pixels = Vec::new();
-    observe_with(cfg, backend, cloud, masked, &mut out, Some(&mut pixels))?;
-    Ok((out.plane, out.spears, pixels))
+    let mut clusters = Vec::new();
+    observe_with(cfg, backend, cloud, masked, &mut out, Some(&mut clusters))?;
+    Ok(Traced {
+        plane: out.plane,
+        spears: out.spears,
+        clusters,
+        kept: masked.points.iter().map(|p| p.w > 0.0).collect(),
+    })
 }
 
 fn observe_into(
@@ -157,13 +163,7 @@ impl StagedPipeline {
         let cloud = self.cloud.run(depth)?;
         mask.check(cloud.points.len())?;
         let masked = self.masked(&cloud, mask)?;
-        let (plane, spears, clusters) = observe_traced(&self.cfg, &self.backend, &cloud, &masked)?;
-        Ok(Traced {
-            plane,
-            spears,
-            clusters,
-            kept: masked.points.iter().map(|p| p.w > 0.0).collect(),
-        })
+        observe_traced(&self.cfg, &self.backend, &cloud, &masked)
     }
 
     /// The cloud with the points outside the mask removed, box tags in `w`.

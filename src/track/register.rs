@@ -707,7 +707,10 @@ mod tests {
 
     #[test]
     fn an_entry_detected_in_few_of_its_frames_in_view_is_not_confirmed() {
-        let mut r = Register::new(RegisterConfig::default());
+        let mut r = Register::new(RegisterConfig {
+            min_rate: 0.5,
+            ..Default::default()
+        });
         let at = |k: usize| [1.0 + 0.001 * k as f64, 0.0, 0.0];
         // Eight frames in view, detected in four (more than T_R = 3): half of them.
         for k in 0..8 {
