@@ -136,8 +136,9 @@ pub struct CloudStage {
 }
 
 enum CloudImpl {
-    /// The points, and the valid ones as columns.
-    Cpu(Vec<glam::Vec4>, crate::columns::ValidColumns),
+    /// The points, the valid ones as columns, and whether the last frame
+    /// wrote the points (`run_in_place_columns` writes the columns alone).
+    Cpu(Vec<glam::Vec4>, crate::columns::ValidColumns, bool),
     Gpu {
         ctx: Arc<GpuContext>,
         kernel: Box<gpu::depth_to_points::DepthToPoints>,
@@ -156,6 +157,7 @@ impl CloudStage {
             Backend::Cpu => CloudImpl::Cpu(
                 vec![glam::Vec4::ZERO; rays.rays.len()],
                 crate::columns::ValidColumns::with_capacity(rays.rays.len()),
+                false,
             ),
             Backend::Gpu(ctx) => {
                 let kernel = gpu::depth_to_points::DepthToPoints::new(ctx)?;
@@ -191,8 +193,10 @@ impl CloudStage {
     pub fn run(&mut self, frame: &DepthFrame) -> Result<OrganisedCloud> {
         self.check(frame)?;
         let points = match &mut self.imp {
-            CloudImpl::Cpu(out, cols) => {
+            CloudImpl::Cpu(out, cols, fresh) => {
+                *fresh = false;
                 cpu::depth_to_points::depth_to_points_columns(&self.params, &frame.data, &self.rays.rays, out, cols)?;
+                *fresh = true;
                 out.clone()
             }
             CloudImpl::Gpu { ctx, kernel, bufs } => kernel.run(ctx, bufs, &self.params, &frame.data)?,
@@ -204,11 +208,12 @@ impl CloudStage {
         })
     }
 
-    /// The CPU backend's cloud of the last frame (`None` on the GPU backend).
+    /// The CPU backend's cloud of the last frame (`None` on the GPU
+    /// backend, and where the last frame made its valid columns alone).
     pub fn cpu_points(&self) -> Option<&[glam::Vec4]> {
         match &self.imp {
-            CloudImpl::Cpu(p, _) => Some(p),
-            CloudImpl::Gpu { .. } => None,
+            CloudImpl::Cpu(p, _, true) => Some(p),
+            _ => None,
         }
     }
 
@@ -216,7 +221,7 @@ impl CloudStage {
     /// columns (`None` on the GPU backend).
     pub fn cpu_valid(&self) -> Option<crate::columns::Columns<'_>> {
         match &self.imp {
-            CloudImpl::Cpu(_, c) => Some(c.view()),
+            CloudImpl::Cpu(_, c, _) => Some(c.view()),
             CloudImpl::Gpu { .. } => None,
         }
     }
@@ -224,10 +229,29 @@ impl CloudStage {
     /// Convert one frame and leave the result where the backend keeps it
     /// (for benchmarks and later stages): no readback, no allocation.
     pub fn run_in_place(&mut self, frame: &DepthFrame) -> Result<()> {
+        self.run_in_place_with(frame, true)
+    }
+
+    /// [`Self::run_in_place`]; on the CPU backend without `points`, only
+    /// the valid columns are made ([`Self::cpu_points`] is then `None`).
+    pub fn run_in_place_with(&mut self, frame: &DepthFrame, points: bool) -> Result<()> {
         self.check(frame)?;
         match &mut self.imp {
-            CloudImpl::Cpu(out, cols) => {
-                cpu::depth_to_points::depth_to_points_columns(&self.params, &frame.data, &self.rays.rays, out, cols)
+            CloudImpl::Cpu(out, cols, fresh) => {
+                *fresh = false;
+                if points {
+                    cpu::depth_to_points::depth_to_points_columns(
+                        &self.params,
+                        &frame.data,
+                        &self.rays.rays,
+                        out,
+                        cols,
+                    )?;
+                } else {
+                    cpu::depth_to_points::depth_to_columns(&self.params, &frame.data, &self.rays.rays, cols)?;
+                }
+                *fresh = points;
+                Ok(())
             }
             CloudImpl::Gpu { ctx, kernel, bufs } => {
                 bufs.write_depth(ctx, &frame.data)?;

@@ -12,6 +12,7 @@ use asparagus_vision::perceive::cpu::FramePipeline;
 use asparagus_vision::perceive::staged::observe;
 use asparagus_vision::perceive::PerceiveConfig;
 use asparagus_vision::sim::{self, Profile, Simulator, TofConfig};
+use asparagus_vision::soil::PlaneMethod;
 use asparagus_vision::{Backend, CloudStage};
 
 fn reference(
@@ -46,11 +47,18 @@ fn frame_pipeline_equals_the_stage_by_stage_reference() {
     let rgb_of = asparagus_vision::cpu::mask_warp::rgb_table(&simu.homography, calib.width, calib.height).unwrap();
     let mut det = asparagus_vision::detect::sim::SimDetector::new("perfect").unwrap();
     let spears: HashSet<u16> = simu.spear_labels();
-    for no_cp_filter in [false, true] {
-        let cfg = PerceiveConfig {
+    // MHM reads the organised cloud, RANSAC its valid columns alone (the
+    // cloud is then not written): each on each kind of mask in turn.
+    for (no_cp_filter, method) in [
+        (false, PlaneMethod::Ransac),
+        (true, PlaneMethod::Ransac),
+        (false, PlaneMethod::Mhm),
+    ] {
+        let mut cfg = PerceiveConfig {
             no_cp_filter,
             ..Default::default()
         };
+        cfg.soil.method = method;
         let mut pipe = FramePipeline::new(&calib, &Default::default(), cfg.clone()).unwrap();
         let mut stage = CloudStage::new(&Backend::Cpu, &calib, &Default::default()).unwrap();
         let (mut total, mut frames_with_spears) = (0, 0);

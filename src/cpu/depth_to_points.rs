@@ -88,7 +88,7 @@ fn lanes4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> (glam::
 pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &mut [Vec4]) -> Result<()> {
     check(params, depth, rays, points)?;
     chunks(depth, rays, points).for_each(|((out, d), r)| {
-        run_pixels(params, d, r, out, None);
+        run_pixels(params, d, r, Some(out), None);
     });
     Ok(())
 }
@@ -105,7 +105,34 @@ pub fn depth_to_points_columns(
 ) -> Result<()> {
     check(params, depth, rays, points)?;
     cols.fill_runs(points.len(), chunks(depth, rays, points), |((out, d), r), mut run| {
-        run_pixels(params, d, r, out, Some(&mut run))
+        run_pixels(params, d, r, Some(out), Some(&mut run))
+    });
+    Ok(())
+}
+
+/// The valid points into `cols` alone, as [`depth_to_points_columns`]
+/// writes them, without the organised cloud: the CPU frame with RANSAC
+/// reads nothing else, and the cloud's write is a third of the stage's
+/// memory traffic.
+pub fn depth_to_columns(
+    params: &DepthToPointsParams,
+    depth: &[u16],
+    rays: &[Vec4],
+    cols: &mut ValidColumns,
+) -> Result<()> {
+    let n = params.width as usize * params.height as usize;
+    if depth.len() != n || rays.len() != n {
+        return Err(Error::Frame(format!(
+            "depth_to_points: {}x{} needs {n} depth samples and rays; got {} and {}",
+            params.width,
+            params.height,
+            depth.len(),
+            rays.len()
+        )));
+    }
+    const C: usize = crate::compact::CHUNK;
+    cols.fill_runs(n, depth.par_chunks(C).zip(rays.par_chunks(C)), |(d, r), mut run| {
+        run_pixels(params, d, r, None, Some(&mut run))
     });
     Ok(())
 }
@@ -141,40 +168,43 @@ fn chunks<'a>(
 }
 
 /// One run of pixels, four at a time; returns how many are valid. With
-/// `cols`, each pixel's point is also written at the run's next free slot,
-/// which advances past a valid one only (no branch per pixel).
+/// `out`, each pixel's point is written there; with `cols`, also at the
+/// run's next free slot, which advances past a valid one only (no branch
+/// per pixel).
 fn run_pixels(
     params: &DepthToPointsParams,
     d: &[u16],
     r: &[Vec4],
-    out: &mut [Vec4],
+    mut out: Option<&mut [Vec4]>,
     mut cols: Option<&mut Run<'_>>,
 ) -> usize {
-    let full = out.len() / 4 * 4;
+    let full = d.len() / 4 * 4;
     let mut valid = 0;
-    for (q, ((o, d), r)) in out[..full]
-        .chunks_exact_mut(4)
-        .zip(d.chunks_exact(4))
-        .zip(r.chunks_exact(4))
-        .enumerate()
-    {
+    for (q, (d, r)) in d[..full].chunks_exact(4).zip(r.chunks_exact(4)).enumerate() {
         let (l, bits) = lanes4(params, [d[0], d[1], d[2], d[3]], [r[0], r[1], r[2], r[3]]);
-        let t = l.transpose();
-        let p = [t.x_axis, t.y_axis, t.z_axis, t.w_axis];
-        o.copy_from_slice(&p);
+        let p = || {
+            let t = l.transpose();
+            [t.x_axis, t.y_axis, t.z_axis, t.w_axis]
+        };
+        if let Some(o) = out.as_deref_mut() {
+            o[4 * q..4 * q + 4].copy_from_slice(&p());
+        }
         match cols.as_deref_mut() {
             // All four valid (most of a frame): their lanes as they are.
             Some(c) if bits == 0b1111 => valid = c.put4(valid, [l.x_axis, l.y_axis, l.z_axis], 4 * q),
-            Some(c) => valid = c.put_valid(valid, &p, 4 * q),
+            Some(c) => valid = c.put_valid(valid, &p(), 4 * q),
             None => valid += bits.count_ones() as usize,
         }
     }
-    for (j, ((o, &d), &r)) in out[full..].iter_mut().zip(&d[full..]).zip(&r[full..]).enumerate() {
-        *o = point(params, d, r);
-        if let Some(c) = cols.as_deref_mut() {
-            c.put(valid, *o, full + j);
+    for (j, (&d, &r)) in d.iter().zip(r).enumerate().skip(full) {
+        let p = point(params, d, r);
+        if let Some(o) = out.as_deref_mut() {
+            o[j] = p;
         }
-        valid += columns::valid(*o) as usize;
+        if let Some(c) = cols.as_deref_mut() {
+            c.put(valid, p, j);
+        }
+        valid += columns::valid(p) as usize;
     }
     valid
 }
@@ -287,21 +317,26 @@ mod tests {
             (depth[i], ray[i].x) = (1000 + i as u16 % 7, 0.0);
         }
         let mut out = vec![Vec4::ZERO; n];
-        let mut cols = ValidColumns::default();
+        let (mut cols, mut alone) = (ValidColumns::default(), ValidColumns::default());
         // Twice: the second frame's columns overwrite the first's.
         for d in [vec![1100u16; n], depth] {
             depth_to_points_columns(&prm, &d, &ray, &mut out, &mut cols).unwrap();
+            // The columns made without the cloud are the same.
+            depth_to_columns(&prm, &d, &ray, &mut alone).unwrap();
             let mut want = ValidColumns::default();
             want.fill(&out);
-            let (got, want) = (cols.view(), want.view());
-            assert_eq!(got.len(), want.len());
-            assert!(got.len() > n / 4 && got.len() < n, "{} of {n}", got.len());
-            for i in 0..want.len() {
-                assert_eq!(got.point(i), want.point(i), "valid point {i}");
-            }
-            for r in 0..want.runs() {
-                assert_eq!(got.run(r).3, want.run(r).3, "the cloud indices of run {r}");
+            let want = want.view();
+            for got in [cols.view(), alone.view()] {
+                assert_eq!(got.len(), want.len());
+                assert!(got.len() > n / 4 && got.len() < n, "{} of {n}", got.len());
+                for i in 0..want.len() {
+                    assert_eq!(got.point(i), want.point(i), "valid point {i}");
+                }
+                for r in 0..want.runs() {
+                    assert_eq!(got.run(r).3, want.run(r).3, "the cloud indices of run {r}");
+                }
             }
         }
+        assert!(depth_to_columns(&prm, &vec![1000u16; n - 1], &ray, &mut alone).is_err());
     }
 }

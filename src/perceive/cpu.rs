@@ -122,8 +122,11 @@ impl FramePipeline {
         self.out.spears.clear();
         (self.out.residual, self.out.clusters) = (0, 0);
         self.out.ms = StageTimes::default();
-        // Section 3.2: depth image → organised cloud (camera frame, metres).
-        self.cloud.run_in_place(depth)?;
+        // Section 3.2: depth image → organised cloud (camera frame, metres);
+        // RANSAC and the residual pass read only its valid points' columns,
+        // MHM and the truth's labels the organised cloud.
+        let organised = self.cfg.soil.method == PlaneMethod::Mhm || matches!(mask, BoxMask::Labels { .. });
+        self.cloud.run_in_place_with(depth, organised)?;
         let t1 = lap(&mut self.out.ms.cloud, t);
         // Sections 3.3.4-3.3.5: the soil plane.
         self.out.plane = self.soil_plane()?;
@@ -188,8 +191,7 @@ impl FramePipeline {
             mode: 1,
             n_points: 0,
         };
-        let points = self.cloud.cpu_points().unwrap_or(&[]);
-        let n = points.len();
+        let n = self.cloud.size().0 as usize * self.cloud.size().1 as usize;
         mask.check(n)?;
         let boxes = match mask {
             BoxMask::Boxes {
