@@ -40,10 +40,12 @@ struct SpearOut {
     length: f32,
     z_height: f32,
     n_points: u32,
+    /// 1: a model; 2: a fragment's (lowest point above max_base_height); 0: none.
     valid: u32,
     /// Non-empty bands (the entries of `widths` that hold a width).
     n_widths: u32,
-    _pad0: u32,
+    /// Height of the lowest point above the soil.
+    bottom: f32,
     _pad1: u32,
     _pad2: u32,
     widths: array<vec4<f32>, 4>,
@@ -115,7 +117,9 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     reduce(l, 0u);
     let total = red[0].x;
     workgroupBarrier();
-    let valid = total > 0.0 && ext.y > ext.x && ext.x <= params.max_base_height;
+    // Fragments are modelled too, and flagged: the CPU joins each to the
+    // spear it continues or drops it.
+    let valid = total > 0.0 && ext.y > ext.x;
     // Band centroids: sums (x, y, z, count) per band.
     for (var b = 0u; b < nb; b = b + 1u) {
         var s = vec4<f32>(0.0);
@@ -184,7 +188,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     var out: SpearOut;
     out.valid = 0u;
     out.n_widths = 0u;
-    out._pad0 = 0u;
+    out.bottom = ext.x;
     out._pad1 = 0u;
     out._pad2 = 0u;
     out.n_points = u32(total);
@@ -281,7 +285,7 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     out.top = vec4<f32>(top, 1.0);
     out.length = len;
     out.z_height = ext.y;
-    out.valid = 1u;
+    out.valid = select(1u, 2u, ext.x > params.max_base_height);
     out.n_widths = m;
     spears[c] = out;
 }

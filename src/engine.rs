@@ -507,6 +507,7 @@ mod tests {
             widths: Default::default(),
             n_points: 50,
             cluster_id: 0,
+            bottom: 0.0,
         }
     }
 

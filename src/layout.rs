@@ -167,17 +167,20 @@ pub struct SpearOut {
     pub length: f32,
     pub z_height: f32,
     pub n_points: u32,
-    /// 1 for a model, 0 for a rejected fragment or an empty cluster.
+    /// 1 for a model, 2 for a fragment's (its lowest point is higher than
+    /// `max_base_height` above the soil: `spear::stack` joins it to the
+    /// spear below it or drops it), 0 for a flat or empty cluster.
     pub valid: u32,
     /// Non-empty bands: the first `n_widths` entries of `widths` hold widths.
     pub n_widths: u32,
-    pub _pad0: u32,
+    /// Height of the cluster's lowest point above the soil plane.
+    pub bottom: f32,
     pub _pad1: u32,
     pub _pad2: u32,
     /// Band widths, bottom to top (non-empty bands only).
     pub widths: [f32; 16],
 }
-shader_struct!(SpearOut in "spear_model" { base, top, length, z_height, n_points, valid, n_widths, _pad0, _pad1, _pad2, widths });
+shader_struct!(SpearOut in "spear_model" { base, top, length, z_height, n_points, valid, n_widths, bottom, _pad1, _pad2, widths });
 
 /// Uniform of `plane_solve` (keep in sync with `shaders/plane_solve.wgsl`).
 #[repr(C)]

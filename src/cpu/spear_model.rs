@@ -73,7 +73,7 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
         |a, b| a + b,
     )
     .x;
-    let valid = total > 0.0 && hi > lo && lo <= params.max_base_height;
+    let valid = total > 0.0 && hi > lo;
     let band_of = |h: f32| {
         let step = (hi - lo) / params.n_bands as f32;
         (((h - lo) / step) as u32).min(params.n_bands - 1) as usize
@@ -133,6 +133,7 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
     }
     let mut out = SpearOut {
         n_points: total as u32,
+        bottom: lo,
         ..Default::default()
     };
     if !valid {
@@ -198,7 +199,7 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
     out.top = top.extend(1.0).to_array();
     out.length = len;
     out.z_height = hi;
-    out.valid = 1;
+    out.valid = if lo > params.max_base_height { 2 } else { 1 };
     out.n_widths = pts.len() as u32;
     out
 }

@@ -362,6 +362,7 @@ mod tests {
             widths: Widths::default(),
             n_points: 10,
             cluster_id,
+            bottom: 0.0,
         }
     }
 

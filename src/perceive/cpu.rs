@@ -345,6 +345,7 @@ impl FramePipeline {
             })
             .collect_into_vec(&mut self.models);
         self.out.spears.extend(self.models.drain(..).flatten());
+        crate::spear::stack_fragments(&cfg.model, &mut self.out.spears);
     }
 }
 

@@ -858,9 +858,11 @@ impl GpuFramePipeline {
                 widths: Widths::from_slice(&widths[..nw]),
                 n_points: s.n_points as usize,
                 cluster_id: rank,
+                bottom: s.bottom as f64,
             });
         }
         self.order = order;
+        crate::spear::stack_fragments(&self.cfg.model, &mut self.out.spears);
         Ok(())
     }
 }

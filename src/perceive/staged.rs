@@ -12,7 +12,7 @@ use crate::error::Result;
 use crate::frame::{DepthFrame, OrganisedCloud};
 use crate::layout::{MaskWarpParams, ResidualParams};
 use crate::mask::{tag_shifted, truth_label_mask, BoxMask};
-use crate::spear::{cp_filter, height_above, spear_model, SpearObservation};
+use crate::spear::{cp_filter, height_above, spear_model_with, stack_fragments, SpearObservation, SpearScratch};
 use crate::{cluster, cpu, gpu, soil};
 
 /// One frame's soil plane and spears (camera frame): the plane is fitted on
@@ -101,10 +101,11 @@ fn observe_with(
         } else {
             cp_filter(&cfg.cp_filter, plane, &rest, c)
         };
-        if let Some(m) = spear_model(&cfg.model, plane, &rest, &kept, id) {
+        if let Some(m) = spear_model_with(&cfg.model, plane, &rest, &kept, id, &mut SpearScratch::default()) {
             out.spears.push(m);
         }
     }
+    stack_fragments(&cfg.model, &mut out.spears);
     Ok(())
 }
 

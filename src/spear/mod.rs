@@ -15,10 +15,12 @@ use serde::Serialize;
 
 pub mod cp_filter;
 pub mod model;
+pub mod stack;
 pub mod top_view;
 
 pub use cp_filter::{cp_filter, cp_filter_with, CpFilterConfig};
 pub use model::{median_width, spear_model, spear_model_with, SpearModelConfig};
+pub use stack::stack_fragments;
 pub use top_view::{TopView, TopViewConfig};
 
 /// One modelled spear, in the depth camera's frame (metres).
@@ -35,6 +37,10 @@ pub struct SpearObservation {
     pub widths: Widths,
     pub n_points: usize,
     pub cluster_id: usize,
+    /// Height of the lowest modelled point above the soil plane: above
+    /// `max_base_height`, a fragment ([`stack`] joins it to the spear it
+    /// continues or drops it).
+    pub bottom: f64,
 }
 
 /// Height of `p` above `plane` in f64 (the reference's test of "above the soil").

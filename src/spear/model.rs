@@ -19,7 +19,8 @@ pub struct SpearModelConfig {
     /// (default 8; 16 bands is the GPU kernel's limit).
     pub planes: usize,
     /// Clusters whose lowest point is higher than this above the soil are
-    /// fragments and are rejected (the thesis' SE2 remedy, line ~8460), metres (default 0.05).
+    /// fragments: joined to the spear they continue (`stack_gap`), else
+    /// rejected (the thesis' SE2 remedy, line ~8470), metres (default 0.05).
     pub max_base_height: f32,
     /// Move band centroids from the visible front surface to the axis by
     /// pi/4 of half the cluster's median band width (default true; false:
@@ -39,6 +40,15 @@ pub struct SpearModelConfig {
     /// Range sigma of one point at 1 m, growing as z^1.5, for the prior's
     /// centroid variance, metres (default 0.004).
     pub range_sigma_1m: f32,
+    /// A fragment (or a model) whose lowest point is at most this far above
+    /// the top of a spear below it, and whose axis passes that top within
+    /// `stack_offset`, continues that spear: an occluder hid a band of it.
+    /// Metres (default 0.08, chosen on seeds 1-5: `docs/experiments.md`,
+    /// "Broken spears"; 0: fragments are dropped, as the thesis).
+    pub stack_gap: f32,
+    /// How far a stacked piece's axis may pass the top of the spear below,
+    /// across the soil normal, metres (default 0.03).
+    pub stack_offset: f32,
 }
 
 impl Default for SpearModelConfig {
@@ -51,6 +61,8 @@ impl Default for SpearModelConfig {
             max_lean_deg: 30.0,
             lean_prior_deg: 7.0,
             range_sigma_1m: 0.004,
+            stack_gap: 0.08,
+            stack_offset: 0.03,
         }
     }
 }
@@ -64,7 +76,15 @@ impl SpearModelConfig {
         check::range(S, "base_fit_bands", self.base_fit_bands, 2, MAX_BANDS)?;
         check::range(S, "max_lean_deg", self.max_lean_deg, 0.0, 90.0)?;
         check::range(S, "lean_prior_deg", self.lean_prior_deg, 0.0, 180.0)?;
-        check::non_negative(S, "range_sigma_1m", self.range_sigma_1m)
+        check::non_negative(S, "range_sigma_1m", self.range_sigma_1m)?;
+        check::range(S, "stack_gap", self.stack_gap, 0.0, 1.0)?;
+        check::range(S, "stack_offset", self.stack_offset, 0.0, 0.2)
+    }
+
+    /// A model of a cluster whose lowest point lies higher above the soil
+    /// than `max_base_height` (the thesis' SE2 remedy, line ~8470).
+    pub fn is_fragment(&self, m: &SpearObservation) -> bool {
+        m.bottom > self.max_base_height as f64
     }
 
     /// The `spear_model` kernel's uniform for `n_clusters` clusters of
@@ -118,9 +138,12 @@ pub fn spear_model(
     cluster_id: usize,
 ) -> Option<SpearObservation> {
     spear_model_with(cfg, plane, points, cluster, cluster_id, &mut SpearScratch::default())
+        .filter(|m| !cfg.is_fragment(m))
 }
 
-/// [`spear_model`] with reusable scratch (allocation-free).
+/// [`spear_model`] with reusable scratch (allocation-free), fragments
+/// included ([`SpearModelConfig::is_fragment`]: the frame joins each to the
+/// spear below it or drops it, `spear::stack`).
 pub fn spear_model_with(
     cfg: &SpearModelConfig,
     plane: [f64; 4],
@@ -131,9 +154,6 @@ pub fn spear_model_with(
 ) -> Option<SpearObservation> {
     let bands = cfg.planes.saturating_sub(1).clamp(1, MAX_BANDS);
     let (lo, hi) = scratch.bands_of(&plane, points, cluster, bands)?;
-    if lo > cfg.max_base_height as f64 {
-        return None;
-    }
     let n = DVec3::new(plane[0], plane[1], plane[2]);
     let mut sums = [(DVec3::ZERO, 0usize); MAX_BANDS];
     for (k, &i) in cluster.iter().enumerate() {
@@ -225,6 +245,7 @@ pub fn spear_model_with(
         widths,
         n_points: cluster.len(),
         cluster_id,
+        bottom: lo,
     })
 }
 
