@@ -5,8 +5,8 @@
 //! otherwise it is a secondary detection of the nearest entry and joins its
 //! point and length lists (a frame's detections are associated together,
 //! at most one per entry: [`Register::detect_frame`]). The base point is the mean of the point list;
-//! harvestable when the mean length reaches h_t (the thesis; by default a
-//! high quantile of the lengths, [`RegisterConfig::length_rule`]; of the lengths
+//! harvestable when the mean length reaches h_t (the thesis; by default
+//! the median of the lengths, [`RegisterConfig::length_rule`]; of the lengths
 //! measured: a spear whose top may be hidden is a sighting whose base counts
 //! and whose length does not, [`Register::sighting`]); confirmed when the entry
 //! has more than T_R detections (T_R shrinking with ground speed:
@@ -52,7 +52,7 @@ pub struct RegisterConfig {
     /// (default: the `length_quantile` quantile) or "mean" (the thesis).
     /// A length is cut short far more often than it is stretched (a
     /// partial box, a tip lost to the CP filter or the view's edge), so
-    /// the mean sits under the true length and a high quantile does not.
+    /// the mean sits under the true length and the median does not.
     pub length_rule: LengthRule,
     /// An entry is confirmed only while its detections are at least this
     /// share of the frames its base was in view ([`Register::in_view`];
@@ -66,8 +66,10 @@ pub struct RegisterConfig {
     /// 2.0, an assumption: beyond it range noise and flying pixels break
     /// a thin spear's cluster in many frames, `eval spears --max-range`).
     pub rate_range: f64,
-    /// The quantile of "quantile" (default 0.75, chosen on seeds 1-5:
-    /// `docs/experiments.md`, "The harvest test's length rule").
+    /// The quantile of "quantile" (default 0.5, the median, chosen on
+    /// seeds 1-5 with broken spears joined, `[model] stack_gap`:
+    /// `docs/experiments.md`, "The harvest test's length rule" and
+    /// "Broken spears").
     pub length_quantile: f64,
 }
 
@@ -129,7 +131,7 @@ impl Default for RegisterConfig {
             min_rate: 0.3,
             rate_range: 2.0,
             length_rule: LengthRule::Quantile,
-            length_quantile: 0.75,
+            length_quantile: 0.5,
         }
     }
 }
@@ -675,7 +677,10 @@ mod tests {
 
     #[test]
     fn a_high_quantile_reads_through_lengths_cut_short() {
-        let mut cfg = RegisterConfig::default();
+        let mut cfg = RegisterConfig {
+            length_quantile: 0.75,
+            ..Default::default()
+        };
         // Eight sightings of a 0.25 m spear, four of them cut short (a partial box).
         let lengths = [0.10, 0.12, 0.15, 0.25, 0.18, 0.251, 0.249, 0.25];
         // Sorted: .10 .12 .15 .18 .249 .25 .25 .251; the 0.75 quantile is index round(5.25) = 5.
