@@ -137,7 +137,7 @@ pub struct CloudStage {
 
 enum CloudImpl {
     /// The points, the valid ones as columns, and whether the last frame
-    /// wrote the points (`run_in_place_columns` writes the columns alone).
+    /// wrote the points (`run_in_place_with` without them writes the columns alone).
     Cpu(Vec<glam::Vec4>, crate::columns::ValidColumns, bool),
     Gpu {
         ctx: Arc<GpuContext>,

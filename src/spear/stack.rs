@@ -159,6 +159,15 @@ mod tests {
         };
         stack_fragments(&thesis, &mut v);
         assert_eq!((v.len(), v[0].z_height), (1, 0.04));
+        for (gap, offset) in [(-0.01, 0.03), (1.01, 0.03), (0.08, -0.01), (0.08, 0.21)] {
+            let bad = SpearModelConfig {
+                stack_gap: gap,
+                stack_offset: offset,
+                ..Default::default()
+            };
+            assert!(bad.validate().is_err(), "{gap} {offset}");
+        }
+        assert!(thesis.validate().is_ok());
     }
 
     /// The axis must pass the top below within stack_offset: a piece 2.9 cm
