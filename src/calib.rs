@@ -173,6 +173,13 @@ impl CameraCalibration {
         Ok(())
     }
 
+    /// Pixel (u, v) of a camera-frame point in front of the camera
+    /// (`z` > 0; the caller checks): Brown-Conrady, then the intrinsics.
+    pub fn pixel_of(&self, p: [f64; 3]) -> (f64, f64) {
+        let (xd, yd) = self.distortion.distort(p[0] / p[2], p[1] / p[2]);
+        (self.fx * xd + self.cx, self.fy * yd + self.cy)
+    }
+
     /// The per-pixel ray table: `(x/z, y/z, 1, valid)` for every pixel,
     /// row-major. Pixels whose distortion cannot be inverted get `valid = 0`.
     pub fn ray_table(&self) -> RayTable {

@@ -86,7 +86,7 @@ fn lanes4(params: &DepthToPointsParams, d: [u16; 4], rays: [Vec4; 4]) -> (glam::
 
 /// The whole frame. Errors when the slices do not match `params`' size.
 pub fn depth_to_points(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &mut [Vec4]) -> Result<()> {
-    check(params, depth, rays, points)?;
+    check(params, depth, rays, Some(points))?;
     chunks(depth, rays, points).for_each(|((out, d), r)| {
         run_pixels(params, d, r, Some(out), None);
     });
@@ -103,7 +103,7 @@ pub fn depth_to_points_columns(
     points: &mut [Vec4],
     cols: &mut ValidColumns,
 ) -> Result<()> {
-    check(params, depth, rays, points)?;
+    check(params, depth, rays, Some(points))?;
     cols.fill_runs(points.len(), chunks(depth, rays, points), |((out, d), r), mut run| {
         run_pixels(params, d, r, Some(out), Some(&mut run))
     });
@@ -112,24 +112,14 @@ pub fn depth_to_points_columns(
 
 /// The valid points into `cols` alone, as [`depth_to_points_columns`]
 /// writes them, without the organised cloud: the CPU frame with RANSAC
-/// reads nothing else, and the cloud's write is a third of the stage's
-/// memory traffic.
+/// reads nothing else.
 pub fn depth_to_columns(
     params: &DepthToPointsParams,
     depth: &[u16],
     rays: &[Vec4],
     cols: &mut ValidColumns,
 ) -> Result<()> {
-    let n = params.width as usize * params.height as usize;
-    if depth.len() != n || rays.len() != n {
-        return Err(Error::Frame(format!(
-            "depth_to_points: {}x{} needs {n} depth samples and rays; got {} and {}",
-            params.width,
-            params.height,
-            depth.len(),
-            rays.len()
-        )));
-    }
+    let n = check(params, depth, rays, None)?;
     const C: usize = crate::compact::CHUNK;
     cols.fill_runs(n, depth.par_chunks(C).zip(rays.par_chunks(C)), |(d, r), mut run| {
         run_pixels(params, d, r, None, Some(&mut run))
@@ -137,19 +127,21 @@ pub fn depth_to_columns(
     Ok(())
 }
 
-fn check(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: &[Vec4]) -> Result<()> {
+/// The frame's pixel count, or an error when the slices (and the points,
+/// where given) do not match `params`' size.
+fn check(params: &DepthToPointsParams, depth: &[u16], rays: &[Vec4], points: Option<&[Vec4]>) -> Result<usize> {
     let n = params.width as usize * params.height as usize;
-    if depth.len() != n || rays.len() != n || points.len() != n {
+    let p = points.map_or(n, |p| p.len());
+    if depth.len() != n || rays.len() != n || p != n {
         return Err(Error::Frame(format!(
-            "depth_to_points: {}x{} needs {n} depth samples, rays and points; got {}, {} and {}",
+            "depth_to_points: {}x{} needs {n} depth samples, rays and points; got {}, {} and {p}",
             params.width,
             params.height,
             depth.len(),
             rays.len(),
-            points.len()
         )));
     }
-    Ok(())
+    Ok(n)
 }
 
 /// The frame in parallel runs of [`crate::compact::CHUNK`] pixels (a

@@ -94,14 +94,16 @@ fn observe_with(
             .map(|c| c.iter().map(|&i| idx[i as usize]).collect())
             .collect();
     }
-    // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per cluster.
+    // Sections 3.5.3 and 3.6.1: the CP filter, then a spear model per
+    // cluster (fragments too: `stack_fragments` joins or drops them).
+    let mut scratch = SpearScratch::default();
     for (id, c) in clusters.iter().enumerate() {
         let kept = if cfg.no_cp_filter {
             c.clone()
         } else {
             cp_filter(&cfg.cp_filter, plane, &rest, c)
         };
-        if let Some(m) = spear_model_with(&cfg.model, plane, &rest, &kept, id, &mut SpearScratch::default()) {
+        if let Some(m) = spear_model_with(&cfg.model, plane, &rest, &kept, id, &mut scratch) {
             out.spears.push(m);
         }
     }

@@ -105,8 +105,7 @@ impl PosedCamera {
         if p.z <= 1e-6 {
             return None;
         }
-        let (xd, yd) = self.calib.distortion.distort(p.x / p.z, p.y / p.z);
-        Some((self.calib.fx * xd + self.calib.cx, self.calib.fy * yd + self.calib.cy))
+        Some(self.calib.pixel_of(p.to_array()))
     }
 
     /// Soil plane z = `height` (World) in this camera's frame, [a, b, c, d] with

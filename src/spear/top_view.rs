@@ -64,8 +64,8 @@ impl TopView {
         if !(top[2] > 0.0) || (depth.width, depth.height) != (c.width, c.height) {
             return true;
         }
-        let (xd, yd) = c.distortion.distort(top[0] / top[2], top[1] / top[2]);
-        let (u, v) = ((c.fx * xd + c.cx).round(), (c.fy * yd + c.cy).round());
+        let (u, v) = c.pixel_of(top);
+        let (u, v) = (u.round(), v.round());
         let rows = self.cfg.rows as f64;
         if !(u >= 1.0 && u <= c.width as f64 - 2.0 && v >= rows && v < c.height as f64) {
             return true;
