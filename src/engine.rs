@@ -23,6 +23,7 @@ use crate::spear::{SpearObservation, TopView, TopViewConfig};
 use crate::track::arm::{Arm, ArmConfig};
 use crate::track::fragments::{fragments, Footprint};
 use crate::track::motion::MotionController;
+use crate::track::mount_estimate::{MountEstimate, MountTracking};
 use crate::track::register::{Detection, Entry, Register, RegisterConfig};
 
 /// The `[engine]` section: the run loop's own settings.
@@ -34,6 +35,14 @@ pub struct EngineSettings {
     /// Clusters one GPU frame keeps: the size of its one readback; a frame
     /// with more is dropped with an error saying so, 1 to 65535 (default 256).
     pub gpu_max_clusters: u32,
+    /// The camera's tilt and height follow the soil plane each frame fits,
+    /// by this weight a frame, 0 to 1 (0: the configured mount throughout,
+    /// the thesis; default 0.05; `track::mount_estimate`).
+    pub mount_smoothing: f64,
+    /// A plane whose tilt (degrees) or height (metres) is farther than
+    /// these from the configured mount is refused (defaults 2.0 and 0.05).
+    pub mount_gate_deg: f64,
+    pub mount_gate_m: f64,
 }
 
 impl Default for EngineSettings {
@@ -41,6 +50,9 @@ impl Default for EngineSettings {
         EngineSettings {
             arm_rate_hz: 100.0,
             gpu_max_clusters: 256,
+            mount_smoothing: 0.05,
+            mount_gate_deg: 2.0,
+            mount_gate_m: 0.05,
         }
     }
 }
@@ -49,7 +61,19 @@ impl EngineSettings {
     /// Every field in range (section `[engine]`).
     pub fn validate(&self) -> Result<()> {
         check::range("engine", "arm_rate_hz", self.arm_rate_hz, 1.0, 10_000.0)?;
-        check::range("engine", "gpu_max_clusters", self.gpu_max_clusters, 1, 65_535)
+        check::range("engine", "gpu_max_clusters", self.gpu_max_clusters, 1, 65_535)?;
+        check::range("engine", "mount_smoothing", self.mount_smoothing, 0.0, 1.0)?;
+        check::range("engine", "mount_gate_deg", self.mount_gate_deg, 0.0, 45.0)?;
+        check::range("engine", "mount_gate_m", self.mount_gate_m, 0.0, 1.0)
+    }
+
+    /// How the mount follows the soil plane.
+    pub fn mount_tracking(&self) -> MountTracking {
+        MountTracking {
+            smoothing: self.mount_smoothing,
+            gate_deg: self.mount_gate_deg,
+            gate_m: self.mount_gate_m,
+        }
     }
 }
 
@@ -111,7 +135,8 @@ impl EngineStats {
 /// The engine.
 pub struct Engine<M: MotionController> {
     pub cfg: EngineConfig,
-    mount: Mount,
+    /// The configured mount as the soil plane corrects it.
+    mount: MountEstimate,
     /// How a frame is perceived (CPU frame, GPU frame, or stage by stage).
     perceiver: Perceiver,
     /// The depth camera's calibration (the CPU perceiver a GPU fault falls back to).
@@ -165,7 +190,7 @@ impl<M: MotionController> Engine<M> {
             calib,
             cfg,
             robot_x: mount.start_x,
-            mount,
+            mount: MountEstimate::new(&mount),
             perceiver,
             archive: Vec::new(),
             history: false,
@@ -193,8 +218,13 @@ impl<M: MotionController> Engine<M> {
         self.perceiver.residual_cloud()
     }
 
-    /// The rig's mount.
-    pub fn mount(&self) -> &Mount {
+    /// The rig's mount, its tilt and height as the soil plane tracks them.
+    pub fn mount(&self) -> Mount {
+        self.mount.mount()
+    }
+
+    /// The mount tracker (its planes taken and refused).
+    pub fn mount_estimate(&self) -> &MountEstimate {
         &self.mount
     }
 
@@ -332,7 +362,7 @@ impl<M: MotionController> Engine<M> {
     /// Odometry and speed for a frame at `t` with encoder reading `count`.
     fn advance(&mut self, t: f64, count: u32) -> f64 {
         self.stats.frames += 1;
-        let x = self.mount.start_x + self.odometer.update(count);
+        let x = self.mount.mount().start_x + self.odometer.update(count);
         if let Some((t0, x0)) = self.last {
             if t > t0 {
                 // Smoothed: encoders at one count per quadrature cycle are coarse.
@@ -366,11 +396,14 @@ impl<M: MotionController> Engine<M> {
     }
 
     fn perceive(&mut self, depth: &DepthFrame, mask: BoxMask, robot_x: f64) -> Result<()> {
-        let to_world = self.camera_to_world(robot_x);
-        let spears = match self.perceiver.run(depth, &mask) {
-            Ok(out) => &out.spears,
+        let plane = match self.perceiver.run(depth, &mask) {
+            Ok(out) => out.plane,
             Err(e) => return Err(self.gpu_fault(e)),
         };
+        // This frame's soil plane corrects the mount before its spears go to the World.
+        self.mount.update(&self.cfg.engine.mount_tracking(), plane);
+        let to_world = self.camera_to_world(robot_x);
+        let spears = &self.perceiver.output().spears;
         let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
         register_spears(
             &mut self.register,

@@ -742,3 +742,54 @@ fn a_fast_source_waits_for_the_camera_in_real_time() {
         "{t:?}"
     );
 }
+
+/// Told a mount 0.5° and 8 mm off, the engine tracks the simulated camera's
+/// tilt and height from the soil planes of its frames; with
+/// `mount_smoothing = 0` it keeps what it was told.
+#[test]
+fn the_engine_tracks_its_mount_from_the_soil_plane() {
+    use asparagus_vision::engine::{Engine, EngineConfig, Mount};
+    use asparagus_vision::mask::BoxMask;
+    use asparagus_vision::sim::{Profile, Simulator, TofConfig};
+    use asparagus_vision::track::arm::SimRails;
+    let frames = 40;
+    let sim = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, frames).unwrap();
+    let p = &sim.profile;
+    let told = Mount {
+        height: p.camera_height - 0.008,
+        tilt_deg: p.tilt_deg + 0.5,
+        start_x: p.start_x,
+    };
+    let labels = sim.spear_labels();
+    let run = |smoothing: f64| {
+        let mut cfg = EngineConfig::default();
+        cfg.engine.mount_smoothing = smoothing;
+        let rails = SimRails::new(cfg.arm.rails.clone());
+        let mut engine = Engine::new(
+            cfg,
+            asparagus_vision::backend::Backend::Cpu,
+            asparagus_vision::sim::kinect_v2(),
+            told.clone(),
+            1.0 / p.counts_per_metre,
+            1 << 24,
+            rails,
+        )
+        .unwrap();
+        for k in 0..frames {
+            let (depth, l) = sim.depth_frame_labelled(k);
+            let count = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as u32;
+            let mask = BoxMask::Labels {
+                labels: &l,
+                spears: &labels,
+            };
+            engine.frame(k as f64 / p.fps, &depth, count, mask).unwrap();
+        }
+        (engine.mount(), engine.mount_estimate().updates)
+    };
+    let (tracked, updates) = run(0.05);
+    assert_eq!(updates, frames as u64);
+    assert!((tracked.tilt_deg - p.tilt_deg).abs() < 0.05, "{tracked:?}");
+    assert!((tracked.height - p.camera_height).abs() < 0.002, "{tracked:?}");
+    let (fixed, updates) = run(0.0);
+    assert_eq!((fixed, updates), (told.clone(), 0));
+}

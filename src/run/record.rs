@@ -190,7 +190,7 @@ impl Recorder {
             )?;
         }
         let x = engine.robot_x;
-        let m = engine.mount().clone();
+        let m = engine.mount();
         let q = DQuat::from_mat3(&crate::sim::render::mount_rotation(m.tilt_deg));
         let q = [q.x, q.y, q.z, q.w];
         let tf = msgs::tf_message(

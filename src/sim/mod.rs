@@ -7,6 +7,7 @@
 //! a second camera, per-pixel instance labels for both, and a [`FrameTruth`].
 //! Everything is a pure function of (profile, ToF settings, seed, k).
 
+pub mod miscalibration;
 pub mod profile;
 pub mod render;
 pub mod rgb;

@@ -25,6 +25,7 @@
 
 use serde::Serialize;
 
+use super::miscalibration::MiscalibrationConfig;
 use super::rgb::Lighting;
 use super::scene::{BedShape, BedSpec, Material, ObjectClass, Scene, SceneBuilder, SpearFlags};
 use crate::error::{Error, Result};
@@ -96,6 +97,9 @@ pub struct Profile {
     pub lighting: Lighting,
     /// Wheel-encoder counts per metre travelled (4096 counts/rev on a 0.6 m wheel).
     pub counts_per_metre: f64,
+    /// How far what the engine is told of the rig is off (`field` in the
+    /// field profiles, none in the lab's; `calib_error=K` scales `field`).
+    pub miscalibration: MiscalibrationConfig,
 }
 
 impl Profile {
@@ -141,6 +145,7 @@ impl Profile {
             stone_radius: (0.005, 0.015),
             lighting: Lighting::Day,
             counts_per_metre: 4096.0 / (std::f64::consts::PI * 0.6),
+            miscalibration: MiscalibrationConfig::field(),
         }
     }
 
@@ -192,6 +197,7 @@ impl Profile {
                 clods_per_m2: 0.0,
                 stones_per_m2: 0.0,
                 lighting: Lighting::Night,
+                miscalibration: MiscalibrationConfig::none(),
                 ..Profile::field_nz()
             },
             "dowel-grid" => Profile {
@@ -215,6 +221,7 @@ impl Profile {
                 clods_per_m2: 0.0,
                 stones_per_m2: 0.0,
                 lighting: Lighting::Night,
+                miscalibration: MiscalibrationConfig::none(),
                 ..Profile::field_nz()
             },
             other => {
@@ -256,6 +263,13 @@ impl Profile {
                 "clear_to" => p.clear.1 = num()?,
                 "length" => p.length = num()?,
                 "lighting" => p.lighting = v.parse().map_err(Error::Config)?,
+                "calib_error" => {
+                    let k = num()?;
+                    if !(0.0..=10.0).contains(&k) {
+                        return Err(Error::Config(format!("calib_error {k} is outside 0-10")));
+                    }
+                    p.miscalibration = MiscalibrationConfig::field().scaled(k);
+                }
                 _ => return Err(Error::Config(format!("unknown profile override {k:?}"))),
             }
         }

@@ -9,6 +9,7 @@ pub mod fragments;
 pub mod ground_speed;
 pub mod logged;
 pub mod motion;
+pub mod mount_estimate;
 pub mod register;
 pub mod schedule;
 pub mod sync;

@@ -4,11 +4,13 @@
 //! perspectives per ground speed. `docs/experiments.md` says how the trial
 //! and its ground truth are read.
 
+pub mod odometry;
 pub mod score;
 pub mod table_5_4;
 
 use serde::Serialize;
 
+use odometry::OdometryLog;
 pub use score::{Block, Unmatched};
 use score::{Sighting, TruthSpear};
 
@@ -16,6 +18,7 @@ use crate::engine::{Engine, EngineConfig, Mount};
 use crate::error::{Error, Result};
 use crate::eval::skipped::Skipped;
 use crate::mask::BoxMask;
+use crate::sim::miscalibration::{Miscalibration, Odometer};
 use crate::sim::vehicle::SimVehicle;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::track::arm::SimRails;
@@ -81,6 +84,20 @@ pub struct SpeedResult {
     /// says of them: planted in a close pair (CE2), hidden behind another
     /// (CE1), malformed (CE3), or none of these.
     pub undetected_eligible: Undetected,
+    /// Per section: the rig's calibration error and what was left of its
+    /// tilt and height error once the engine tracked the soil plane.
+    pub calibration: Vec<SectionCalibration>,
+}
+
+/// One section's rig error.
+#[derive(Clone, Debug, Serialize)]
+pub struct SectionCalibration {
+    pub drawn: Miscalibration,
+    /// The engine's tracked tilt and height at the section's end minus the truth.
+    pub tracked_tilt_error_deg: f64,
+    pub tracked_height_error_m: f64,
+    /// Planes the tracker refused (outside its gate).
+    pub planes_refused: u64,
 }
 
 /// Why eligible spears went undetected, as far as the truth can say.
@@ -121,6 +138,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         let mut undetected = Undetected::default();
         let (mut unmatched, mut skipped) = (Unmatched::default(), Skipped::default());
         let mut seconds = 0.0;
+        let mut calibration = Vec::new();
         for s in 0..e.sections {
             let r = section(e, cfg, speed, adaptive, section_seed(e.seed, si, s))?;
             for (b, o) in blocks.iter_mut().zip(&r.blocks) {
@@ -141,6 +159,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             targets += r.targets;
             grips += r.grips;
             seconds += r.seconds;
+            calibration.push(r.calibration);
             progress(ri * e.sections + s + 1, total);
         }
         errs.sort_by(f64::total_cmp);
@@ -167,6 +186,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             unmatched,
             harvested_per_m: h.tp as f64 / metres,
             undetected_eligible: undetected,
+            calibration,
         });
     }
     Ok(out)
@@ -194,6 +214,7 @@ struct SectionResult {
     grips: usize,
     /// Seconds the arm's home took from the section's start to its end.
     seconds: f64,
+    calibration: SectionCalibration,
 }
 
 fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed: u64) -> Result<SectionResult> {
@@ -217,7 +238,16 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
     ))?;
     let mut sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
     let (start_x, counts_per_metre) = (sim.profile.start_x, sim.profile.counts_per_metre);
-    let mount = Mount::of(&sim.profile);
+    // What the engine is told of the rig is off by the run's calibration
+    // error; the encoder slips (`sim::miscalibration`). The configured
+    // camera_ahead is what the engine is told: the true one is off by the
+    // hand-eye error.
+    let mis = Miscalibration::draw(&sim.profile.miscalibration, seed);
+    let mut odometer = Odometer::new(&sim.profile.miscalibration, &mis, seed);
+    let mut odometry = OdometryLog::default();
+    let mut mount = Mount::of(&sim.profile);
+    mount.height += mis.height;
+    mount.tilt_deg += mis.tilt_deg;
     let modulus = 1u32 << 24;
     let rails = SimRails::new(cfg.arm.rails.clone());
     let mut cfg = cfg.clone();
@@ -247,7 +277,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
         other => Some(crate::detect::sim::SimDetector::new(other)?),
     };
     let cam = sim.depth_camera(0);
-    let rgb_of = crate::cpu::mask_warp::rgb_table(&sim.homography, cam.calib.width, cam.calib.height)?;
+    let rgb_of = crate::cpu::mask_warp::rgb_table(&mis.homography(&sim.homography), cam.calib.width, cam.calib.height)?;
     let mut skipped = Skipped::default();
     // When the arm's home crosses the section's start and end.
     let (mut t_a, mut t_b) = (None, None);
@@ -267,8 +297,9 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
         if home >= b && t_b.is_none() {
             t_b = Some(t);
         }
-        let counts = ((robot_x - start_x) * counts_per_metre).round() as i64;
+        let counts = (odometer.advance(robot_x, 1.0 / e.fps) * counts_per_metre).round() as i64;
         let count = counts.rem_euclid(modulus as i64) as u32;
+        odometry.push(t, robot_x, start_x + counts as f64 / counts_per_metre);
         // A dropped frame is counted by the engine; the run goes on.
         match detector.as_mut() {
             None => {
@@ -324,15 +355,37 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
             eligible: s.z_height >= h_t,
         })
         .collect();
+    // Into the truth's frame: a base point by the mean odometry error of
+    // the frames that had it in view (as the engine's mount puts it), else
+    // by that of the frame that saw it in the middle of the view (`ahead`
+    // of the camera); a grip by that of its frame and by the hand-eye error.
+    let ahead = sim.profile.camera_height / sim.profile.tilt_deg.to_radians().tan();
+    let (seen_by, range) = (engine.mount(), cfg.register.rate_range);
+    let calib = crate::sim::kinect_v2();
+    let to_truth = |b: [f64; 3]| {
+        let seen = |x_hat: f64| crate::engine::in_view(&calib, seen_by.tilt_deg, seen_by.height, x_hat, range)(b);
+        let e = odometry.mean_error_where(seen);
+        b[0] - e.unwrap_or_else(|| odometry.error_at_engine_x(b[0] - ahead))
+    };
     let confirmed: Vec<_> = engine.all_entries().filter(|e| e.confirmed).collect();
     let sightings: Vec<Sighting> = confirmed
         .iter()
         .map(|e| Sighting {
-            base: [e.base[0], e.base[1]],
+            base: [to_truth(e.base), e.base[1]],
             harvestable: e.harvestable,
         })
         .collect();
-    let grips: Vec<[f64; 2]> = engine.arm.grips.iter().map(|g| g.jaws).collect();
+    let grips: Vec<[f64; 2]> = engine
+        .arm
+        .grips
+        .iter()
+        .map(|g| {
+            [
+                g.jaws[0] - odometry.error_at_time(g.t) - mis.hand_eye[0],
+                g.jaws[1] - mis.hand_eye[1],
+            ]
+        })
+        .collect();
     let tally = score::score(&truth, &sightings, &grips, a, b);
     let mut undetected = Undetected::default();
     let in_section: Vec<usize> = (0..truth.len())
@@ -368,6 +421,12 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
         targets: engine.arm.targets,
         grips: engine.arm.grips.len(),
         seconds,
+        calibration: SectionCalibration {
+            drawn: mis,
+            tracked_tilt_error_deg: engine.mount().tilt_deg - sim.profile.tilt_deg,
+            tracked_height_error_m: engine.mount().height - sim.profile.camera_height,
+            planes_refused: engine.mount_estimate().refused,
+        },
     })
 }
 
@@ -504,6 +563,7 @@ mod tests {
             unmatched: Unmatched::default(),
             harvested_per_m: 0.2,
             undetected_eligible: Undetected::default(),
+            calibration: Vec::new(),
         };
         let csv = csv(&[r]);
         let lines: Vec<&str> = csv.lines().collect();
