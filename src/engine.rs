@@ -25,6 +25,7 @@ use crate::track::fragments::{fragments, Footprint};
 use crate::track::motion::MotionController;
 use crate::track::mount_estimate::{MountEstimate, MountTracking};
 use crate::track::register::{Detection, Entry, Register, RegisterConfig};
+use crate::track::slip_estimate::{SlipEstimate, SlipTracking};
 
 /// The `[engine]` section: the run loop's own settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -43,6 +44,18 @@ pub struct EngineSettings {
     /// these from the configured mount is refused (defaults 2.0 and 0.05).
     pub mount_gate_deg: f64,
     pub mount_gate_m: f64,
+    /// The odometry's scale follows the drift of the register's points
+    /// (`track::slip_estimate`) by this weight a frame, 0 to 1 (0: λ as
+    /// calibrated, the thesis; default 0.05), held within ±`slip_max`
+    /// (default 0.05), taking frames whose entries' odometry spreads reach
+    /// `slip_min_spread` m² (default 1.0), from the points seen between
+    /// `slip_ahead_min` and `slip_ahead_max` metres ahead of the camera
+    /// along the row (defaults 0.5 and 1.2).
+    pub slip_gain: f64,
+    pub slip_max: f64,
+    pub slip_min_spread: f64,
+    pub slip_ahead_min: f64,
+    pub slip_ahead_max: f64,
 }
 
 impl Default for EngineSettings {
@@ -53,6 +66,11 @@ impl Default for EngineSettings {
             mount_smoothing: 0.05,
             mount_gate_deg: 2.0,
             mount_gate_m: 0.05,
+            slip_gain: 0.05,
+            slip_max: 0.05,
+            slip_min_spread: 1.0,
+            slip_ahead_min: 0.5,
+            slip_ahead_max: 1.2,
         }
     }
 }
@@ -64,7 +82,28 @@ impl EngineSettings {
         check::range("engine", "gpu_max_clusters", self.gpu_max_clusters, 1, 65_535)?;
         check::range("engine", "mount_smoothing", self.mount_smoothing, 0.0, 1.0)?;
         check::range("engine", "mount_gate_deg", self.mount_gate_deg, 0.0, 45.0)?;
-        check::range("engine", "mount_gate_m", self.mount_gate_m, 0.0, 1.0)
+        check::range("engine", "mount_gate_m", self.mount_gate_m, 0.0, 1.0)?;
+        check::range("engine", "slip_gain", self.slip_gain, 0.0, 1.0)?;
+        check::range("engine", "slip_max", self.slip_max, 0.0, 0.5)?;
+        check::range("engine", "slip_min_spread", self.slip_min_spread, 0.0, 1e6)?;
+        check::range("engine", "slip_ahead_min", self.slip_ahead_min, -10.0, 10.0)?;
+        check::range(
+            "engine",
+            "slip_ahead_max",
+            self.slip_ahead_max,
+            self.slip_ahead_min,
+            10.0,
+        )
+    }
+
+    /// How the odometry's scale follows the register.
+    pub fn slip_tracking(&self) -> SlipTracking {
+        SlipTracking {
+            gain: self.slip_gain,
+            max: self.slip_max,
+            min_spread: self.slip_min_spread,
+            ahead: (self.slip_ahead_min, self.slip_ahead_max),
+        }
     }
 
     /// How the mount follows the soil plane.
@@ -152,6 +191,11 @@ pub struct Engine<M: MotionController> {
     pub arm: Arm,
     pub rails: M,
     odometer: Odometer,
+    /// The encoder's distance at the last frame, and the distance as the
+    /// slip estimate corrects it (the robot x is the mount's start plus it).
+    raw_distance: Option<f64>,
+    distance: f64,
+    slip: SlipEstimate,
     last: Option<(f64, f64)>,
     /// Ground speed estimate, m/s.
     pub speed: f64,
@@ -196,6 +240,9 @@ impl<M: MotionController> Engine<M> {
             history: false,
             rails,
             odometer: Odometer::new(lambda, modulus),
+            raw_distance: None,
+            distance: 0.0,
+            slip: SlipEstimate::default(),
             last: None,
             speed: 0.0,
             t_arm: f64::NEG_INFINITY,
@@ -221,6 +268,11 @@ impl<M: MotionController> Engine<M> {
     /// The rig's mount, its tilt and height as the soil plane tracks them.
     pub fn mount(&self) -> Mount {
         self.mount.mount()
+    }
+
+    /// The odometry's slip correction.
+    pub fn slip_estimate(&self) -> &SlipEstimate {
+        &self.slip
     }
 
     /// The mount tracker (its planes taken and refused).
@@ -362,7 +414,13 @@ impl<M: MotionController> Engine<M> {
     /// Odometry and speed for a frame at `t` with encoder reading `count`.
     fn advance(&mut self, t: f64, count: u32) -> f64 {
         self.stats.frames += 1;
-        let x = self.mount.mount().start_x + self.odometer.update(count);
+        let raw = self.odometer.update(count);
+        self.distance = match self.raw_distance {
+            Some(r) => self.distance + self.slip.step(raw - r),
+            None => raw,
+        };
+        self.raw_distance = Some(raw);
+        let x = self.mount.mount().start_x + self.distance;
         if let Some((t0, x0)) = self.last {
             if t > t0 {
                 // Smoothed: encoders at one count per quadrature cycle are coarse.
@@ -405,6 +463,8 @@ impl<M: MotionController> Engine<M> {
         let to_world = self.camera_to_world(robot_x);
         let spears = &self.perceiver.output().spears;
         let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
+        self.register
+            .set_odometry(robot_x, self.mount.mount().start_x + self.raw_distance.unwrap_or(0.0));
         register_spears(
             &mut self.register,
             &mut self.stats,
@@ -416,6 +476,8 @@ impl<M: MotionController> Engine<M> {
         let range = self.register.cfg.rate_range;
         let seen = in_view(&self.calib, self.mount.tilt_deg, self.mount.height, robot_x, range);
         self.register.in_view(&seen);
+        self.slip
+            .update(&self.cfg.engine.slip_tracking(), &self.register.entries);
         Ok(())
     }
 

@@ -12,4 +12,5 @@ pub mod motion;
 pub mod mount_estimate;
 pub mod register;
 pub mod schedule;
+pub mod slip_estimate;
 pub mod sync;

@@ -142,6 +142,9 @@ pub struct Entry {
     pub id: u64,
     /// World-frame base points, primary detection first.
     pub points: Vec<[f64; 3]>,
+    /// The robot's odometry x when each point was seen, as the engine
+    /// corrected it and as the encoder read it ([`Register::set_odometry`]).
+    pub odometry: Vec<[f64; 2]>,
     /// The measured lengths (a detection whose top may be hidden has none).
     pub lengths: Vec<f64>,
     /// Mean of `points`.
@@ -164,6 +167,9 @@ pub struct Register {
     next_id: u64,
     /// Ground speed, m/s, for T_R(V) ([`Register::set_ground_speed`]).
     speed: f64,
+    /// The robot's odometry x, m, that this frame's points are stamped
+    /// with: corrected, and as the encoder read it.
+    odometry_x: [f64; 2],
     /// Pairs of entry ids (smaller first) that took detections in one frame
     /// within 2 d_T of each other: two spears, never merged.
     #[serde(skip)]
@@ -199,6 +205,13 @@ impl Register {
     /// The robot's ground speed now (the engine sets it every frame).
     pub fn set_ground_speed(&mut self, v: f64) {
         self.speed = if v.is_finite() { v.abs() } else { 0.0 };
+    }
+
+    /// The robot's odometry x now, corrected and as the encoder read it
+    /// (the engine sets it every frame): each point this frame adds is
+    /// stamped with it (`track::slip_estimate`).
+    pub fn set_odometry(&mut self, x: f64, raw: f64) {
+        self.odometry_x = [x, raw];
     }
 
     /// T_R at the current ground speed (see [`RegisterConfig::t_r_speed`]).
@@ -352,6 +365,7 @@ impl Register {
         let t_r = self.t_r();
         let e = &mut self.entries[keep];
         e.points.extend(&g.points);
+        e.odometry.extend(&g.odometry);
         e.lengths.extend(&g.lengths);
         let n = e.points.len() as f64;
         e.base = (e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n).to_array();
@@ -394,6 +408,7 @@ impl Register {
         let t_r = self.t_r();
         let e = &mut self.entries[k];
         e.points.push(base);
+        e.odometry.push(self.odometry_x);
         e.lengths.extend(length);
         let n = e.points.len() as f64;
         let m = e.points.iter().map(|p| DVec3::from_array(*p)).sum::<DVec3>() / n;
@@ -411,6 +426,7 @@ impl Register {
         self.entries.push(Entry {
             id,
             points: vec![base],
+            odometry: vec![self.odometry_x],
             harvestable: self.cfg.harvestable(&lengths),
             lengths,
             base,

@@ -98,6 +98,11 @@ pub struct SectionCalibration {
     pub tracked_height_error_m: f64,
     /// Planes the tracker refused (outside its gate).
     pub planes_refused: u64,
+    /// The engine's slip correction ŝ at the section's end, and the
+    /// encoder's mean over-read of the run ((1 + slip)(1 + λ's error) − 1,
+    /// from the odometry log).
+    pub slip_estimate: f64,
+    pub odometry_over_read: f64,
 }
 
 /// Why eligible spears went undetected, as far as the truth can say.
@@ -281,6 +286,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
     let mut skipped = Skipped::default();
     // When the arm's home crosses the section's start and end.
     let (mut t_a, mut t_b) = (None, None);
+    let mut last_k = 0;
     for k in 0..last_frame {
         if let Some(v) = &vehicle {
             if v.x > x_end {
@@ -288,6 +294,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
             }
             sim.drive(k, v.x)?;
         }
+        last_k = k;
         let t = k as f64 / e.fps;
         let robot_x = sim.robot_x(k);
         let home = robot_x - cfg.arm.camera_ahead;
@@ -299,7 +306,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
         }
         let counts = (odometer.advance(robot_x, 1.0 / e.fps) * counts_per_metre).round() as i64;
         let count = counts.rem_euclid(modulus as i64) as u32;
-        odometry.push(t, robot_x, start_x + counts as f64 / counts_per_metre);
+
         // A dropped frame is counted by the engine; the run goes on.
         match detector.as_mut() {
             None => {
@@ -326,6 +333,8 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
                 }
             }
         }
+        // Where the engine put the camera this frame (its slip-corrected odometry).
+        odometry.push(t, robot_x, engine.robot_x);
         let t_tick = t + 0.5 / e.fps;
         engine.tick_arm(t_tick, &mut |r: &mut SimRails, t| r.now = t)?;
         if let Some(v) = vehicle.as_mut() {
@@ -426,6 +435,8 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
             tracked_tilt_error_deg: engine.mount().tilt_deg - sim.profile.tilt_deg,
             tracked_height_error_m: engine.mount().height - sim.profile.camera_height,
             planes_refused: engine.mount_estimate().refused,
+            slip_estimate: engine.slip_estimate().slip,
+            odometry_over_read: odometer.distance / (sim.robot_x(last_k) - start_x) - 1.0,
         },
     })
 }
