@@ -793,3 +793,62 @@ fn the_engine_tracks_its_mount_from_the_soil_plane() {
     let (fixed, updates) = run(0.0);
     assert_eq!((fixed, updates), (told.clone(), 0));
 }
+
+/// An encoder that over-reads the travel by 2 %: the engine finds the
+/// over-read in the drift of the register's points and corrects its
+/// odometry; with `slip_gain = 0` it keeps λ as told.
+#[test]
+fn the_engine_measures_an_encoder_over_read_from_the_spears() {
+    use asparagus_vision::engine::{Engine, EngineConfig, Mount};
+    use asparagus_vision::mask::BoxMask;
+    use asparagus_vision::sim::{Profile, Simulator, TofConfig};
+    use asparagus_vision::track::arm::SimRails;
+    let frames = 90;
+    let sim = Simulator::new(
+        Profile::parse("field-nz:fps=10").unwrap(),
+        TofConfig::default(),
+        5,
+        frames,
+    )
+    .unwrap();
+    let p = &sim.profile;
+    let labels = sim.spear_labels();
+    let over = 0.02;
+    let run = |gain: f64| {
+        let mut cfg = EngineConfig::default();
+        cfg.engine.slip_gain = gain;
+        let rails = SimRails::new(cfg.arm.rails.clone());
+        let mut engine = Engine::new(
+            cfg,
+            asparagus_vision::backend::Backend::Cpu,
+            asparagus_vision::sim::kinect_v2(),
+            Mount::of(p),
+            1.0 / p.counts_per_metre,
+            1 << 24,
+            rails,
+        )
+        .unwrap();
+        for k in 0..frames {
+            let (depth, l) = sim.depth_frame_labelled(k);
+            let travel = sim.robot_x(k) - p.start_x;
+            let count = (travel * (1.0 + over) * p.counts_per_metre).round() as u32;
+            let mask = BoxMask::Labels {
+                labels: &l,
+                spears: &labels,
+            };
+            engine.frame(k as f64 / p.fps, &depth, count, mask).unwrap();
+        }
+        let x_error = engine.robot_x - sim.robot_x(frames - 1);
+        (engine.slip_estimate().clone(), x_error)
+    };
+    let (est, _) = run(0.05);
+    assert!(est.updates > 30, "{est:?}");
+    assert!((est.slip - over).abs() < 0.003, "{est:?}");
+    let (fixed, x_error) = run(0.0);
+    assert_eq!(fixed.updates, 0);
+    // Uncorrected, the odometry runs 2 % long over the 2.7 m.
+    assert!(
+        (x_error - over * (sim.robot_x(frames - 1) - p.start_x)).abs() < 0.002,
+        "{x_error}"
+    );
+}
