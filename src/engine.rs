@@ -174,7 +174,8 @@ impl EngineStats {
 /// The engine.
 pub struct Engine<M: MotionController> {
     pub cfg: EngineConfig,
-    /// The configured mount as the soil plane corrects it.
+    /// The configured mount, and its tilt and height as the soil plane corrects them.
+    configured_mount: Mount,
     mount: MountEstimate,
     /// How a frame is perceived (CPU frame, GPU frame, or stage by stage).
     perceiver: Perceiver,
@@ -234,7 +235,8 @@ impl<M: MotionController> Engine<M> {
             calib,
             cfg,
             robot_x: mount.start_x,
-            mount: MountEstimate::new(&mount),
+            mount: MountEstimate::new(mount.tilt_deg, mount.height),
+            configured_mount: mount,
             perceiver,
             archive: Vec::new(),
             history: false,
@@ -267,7 +269,11 @@ impl<M: MotionController> Engine<M> {
 
     /// The rig's mount, its tilt and height as the soil plane tracks them.
     pub fn mount(&self) -> Mount {
-        self.mount.mount()
+        Mount {
+            tilt_deg: self.mount.tilt_deg,
+            height: self.mount.height,
+            ..self.configured_mount.clone()
+        }
     }
 
     /// The odometry's slip correction.
@@ -420,7 +426,7 @@ impl<M: MotionController> Engine<M> {
             None => raw,
         };
         self.raw_distance = Some(raw);
-        let x = self.mount.mount().start_x + self.distance;
+        let x = self.configured_mount.start_x + self.distance;
         if let Some((t0, x0)) = self.last {
             if t > t0 {
                 // Smoothed: encoders at one count per quadrature cycle are coarse.
@@ -463,8 +469,10 @@ impl<M: MotionController> Engine<M> {
         let to_world = self.camera_to_world(robot_x);
         let spears = &self.perceiver.output().spears;
         let hidden = |t: [f64; 3]| self.top_view.hidden(depth, t);
-        self.register
-            .set_odometry(robot_x, self.mount.mount().start_x + self.raw_distance.unwrap_or(0.0));
+        self.register.set_odometry(
+            robot_x,
+            self.configured_mount.start_x + self.raw_distance.unwrap_or(0.0),
+        );
         register_spears(
             &mut self.register,
             &mut self.stats,

@@ -743,15 +743,50 @@ fn a_fast_source_waits_for_the_camera_in_real_time() {
     );
 }
 
+/// An engine on the CPU told `mount`, run on `sim`'s first `frames`
+/// frames with the truth's spear labels as the mask, the encoder reading
+/// `over` more than the travel; the engine after them.
+fn sim_engine(
+    sim: &asparagus_vision::sim::Simulator,
+    frames: usize,
+    cfg: asparagus_vision::engine::EngineConfig,
+    mount: asparagus_vision::engine::Mount,
+    over: f64,
+) -> asparagus_vision::engine::Engine<asparagus_vision::track::arm::SimRails> {
+    use asparagus_vision::mask::BoxMask;
+    let p = &sim.profile;
+    let labels = sim.spear_labels();
+    let rails = asparagus_vision::track::arm::SimRails::new(cfg.arm.rails.clone());
+    let mut engine = asparagus_vision::engine::Engine::new(
+        cfg,
+        asparagus_vision::backend::Backend::Cpu,
+        asparagus_vision::sim::kinect_v2(),
+        mount,
+        1.0 / p.counts_per_metre,
+        1 << 24,
+        rails,
+    )
+    .unwrap();
+    for k in 0..frames {
+        let (depth, l) = sim.depth_frame_labelled(k);
+        let travel = sim.robot_x(k) - p.start_x;
+        let count = (travel * (1.0 + over) * p.counts_per_metre).round() as u32;
+        let mask = BoxMask::Labels {
+            labels: &l,
+            spears: &labels,
+        };
+        engine.frame(k as f64 / p.fps, &depth, count, mask).unwrap();
+    }
+    engine
+}
+
 /// Told a mount 0.5° and 8 mm off, the engine tracks the simulated camera's
 /// tilt and height from the soil planes of its frames; with
 /// `mount_smoothing = 0` it keeps what it was told.
 #[test]
 fn the_engine_tracks_its_mount_from_the_soil_plane() {
-    use asparagus_vision::engine::{Engine, EngineConfig, Mount};
-    use asparagus_vision::mask::BoxMask;
+    use asparagus_vision::engine::{EngineConfig, Mount};
     use asparagus_vision::sim::{Profile, Simulator, TofConfig};
-    use asparagus_vision::track::arm::SimRails;
     let frames = 40;
     let sim = Simulator::new(Profile::parse("field-nz").unwrap(), TofConfig::default(), 3, frames).unwrap();
     let p = &sim.profile;
@@ -760,30 +795,10 @@ fn the_engine_tracks_its_mount_from_the_soil_plane() {
         tilt_deg: p.tilt_deg + 0.5,
         start_x: p.start_x,
     };
-    let labels = sim.spear_labels();
     let run = |smoothing: f64| {
         let mut cfg = EngineConfig::default();
         cfg.engine.mount_smoothing = smoothing;
-        let rails = SimRails::new(cfg.arm.rails.clone());
-        let mut engine = Engine::new(
-            cfg,
-            asparagus_vision::backend::Backend::Cpu,
-            asparagus_vision::sim::kinect_v2(),
-            told.clone(),
-            1.0 / p.counts_per_metre,
-            1 << 24,
-            rails,
-        )
-        .unwrap();
-        for k in 0..frames {
-            let (depth, l) = sim.depth_frame_labelled(k);
-            let count = ((sim.robot_x(k) - p.start_x) * p.counts_per_metre).round() as u32;
-            let mask = BoxMask::Labels {
-                labels: &l,
-                spears: &labels,
-            };
-            engine.frame(k as f64 / p.fps, &depth, count, mask).unwrap();
-        }
+        let engine = sim_engine(&sim, frames, cfg, told.clone(), 0.0);
         (engine.mount(), engine.mount_estimate().updates)
     };
     let (tracked, updates) = run(0.05);
@@ -799,10 +814,8 @@ fn the_engine_tracks_its_mount_from_the_soil_plane() {
 /// odometry; with `slip_gain = 0` it keeps λ as told.
 #[test]
 fn the_engine_measures_an_encoder_over_read_from_the_spears() {
-    use asparagus_vision::engine::{Engine, EngineConfig, Mount};
-    use asparagus_vision::mask::BoxMask;
+    use asparagus_vision::engine::{EngineConfig, Mount};
     use asparagus_vision::sim::{Profile, Simulator, TofConfig};
-    use asparagus_vision::track::arm::SimRails;
     let frames = 90;
     let sim = Simulator::new(
         Profile::parse("field-nz:fps=10").unwrap(),
@@ -812,32 +825,11 @@ fn the_engine_measures_an_encoder_over_read_from_the_spears() {
     )
     .unwrap();
     let p = &sim.profile;
-    let labels = sim.spear_labels();
     let over = 0.02;
     let run = |gain: f64| {
         let mut cfg = EngineConfig::default();
         cfg.engine.slip_gain = gain;
-        let rails = SimRails::new(cfg.arm.rails.clone());
-        let mut engine = Engine::new(
-            cfg,
-            asparagus_vision::backend::Backend::Cpu,
-            asparagus_vision::sim::kinect_v2(),
-            Mount::of(p),
-            1.0 / p.counts_per_metre,
-            1 << 24,
-            rails,
-        )
-        .unwrap();
-        for k in 0..frames {
-            let (depth, l) = sim.depth_frame_labelled(k);
-            let travel = sim.robot_x(k) - p.start_x;
-            let count = (travel * (1.0 + over) * p.counts_per_metre).round() as u32;
-            let mask = BoxMask::Labels {
-                labels: &l,
-                spears: &labels,
-            };
-            engine.frame(k as f64 / p.fps, &depth, count, mask).unwrap();
-        }
+        let engine = sim_engine(&sim, frames, cfg, Mount::of(p), over);
         let x_error = engine.robot_x - sim.robot_x(frames - 1);
         (engine.slip_estimate().clone(), x_error)
     };

@@ -10,12 +10,11 @@
 //! average out over frames); a pair farther than the gate from the
 //! configured mount is not soil the camera stands over, and is refused.
 
-use crate::rig::Mount;
-
 /// The tracked mount.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MountEstimate {
-    configured: Mount,
+    /// The configured tilt (degrees) and height (metres).
+    configured: (f64, f64),
     pub tilt_deg: f64,
     pub height: f64,
     /// Planes taken and refused (outside the gate).
@@ -34,11 +33,12 @@ pub struct MountTracking {
 }
 
 impl MountEstimate {
-    pub fn new(mount: &Mount) -> Self {
+    /// From the configured tilt (degrees) and height (metres).
+    pub fn new(tilt_deg: f64, height: f64) -> Self {
         MountEstimate {
-            configured: mount.clone(),
-            tilt_deg: mount.tilt_deg,
-            height: mount.height,
+            configured: (tilt_deg, height),
+            tilt_deg,
+            height,
             updates: 0,
             refused: 0,
         }
@@ -66,9 +66,7 @@ impl MountEstimate {
         let Some((tilt, height)) = plane.and_then(Self::of_plane) else {
             return;
         };
-        if !((tilt - self.configured.tilt_deg).abs() <= cfg.gate_deg
-            && (height - self.configured.height).abs() <= cfg.gate_m)
-        {
+        if !((tilt - self.configured.0).abs() <= cfg.gate_deg && (height - self.configured.1).abs() <= cfg.gate_m) {
             self.refused += 1;
             return;
         }
@@ -78,15 +76,6 @@ impl MountEstimate {
         let w = cfg.smoothing.max(1.0 / self.updates as f64);
         self.tilt_deg += w * (tilt - self.tilt_deg);
         self.height += w * (height - self.height);
-    }
-
-    /// The mount as tracked.
-    pub fn mount(&self) -> Mount {
-        Mount {
-            tilt_deg: self.tilt_deg,
-            height: self.height,
-            ..self.configured.clone()
-        }
     }
 }
 
@@ -109,12 +98,8 @@ mod tests {
         }
     }
 
-    fn mount() -> Mount {
-        Mount {
-            height: 0.95,
-            tilt_deg: 45.0,
-            start_x: 1.0,
-        }
+    fn configured() -> MountEstimate {
+        MountEstimate::new(45.0, 0.95)
     }
 
     const TRACK: MountTracking = MountTracking {
@@ -136,7 +121,7 @@ mod tests {
 
     #[test]
     fn the_estimate_converges_and_refuses_what_is_outside_the_gate() {
-        let mut e = MountEstimate::new(&mount());
+        let mut e = configured();
         // The true mount is 0.4° steeper and 8 mm lower than configured.
         for _ in 0..200 {
             e.update(&TRACK, Some(soil_plane(45.4, 0.942, false)));
@@ -146,7 +131,6 @@ mod tests {
             "{e:?}"
         );
         assert_eq!((e.updates, e.refused), (200, 0));
-        assert_eq!(e.mount().start_x, 1.0);
         // A plane 2.1° or 5.1 cm off the configured mount is not the soil under the camera.
         let before = e.clone();
         e.update(&TRACK, Some(soil_plane(47.1, 0.95, false)));
@@ -160,7 +144,7 @@ mod tests {
 
     #[test]
     fn a_steady_estimate_moves_by_the_smoothing_weight() {
-        let mut e = MountEstimate::new(&mount());
+        let mut e = configured();
         for _ in 0..20 {
             e.update(&TRACK, Some(soil_plane(45.0, 0.95, false)));
         }
@@ -170,13 +154,12 @@ mod tests {
 
     #[test]
     fn no_smoothing_keeps_the_configured_mount() {
-        let mut e = MountEstimate::new(&mount());
+        let mut e = configured();
         let off = MountTracking {
             smoothing: 0.0,
             ..TRACK
         };
         e.update(&off, Some(soil_plane(45.4, 0.942, false)));
-        assert_eq!(e.mount(), mount());
-        assert_eq!(e.updates, 0);
+        assert_eq!(e, configured());
     }
 }
