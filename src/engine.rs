@@ -44,13 +44,11 @@ pub struct EngineSettings {
     /// these from the configured mount is refused (defaults 2.0 and 0.05).
     pub mount_gate_deg: f64,
     pub mount_gate_m: f64,
-    /// The odometry's scale follows the drift of the register's points
-    /// (`track::slip_estimate`) by this weight a frame, 0 to 1 (0: λ as
-    /// calibrated, the thesis; default 0.05), held within ±`slip_max`
-    /// (default 0.05), taking frames whose entries' odometry spreads reach
-    /// `slip_min_spread` m² (default 1.0), from the points seen between
-    /// `slip_ahead_min` and `slip_ahead_max` metres ahead of the camera
-    /// along the row (defaults 0.5 and 1.2).
+    /// The odometry's scale follows the register points' drift by this
+    /// weight a frame, 0 to 1 (0: λ as calibrated, the thesis; default
+    /// 0.05), within ±`slip_max` (0.05), when the entries' odometry spreads
+    /// reach `slip_min_spread` m² (1.0), from points seen `slip_ahead_min`
+    /// to `slip_ahead_max` m ahead (0.5, 1.2; `track::slip_estimate`).
     pub slip_gain: f64,
     pub slip_max: f64,
     pub slip_min_spread: f64,
