@@ -107,22 +107,16 @@ impl Miscalibration {
     /// image is moved by `homography_px`, so that the engine's inverse maps
     /// a depth pixel to the true RGB pixel plus the shift.
     pub fn homography(&self, h: &crate::homography::H) -> crate::homography::H {
+        // H times the translation by (−dx, −dy): only the last column changes.
         let [dx, dy] = self.homography_px;
-        let t = [[1.0, 0.0, -dx], [0.0, 1.0, -dy], [0.0, 0.0, 1.0]];
-        let mut out = [[0.0; 3]; 3];
-        for (i, row) in out.iter_mut().enumerate() {
-            for (j, v) in row.iter_mut().enumerate() {
-                *v = (0..3).map(|k| h[i][k] * t[k][j]).sum();
-            }
-        }
-        out
+        h.map(|r| [r[0], r[1], r[2] - r[0] * dx - r[1] * dy])
     }
 }
 
 /// The wheel encoder's distance along a run: the true travel times
 /// (1 + slip) times (1 + λ's error), integrated step by step.
 #[derive(Clone, Debug)]
-pub struct Odometer {
+pub struct WheelEncoder {
     cfg: MiscalibrationConfig,
     scale: f64,
     seed: u64,
@@ -133,10 +127,10 @@ pub struct Odometer {
     pub distance: f64,
 }
 
-impl Odometer {
+impl WheelEncoder {
     pub fn new(cfg: &MiscalibrationConfig, m: &Miscalibration, seed: u64) -> Self {
         let seed = rng::hash64(seed, 0x0D0_5119);
-        Odometer {
+        WheelEncoder {
             cfg: cfg.clone(),
             scale: 1.0 + m.encoder_scale,
             seed,
@@ -176,7 +170,7 @@ mod tests {
     fn none_is_exact_and_field_draws_differ_by_seed() {
         let m = Miscalibration::draw(&MiscalibrationConfig::none(), 7);
         assert_eq!(m, Miscalibration::default());
-        let mut o = Odometer::new(&MiscalibrationConfig::none(), &m, 7);
+        let mut o = WheelEncoder::new(&MiscalibrationConfig::none(), &m, 7);
         o.advance(1.0, 0.0);
         assert_eq!(o.advance(3.5, 0.1), 2.5);
         let f = MiscalibrationConfig::field();
@@ -209,7 +203,7 @@ mod tests {
             ..Default::default()
         };
         // 1 m/s for 2000 s at 30 frames/s: the mean over-read is the mean slip.
-        let mut o = Odometer::new(&cfg, &m, 3);
+        let mut o = WheelEncoder::new(&cfg, &m, 3);
         let dt = 1.0 / 30.0;
         let mut per_step = Vec::new();
         let mut last = o.advance(0.0, dt);
@@ -240,11 +234,8 @@ mod tests {
             crate::homography::invert(&m.homography(&h)).unwrap(),
         );
         let map = |g: &crate::homography::H, u: f64, v: f64| {
-            let w = g[2][0] * u + g[2][1] * v + g[2][2];
-            [
-                (g[0][0] * u + g[0][1] * v + g[0][2]) / w,
-                (g[1][0] * u + g[1][1] * v + g[1][2]) / w,
-            ]
+            let (x, y) = crate::homography::apply(g, (u, v)).unwrap();
+            [x, y]
         };
         let (a, b) = (map(&inv, 200.0, 150.0), map(&inv_e, 200.0, 150.0));
         assert!(

@@ -18,7 +18,7 @@ use crate::engine::{Engine, EngineConfig, Mount};
 use crate::error::{Error, Result};
 use crate::eval::skipped::Skipped;
 use crate::mask::BoxMask;
-use crate::sim::miscalibration::{Miscalibration, Odometer};
+use crate::sim::miscalibration::{Miscalibration, WheelEncoder};
 use crate::sim::vehicle::SimVehicle;
 use crate::sim::{Profile, Simulator, TofConfig};
 use crate::track::arm::SimRails;
@@ -248,7 +248,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
     // camera_ahead is what the engine is told: the true one is off by the
     // hand-eye error.
     let mis = Miscalibration::draw(&sim.profile.miscalibration, seed);
-    let mut odometer = Odometer::new(&sim.profile.miscalibration, &mis, seed);
+    let mut encoder = WheelEncoder::new(&sim.profile.miscalibration, &mis, seed);
     let mut odometry = OdometryLog::default();
     let mut mount = Mount::of(&sim.profile);
     mount.height += mis.height;
@@ -304,9 +304,8 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
         if home >= b && t_b.is_none() {
             t_b = Some(t);
         }
-        let counts = (odometer.advance(robot_x, 1.0 / e.fps) * counts_per_metre).round() as i64;
+        let counts = (encoder.advance(robot_x, 1.0 / e.fps) * counts_per_metre).round() as i64;
         let count = counts.rem_euclid(modulus as i64) as u32;
-
         // A dropped frame is counted by the engine; the run goes on.
         match detector.as_mut() {
             None => {
@@ -370,9 +369,8 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
     // of the camera); a grip by that of its frame and by the hand-eye error.
     let ahead = sim.profile.camera_height / sim.profile.tilt_deg.to_radians().tan();
     let (seen_by, range) = (engine.mount(), cfg.register.rate_range);
-    let calib = crate::sim::kinect_v2();
     let to_truth = |b: [f64; 3]| {
-        let seen = |x_hat: f64| crate::engine::in_view(&calib, seen_by.tilt_deg, seen_by.height, x_hat, range)(b);
+        let seen = |x_hat: f64| crate::engine::in_view(&cam.calib, seen_by.tilt_deg, seen_by.height, x_hat, range)(b);
         let e = odometry.mean_error_where(seen);
         b[0] - e.unwrap_or_else(|| odometry.error_at_engine_x(b[0] - ahead))
     };
@@ -436,7 +434,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
             tracked_height_error_m: engine.mount().height - sim.profile.camera_height,
             planes_refused: engine.mount_estimate().refused,
             slip_estimate: engine.slip_estimate().slip,
-            odometry_over_read: odometer.distance / (sim.robot_x(last_k) - start_x) - 1.0,
+            odometry_over_read: encoder.distance / (sim.robot_x(last_k) - start_x) - 1.0,
         },
     })
 }
