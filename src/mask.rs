@@ -108,6 +108,18 @@ pub fn truth_label_mask(labels: &[u16], spears: &HashSet<u16>, cloud: &mut Organ
 /// Per pixel of a `w x h` image: inside the box (grown by 4 px) of a pixel
 /// labelled with one of `spears` ([`truth_label_mask`]'s test).
 pub fn truth_label_keep(labels: &[u16], spears: &HashSet<u16>, w: usize, h: usize) -> Vec<bool> {
+    let mut keep = vec![false; w * h];
+    for b in truth_boxes(labels, spears, w, h) {
+        for v in b[1]..b[3] {
+            keep[v * w + b[0]..v * w + b[2]].fill(true);
+        }
+    }
+    keep
+}
+
+/// The depth-image box of each of `spears` seen in `labels`, grown by 4 px
+/// and clipped, as half-open [u0, v0, u1, v1], in label order.
+fn truth_boxes(labels: &[u16], spears: &HashSet<u16>, w: usize, h: usize) -> Vec<[usize; 4]> {
     let mut boxes: HashMap<u16, [usize; 4]> = Default::default();
     for (i, &l) in labels.iter().enumerate().take(w * h) {
         let l = l & !FLYING_BIT;
@@ -117,13 +129,50 @@ pub fn truth_label_keep(labels: &[u16], spears: &HashSet<u16>, w: usize, h: usiz
             *b = [b[0].min(u), b[1].min(v), b[2].max(u), b[3].max(v)];
         }
     }
-    let mut keep = vec![false; w * h];
-    for b in boxes.values() {
-        for v in b[1].saturating_sub(4)..(b[3] + 5).min(h) {
-            keep[v * w + b[0].saturating_sub(4)..v * w + (b[2] + 5).min(w)].fill(true);
+    let mut out: Vec<(u16, [usize; 4])> = boxes
+        .into_iter()
+        .map(|(l, b)| {
+            (
+                l,
+                [
+                    b[0].saturating_sub(4),
+                    b[1].saturating_sub(4),
+                    (b[2] + 5).min(w),
+                    (b[3] + 5).min(h),
+                ],
+            )
+        })
+        .collect();
+    out.sort_unstable_by_key(|&(l, _)| l);
+    out.into_iter().map(|(_, b)| b).collect()
+}
+
+/// [`truth_label_mask`] with box tags, as a detector's mask gives them: a
+/// kept point's `w` becomes 1 + the index of the box holding it whose
+/// centre is nearest (ties to the smaller index; `mask_warp`'s rule), so
+/// that clusters never span two spears' boxes.
+pub fn truth_box_tags(labels: &[u16], spears: &HashSet<u16>, cloud: &mut OrganisedCloud) {
+    let (w, h) = (cloud.width as usize, cloud.height as usize);
+    let boxes = truth_boxes(labels, spears, w, h);
+    let mut best = vec![(f64::INFINITY, 0u32); w * h];
+    for (k, b) in boxes.iter().enumerate() {
+        let c = ((b[0] + b[2]) as f64 / 2.0, (b[1] + b[3]) as f64 / 2.0);
+        for v in b[1]..b[3] {
+            for u in b[0]..b[2] {
+                let d = (u as f64 + 0.5 - c.0).powi(2) + (v as f64 + 0.5 - c.1).powi(2);
+                if d < best[v * w + u].0 {
+                    best[v * w + u] = (d, k as u32 + 1);
+                }
+            }
         }
     }
-    keep
+    for (p, &(_, t)) in cloud.points.iter_mut().zip(&best) {
+        if t == 0 || p.w <= 0.0 {
+            *p = Vec4::ZERO;
+        } else {
+            p.w = t as f32;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -148,5 +197,35 @@ mod tests {
         .check(w * h + 1)
         .is_err());
         assert!(BoxMask::None.check(usize::MAX).is_ok());
+    }
+
+    #[test]
+    fn truth_tags_split_overlapping_boxes_by_the_nearest_centre() {
+        // Spear 3 fills columns 4-5 and spear 5 columns 12-13 of rows 4-5 of a
+        // 30 x 10 image; grown by 4 px their boxes overlap over columns 8-9.
+        let (w, h) = (30, 10);
+        let mut labels = vec![0u16; w * h];
+        for v in 4..6 {
+            labels[v * w + 4] = 3;
+            labels[v * w + 5] = 3;
+            labels[v * w + 12] = 5;
+            labels[v * w + 13] = 5 | FLYING_BIT;
+        }
+        let mut cloud = OrganisedCloud {
+            width: w as u32,
+            height: h as u32,
+            points: vec![Vec4::new(0.0, 0.0, 1.0, 1.0); w * h],
+        };
+        cloud.points[5 * w + 7] = Vec4::ZERO;
+        truth_box_tags(&labels, &HashSet::from([3, 5]), &mut cloud);
+        let tag = |u: usize, v: usize| cloud.points[v * w + u].w;
+        // Box 1 spans columns 0-9, box 2 columns 8-17 (half-open 0..10, 8..18).
+        assert_eq!(
+            (tag(0, 4), tag(7, 4), tag(8, 4), tag(9, 4), tag(17, 4)),
+            (1.0, 1.0, 1.0, 2.0, 2.0)
+        );
+        // Outside both boxes, and an invalid point, stay invalid.
+        assert_eq!((tag(18, 4), tag(5, 0).max(tag(5, 9)), tag(7, 5)), (0.0, 1.0, 0.0));
+        assert_eq!(cloud.points[4 * w + 18], Vec4::ZERO);
     }
 }

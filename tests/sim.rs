@@ -308,6 +308,7 @@ fn bad_profiles_are_errors() {
         "dowel-grid:pos=45",
         "field-nz:speed=fast",
         "field-nz:foo=1",
+        "field-nz:sensor=quiet",
     ] {
         assert!(Profile::parse(bad).is_err(), "{bad}");
     }
@@ -354,5 +355,114 @@ fn optional_effects_do_what_they_say() {
     assert!(
         e1 > 4.0 * e0 && d1 > d0,
         "sun: error {e0} -> {e1}, dropouts {d0} -> {d1}"
+    );
+}
+
+#[test]
+fn field_profiles_have_the_field_sensor_and_the_lab_its_own() {
+    let field = TofConfig::field();
+    assert_eq!(Profile::parse("field-nz").unwrap().tof(), field);
+    assert_eq!(Profile::parse("field-ca").unwrap().tof(), field);
+    assert_eq!(Profile::parse("field-nz:sensor=lab").unwrap().tof(), TofConfig::lab());
+    assert_eq!(Profile::parse("dowel-grid").unwrap().tof(), TofConfig::lab());
+    assert_eq!(Profile::parse("lab-sandbox:sensor=field").unwrap().tof(), field);
+    // The thesis' "approximately 10mm" at the working range, and more than the lab's.
+    assert!(field.sigma(1.4, 1.0) >= 0.010, "{}", field.sigma(1.4, 1.0));
+    assert!(TofConfig::lab().sigma(1.4, 1.0) < field.sigma(1.4, 1.0));
+    assert!(field.fixed_pattern > 0.0 && field.motion_time > 0.0 && field.multipath_bias > 0.0);
+    // `default` is the profile's own sensor; `lab` and `field` name one.
+    assert_eq!(TofConfig::parse("default", &field).unwrap(), field);
+    assert_eq!(TofConfig::parse("lab", &field).unwrap(), TofConfig::lab());
+    assert_eq!(
+        TofConfig::parse("field:fixed_pattern=0", &TofConfig::lab())
+            .unwrap()
+            .fixed_pattern,
+        0.0
+    );
+    assert!(TofConfig::parse("quiet", &field).is_err());
+}
+
+/// Each pixel's range error in frame k (metres along the ray), from the
+/// measured and clean z of `s`'s central 160 x 160 patch.
+fn range_errors(s: &Simulator, k: usize) -> Vec<f64> {
+    let cam = s.depth_camera(k);
+    let f = s.frame(k);
+    let mut out = Vec::new();
+    for v in 212 - 80..212 + 80 {
+        for u in 256 - 80..256 + 80 {
+            let i = v * 512 + u;
+            let len = cam.ray(i).unwrap().length();
+            out.push((f.measured_z[i] as f64 - f.clean_z[i] as f64) * len);
+        }
+    }
+    out
+}
+
+#[test]
+fn the_fixed_pattern_is_the_same_every_frame_and_has_its_sigma() {
+    let tof = TofConfig {
+        fixed_pattern: 0.004,
+        ..TofConfig::off()
+    };
+    let s = flat_scene_sim(90.0, 1.2, tof.clone(), |_| {});
+    let (a, b) = (range_errors(&s, 0), range_errors(&s, 3));
+    let n = a.len() as f64;
+    let (mean, sd) = {
+        let m = a.iter().sum::<f64>() / n;
+        (m, (a.iter().map(|e| (e - m).powi(2)).sum::<f64>() / n).sqrt())
+    };
+    println!("fixed pattern: mean {mean:.5} m, sigma {sd:.5} m over {n} pixels");
+    assert!(
+        (sd / 0.004 - 1.0).abs() < 0.05 && mean.abs() < 2e-4,
+        "mean {mean}, sigma {sd}"
+    );
+    // Frame to frame the same offsets (up to f32 rounding of z).
+    let most = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert!(most < 1e-5, "frames differ by up to {most} m");
+    // Another sensor (another run's seed): another pattern.
+    let other = Simulator::from_scene(
+        s.profile.clone(),
+        tof,
+        4,
+        s.scene.clone(),
+        sim::kinect_v2(),
+        sim::rgb_camera(),
+    );
+    let c = range_errors(&other, 0);
+    let same = a.iter().zip(&c).filter(|(x, y)| (*x - *y).abs() < 1e-5).count();
+    assert!(same < a.len() / 100, "{same} of {} pixels keep their offset", a.len());
+}
+
+#[test]
+fn motion_blur_mixes_edges_only_while_the_camera_moves() {
+    let tof = TofConfig {
+        motion_time: 0.05,
+        ..TofConfig::off()
+    };
+    let mixed = |speed: f64| {
+        let s = Simulator::new(
+            Profile::parse(&format!("field-nz:speed={speed}")).unwrap(),
+            tof.clone(),
+            21,
+            2,
+        )
+        .unwrap();
+        let f = s.frame(1);
+        let (mut flagged, mut moved) = (0, 0);
+        for i in 0..f.clean_z.len() {
+            if f.depth_labels[i] & FLYING_BIT != 0 {
+                flagged += 1;
+                moved += ((f.measured_z[i] - f.clean_z[i]).abs() > 1e-4) as usize;
+            }
+        }
+        (flagged, moved)
+    };
+    assert_eq!(mixed(0.0), (0, 0));
+    // 0.7 m/s x 50 ms = 35 mm of travel: spear edges smear over pixels.
+    let (flagged, moved) = mixed(0.7);
+    println!("motion blur at 0.7 m/s: {flagged} pixels mixed, {moved} of them off their clean depth");
+    assert!(
+        flagged > 100 && moved as f64 > 0.9 * flagged as f64,
+        "{flagged} flagged, {moved} moved"
     );
 }

@@ -29,7 +29,9 @@ pub struct Args {
     /// Render without ToF effects (clean, quantised depth); same as `--tof off`.
     #[arg(long)]
     clean: bool,
-    /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
+    /// ToF effects: `default` (the profile's sensor: `field` in the field
+    /// profiles, else `lab`), `lab`, `field` or `off`, then overrides, e.g.
+    /// `default:sigma_1m=0.004`.
     #[arg(long, default_value = "default")]
     tof: String,
 }
@@ -56,12 +58,13 @@ impl Report for SimReport {
 }
 
 pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
+    let profile = Profile::parse(&a.profile)?;
     let tof = if a.clean {
         TofConfig::off()
     } else {
-        TofConfig::parse(&a.tof)?
+        TofConfig::parse(&a.tof, &profile.tof())?
     };
-    let sim = Simulator::new(Profile::parse(&a.profile)?, tof, a.seed, a.frames)?;
+    let sim = Simulator::new(profile, tof, a.seed, a.frames)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let pb = progress::bar(ctx.progress, a.frames as u64, &format!("sim {}", a.profile));
     let mut spears = 0;

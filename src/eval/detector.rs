@@ -14,7 +14,7 @@ use crate::detect::sim::{truth_boxes, SimDetector};
 use crate::detect::{pr_curve, BoxSource, DetBox, PrPoint};
 use crate::error::{Error, Result};
 use crate::frame::RgbFrame;
-use crate::sim::{Profile, Simulator, TofConfig};
+use crate::sim::{Profile, Simulator};
 
 /// The figures.
 #[derive(Clone, Debug, Serialize)]
@@ -66,12 +66,8 @@ pub fn run_sim(
     }
     let mut det = SimDetector::new(profile)?;
     let length = frames as f64 * 0.3 + 4.0;
-    let sim = Simulator::new(
-        Profile::parse(&format!("field-nz:length={length}"))?,
-        TofConfig::default(),
-        seed,
-        frames * 30 + 1,
-    )?;
+    let profile = Profile::parse(&format!("field-nz:length={length}"))?;
+    let sim = Simulator::new(profile.clone(), profile.tof(), seed, frames * 30 + 1)?;
     let mut images = Vec::with_capacity(frames);
     for f in 0..frames {
         progress(f, frames);

@@ -43,7 +43,7 @@ use crate::perceive::staged::{StagedPipeline, Traced};
 use crate::perceive::PerceiveConfig;
 use crate::sim::scene::ObjectClass;
 use crate::sim::truth::SpearTruth;
-use crate::sim::{Profile, Simulator, TofConfig};
+use crate::sim::{Profile, Simulator};
 
 /// Table 5.5's classes, in its order.
 pub const CLASSES: [&str; 8] = ["CE1", "CE2", "CE3", "SE1", "SE2", "SE3", "SE4", "Unknown"];
@@ -270,12 +270,8 @@ pub fn run(
         return Err(Error::Config("eval failures takes 1 to 10000 frames".into()));
     }
     let length = frames as f64 * 0.9 + 4.0;
-    let sim = Simulator::new(
-        Profile::parse(&format!("field-nz:length={length}"))?,
-        TofConfig::default(),
-        seed,
-        frames * 90 + 1,
-    )?;
+    let profile = Profile::parse(&format!("field-nz:length={length}"))?;
+    let sim = Simulator::new(profile.clone(), profile.tof(), seed, frames * 90 + 1)?;
     let calib = sim.depth_calibration().clone();
     let mut stage = StagedPipeline::new(&Backend::Cpu, &calib, &Default::default(), cfg.clone())?;
     let mut det = crate::detect::sim::SimDetector::new(detector)?;

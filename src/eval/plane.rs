@@ -20,7 +20,7 @@ use crate::backend::Backend;
 use crate::cloud::CloudStage;
 use crate::cloud::{CloudConfig, CropBox};
 use crate::error::Result;
-use crate::sim::{Profile, Simulator, TofConfig};
+use crate::sim::{Profile, Simulator};
 use crate::soil::{self, PlaneMethod, SoilConfig};
 
 /// Experiment settings.
@@ -108,7 +108,7 @@ pub fn run(e: &PlaneEval, cfg: &SoilConfig, mut progress: impl FnMut(usize, usiz
         let mut grid = Vec::new();
         for &cl in &e.clutter {
             let profile = Profile::parse(&format!("lab-sandbox:theta={theta},cl={cl}"))?;
-            let sim = Simulator::new(profile.clone(), TofConfig::default(), e.seed, e.trials)?;
+            let sim = Simulator::new(profile.clone(), profile.tof(), e.seed, e.trials)?;
             let cam = sim.depth_camera(0);
             let crop = CropBox::from_mount(profile.camera_height as f32, theta as f32, e.crop_min, e.crop_max);
             let cloud_cfg = CloudConfig {

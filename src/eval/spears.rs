@@ -10,8 +10,8 @@
 //!
 //! The detector is kept out of this measurement: a perfect one stands in —
 //! each spear's depth-image bounding box from the truth, grown by 4 pixels,
-//! masks the cloud, as the thesis' box mask does (section 3.5.2); soil
-//! inside the boxes stays. (`eval harvest` measures with the simulated CNN.)
+//! masks the cloud and tags its points, as the thesis' box mask (section
+//! 3.5.2) and the engine's box tags do; soil inside the boxes stays. (`eval harvest` measures with the simulated CNN.)
 
 use serde::Serialize;
 
@@ -106,10 +106,11 @@ pub struct SpearRecord {
     pub model_points: Option<usize>,
 }
 
-/// Invalidate every point outside the truth spears' depth boxes (grown by 4 px).
+/// Invalidate every point outside the truth spears' depth boxes (grown by 4
+/// px), and tag the rest with their box, as a detector's boxes are.
 pub fn truth_box_mask(frame: &crate::sim::SimFrame, cloud: &mut crate::frame::OrganisedCloud) {
     let spears: std::collections::HashSet<u16> = frame.truth.spears.iter().map(|s| s.label).collect();
-    crate::mask::truth_label_mask(&frame.depth_labels, &spears, cloud);
+    crate::mask::truth_box_tags(&frame.depth_labels, &spears, cloud);
 }
 
 fn pct(v: &mut [f64], q: f64) -> f64 {

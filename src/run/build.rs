@@ -21,7 +21,7 @@ use crate::io::galil::{GalilClient, GalilSim};
 use crate::io::mcap_source::{McapSource, Topics};
 use crate::io::source::{Cycle, FrameSource, SimFeed, SimSource};
 use crate::rig::Rig;
-use crate::sim::{Profile, Simulator, TofConfig};
+use crate::sim::{Profile, Simulator};
 use crate::track::arm::SimRails;
 use crate::track::logged::Logged;
 
@@ -46,7 +46,8 @@ pub fn open_source(
 ) -> Result<Opened> {
     let camera = cfg.camera.as_ref().map(|c| c.load()).transpose()?;
     if let Some(profile) = uri.strip_prefix("sim:") {
-        let sim = Simulator::new(Profile::parse(profile)?, TofConfig::default(), seed, scene_frames)?;
+        let profile = Profile::parse(profile)?;
+        let sim = Simulator::new(profile.clone(), profile.tof(), seed, scene_frames)?;
         let spears = sim.spear_labels();
         return Ok(Opened {
             source: Box::new(SimSource::from_simulator(sim, usize::MAX, feed, seed)),

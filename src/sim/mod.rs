@@ -8,6 +8,7 @@
 //! Everything is a pure function of (profile, ToF settings, seed, k).
 
 pub mod miscalibration;
+pub mod motion_blur;
 pub mod profile;
 pub mod render;
 pub mod rgb;
@@ -203,7 +204,7 @@ impl Simulator {
     pub fn depth_frame(&self, k: usize) -> DepthFrame {
         let fseed = crate::rng::hash64(self.seed, 0xF4A3_0000 + k as u64);
         let dcam = self.depth_camera(k);
-        let (_, _, data, _) = self.render_depth(&dcam, fseed);
+        let (_, _, data, _) = self.render_depth(&dcam, fseed, self.speed_at(k));
         DepthFrame {
             width: dcam.calib.width,
             height: dcam.calib.height,
@@ -217,7 +218,7 @@ impl Simulator {
     pub fn depth_frame_labelled(&self, k: usize) -> (DepthFrame, Vec<u16>) {
         let fseed = crate::rng::hash64(self.seed, 0xF4A3_0000 + k as u64);
         let dcam = self.depth_camera(k);
-        let (_, _, data, labels) = self.render_depth(&dcam, fseed);
+        let (_, _, data, labels) = self.render_depth(&dcam, fseed, self.speed_at(k));
         (
             DepthFrame {
                 width: dcam.calib.width,
@@ -235,8 +236,10 @@ impl Simulator {
         let dcam = self.depth_camera(k);
         let rcam = self.rgb_camera_at(k);
         // Depth and RGB are independent: render them side by side.
-        let ((clean, measured, depth_data, depth_labels), (rgb, rgb_labels)) =
-            rayon::join(|| self.render_depth(&dcam, fseed), || self.render_rgb(&rcam, k));
+        let ((clean, measured, depth_data, depth_labels), (rgb, rgb_labels)) = rayon::join(
+            || self.render_depth(&dcam, fseed, self.speed_at(k)),
+            || self.render_rgb(&rcam, k),
+        );
         let (w, h) = (dcam.calib.width as usize, dcam.calib.height as usize);
         let (rw, rh) = (rcam.calib.width as usize, rcam.calib.height as usize);
         let time = k as f64 / self.profile.fps;
@@ -264,11 +267,23 @@ impl Simulator {
 }
 
 impl Simulator {
-    /// Depth, with ToF effects: (clean render, measured metres, raw units, labels).
-    fn render_depth(&self, dcam: &PosedCamera, fseed: u64) -> (render::CleanDepth, tof::Measured, Vec<u16>, Vec<u16>) {
+    /// Depth, with ToF effects, the camera moving at `speed` m/s along the
+    /// row: (clean render, measured metres, raw units, labels).
+    fn render_depth(
+        &self,
+        dcam: &PosedCamera,
+        fseed: u64,
+        speed: f64,
+    ) -> (render::CleanDepth, tof::Measured, Vec<u16>, Vec<u16>) {
         let clean = render::render_depth(&Binned::new(&self.scene, dcam, 8.0));
         let w = dcam.calib.width as usize;
-        let measured = tof::apply(&self.tof, &clean, &self.ray_len, w, fseed);
+        let travel = speed * self.tof.motion_time;
+        let start_z = (travel != 0.0).then(|| motion_blur::start_depth(&clean, dcam, DVec3::X * travel));
+        let seeds = tof::Seeds {
+            frame: fseed,
+            sensor: crate::rng::hash64(self.seed, 0x5E45_0000),
+        };
+        let measured = tof::apply(&self.tof, &clean, &self.ray_len, w, seeds, start_z.as_deref());
         let depth_data = tof::quantise(&measured.z, dcam.calib.depth_scale);
         let mut depth_labels = clean.label.clone();
         depth_labels

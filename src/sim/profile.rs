@@ -22,6 +22,8 @@
 //!   clods and grass-like weeds; otherwise as `field-nz`.
 //!
 //! Every field can be overridden after the name: `field-nz:speed=0.7,lighting=night`.
+//! The field profiles' ToF sensor is the field's (`sim::tof::TofConfig::field`),
+//! the lab profiles' the lab's; `sensor=lab` gives a field the lab's sensor.
 
 use serde::Serialize;
 
@@ -100,9 +102,23 @@ pub struct Profile {
     /// How far what the engine is told of the rig is off (`field` in the
     /// field profiles, none in the lab's; `calib_error=K` scales `field`).
     pub miscalibration: MiscalibrationConfig,
+    /// The ToF sensor's effects: the field's (`TofConfig::field`) or the
+    /// lab's (`TofConfig::lab`, calibrated on the dowel experiment);
+    /// `sensor=lab` or `sensor=field` chooses.
+    pub field_sensor: bool,
 }
 
 impl Profile {
+    /// The ToF sensor of this profile's scenes: the field's in the field
+    /// profiles, the lab's (calibrated on the dowel experiment) in the others.
+    pub fn tof(&self) -> super::tof::TofConfig {
+        if self.field_sensor {
+            super::tof::TofConfig::field()
+        } else {
+            super::tof::TofConfig::lab()
+        }
+    }
+
     fn field_nz() -> Self {
         Profile {
             name: "field-nz".into(),
@@ -146,6 +162,7 @@ impl Profile {
             lighting: Lighting::Day,
             counts_per_metre: 4096.0 / (std::f64::consts::PI * 0.6),
             miscalibration: MiscalibrationConfig::field(),
+            field_sensor: true,
         }
     }
 
@@ -198,6 +215,7 @@ impl Profile {
                 stones_per_m2: 0.0,
                 lighting: Lighting::Night,
                 miscalibration: MiscalibrationConfig::none(),
+                field_sensor: false,
                 ..Profile::field_nz()
             },
             "dowel-grid" => Profile {
@@ -222,6 +240,7 @@ impl Profile {
                 stones_per_m2: 0.0,
                 lighting: Lighting::Night,
                 miscalibration: MiscalibrationConfig::none(),
+                field_sensor: false,
                 ..Profile::field_nz()
             },
             other => {
@@ -263,6 +282,13 @@ impl Profile {
                 "clear_to" => p.clear.1 = num()?,
                 "length" => p.length = num()?,
                 "lighting" => p.lighting = v.parse().map_err(Error::Config)?,
+                "sensor" => {
+                    p.field_sensor = match v {
+                        "field" => true,
+                        "lab" => false,
+                        _ => return Err(Error::Config(format!("sensor={v:?}: expected field or lab"))),
+                    }
+                }
                 "calib_error" => {
                     let k = num()?;
                     if !(0.0..=10.0).contains(&k) {

@@ -4,7 +4,11 @@
 //! the calibration), flying pixels at
 //! depth discontinuities (a mix of foreground and background depth along the
 //! ray, redrawn every frame — thesis Figure 3.7), dropouts at grazing angles
-//! and low reflectance, optional multipath bias and sunlight.
+//! and low reflectance, optional multipath bias and sunlight; and the errors
+//! that do not average out over frames: a per-pixel range offset fixed for
+//! the sensor and motion blur at edges from the ground speed. `lab` (the
+//! default) is calibrated on the thesis' dowel experiment; `field` is the
+//! field profiles' (`docs/experiments.md` gives each magnitude's source).
 
 use serde::{Deserialize, Serialize};
 
@@ -49,6 +53,12 @@ pub struct TofConfig {
     pub multipath_bias: f64,
     /// Sunlight level 0..1: σ x (1 + 2 s) and extra random dropouts 4 % x s (default 0).
     pub sunlight: f64,
+    /// σ of a per-pixel range offset drawn once per sensor (the run's seed),
+    /// the same in every frame, metres (0 = off; default 0).
+    pub fixed_pattern: f64,
+    /// Integration span over which the moving camera smears depth edges,
+    /// seconds (0 = off; default 0).
+    pub motion_time: f64,
 }
 
 impl Default for TofConfig {
@@ -66,6 +76,8 @@ impl Default for TofConfig {
             min_signal: 0.02,
             multipath_bias: 0.0,
             sunlight: 0.0,
+            fixed_pattern: 0.0,
+            motion_time: 0.0,
         }
     }
 }
@@ -79,21 +91,44 @@ impl TofConfig {
             dropouts: false,
             multipath_bias: 0.0,
             sunlight: 0.0,
+            fixed_pattern: 0.0,
+            motion_time: 0.0,
             ..Default::default()
         }
     }
 
-    /// `default`, `off`, or either followed by `key=value` overrides:
-    /// `default:sigma_1m=0.004,flying_rate=0.2`, `off:noise=true`. Keys are the
-    /// field names; switches take `true`/`false`.
-    pub fn parse(spec: &str) -> crate::Result<Self> {
+    /// The lab's sensor (the default, calibrated on the dowel experiment).
+    pub fn lab() -> Self {
+        TofConfig::default()
+    }
+
+    /// The field profiles' sensor: range σ 10 mm at 1.4 m (the thesis' "range
+    /// precision of approximately 10mm", line ~2774), a fixed 2 mm per-pixel
+    /// offset, 4 mm of multipath on the soil beside objects and a 15 ms
+    /// integration span (the last three assumptions, `docs/experiments.md`).
+    pub fn field() -> Self {
+        TofConfig {
+            sigma_1m: 0.0061,
+            fixed_pattern: 0.002,
+            multipath_bias: 0.004,
+            motion_time: 0.015,
+            ..TofConfig::default()
+        }
+    }
+
+    /// `default` (`base`: the profile's own sensor), `lab`, `field` or `off`,
+    /// then `key=value` overrides: `default:sigma_1m=0.004,flying_rate=0.2`,
+    /// `off:noise=true`. Keys are the field names; switches take `true`/`false`.
+    pub fn parse(spec: &str, base: &TofConfig) -> crate::Result<Self> {
         let (name, rest) = spec.split_once(':').unwrap_or((spec, ""));
         let mut t = match name {
-            "default" | "" => TofConfig::default(),
+            "default" | "" => base.clone(),
+            "lab" => TofConfig::lab(),
+            "field" => TofConfig::field(),
             "off" | "clean" => TofConfig::off(),
             other => {
                 return Err(crate::Error::Config(format!(
-                    "ToF setting {other:?}: expected default or off, then key=value overrides"
+                    "ToF setting {other:?}: expected default, lab, field or off, then key=value overrides"
                 )))
             }
         };
@@ -123,6 +158,8 @@ impl TofConfig {
                 "min_signal" => t.min_signal = num()?,
                 "multipath_bias" => t.multipath_bias = num()?,
                 "sunlight" => t.sunlight = num()?.min(1.0),
+                "fixed_pattern" => t.fixed_pattern = num()?,
+                "motion_time" => t.motion_time = num()?.min(1.0),
                 _ => return Err(crate::Error::Config(format!("unknown ToF override {k:?}"))),
             }
         }
@@ -178,8 +215,26 @@ pub struct Measured {
     pub flying: Vec<bool>,
 }
 
-/// Apply the effects. `ray_len[i]` is |(x/z, y/z, 1)| of pixel i (range = z · ray_len).
-pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize, seed: u64) -> Measured {
+/// The seeds of one frame's effects: `frame` redrawn each frame, `sensor`
+/// the same for every frame of one camera (the fixed pattern).
+#[derive(Clone, Copy, Debug)]
+pub struct Seeds {
+    pub frame: u64,
+    pub sensor: u64,
+}
+
+/// Apply the effects. `ray_len[i]` is |(x/z, y/z, 1)| of pixel i (range = z ·
+/// ray_len); `start_z`, where given, the clean depth each pixel saw at the
+/// start of the integration ([`super::motion_blur::start_depth`]).
+pub fn apply(
+    cfg: &TofConfig,
+    clean: &CleanDepth,
+    ray_len: &[f32],
+    width: usize,
+    seeds: Seeds,
+    start_z: Option<&[f32]>,
+) -> Measured {
+    let seed = seeds.frame;
     use rayon::prelude::*;
     let n = clean.z.len();
     let h = n / width.max(1);
@@ -206,6 +261,13 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
                     if jump > cfg.flying_jump && rng::uniform(seed ^ 0xF1F1, key) < cfg.flying_rate {
                         let alpha = 0.15 + 0.7 * rng::uniform(seed ^ 0xF1F1, key + 1);
                         zi = z0 + alpha * (zn - z0);
+                        fr[u] = true;
+                    }
+                }
+                // Motion blur: the surface changed within the integration.
+                if let Some(zs) = start_z.map(|s| s[i] as f64).filter(|&zs| zs > 0.0 && !fr[u]) {
+                    if (zs - z0).abs() > cfg.flying_jump {
+                        zi = z0 + rng::uniform(seed ^ 0xB1B1, key) * (zs - z0);
                         fr[u] = true;
                     }
                 }
@@ -239,6 +301,9 @@ pub fn apply(cfg: &TofConfig, clean: &CleanDepth, ray_len: &[f32], width: usize,
                     }
                     let g = if i % 2 == 0 { pair.1 .0 } else { pair.1 .1 };
                     r += cfg.sigma(range, cos) * g;
+                }
+                if cfg.fixed_pattern > 0.0 {
+                    r += cfg.fixed_pattern * gaussian(seeds.sensor ^ 0xF1CED, i as u64);
                 }
                 zr[u] = (r / ray_len[i] as f64).max(0.0) as f32;
             }

@@ -116,9 +116,10 @@ pub struct SoilConfig {
     pub ransac: RansacConfig,
     /// The modified Hyun's method (thesis alpha, beta, psi1, psi2).
     pub mhm: MhmConfig,
-    /// Soil band removed below the plane, metres (default 0.01).
+    /// Soil band removed below the plane, metres (default 0.015: the field
+    /// sensor's range σ is about 10 mm at the working range).
     pub band_below: f32,
-    /// Soil band removed above the plane, metres (default 0.01).
+    /// Soil band removed above the plane, metres (default 0.015).
     pub band_above: f32,
 }
 
@@ -128,8 +129,8 @@ impl Default for SoilConfig {
             method: PlaneMethod::Ransac,
             ransac: RansacConfig::default(),
             mhm: MhmConfig::default(),
-            band_below: 0.01,
-            band_above: 0.01,
+            band_below: 0.015,
+            band_above: 0.015,
         }
     }
 }

@@ -7,7 +7,9 @@ use crate::cli::{progress, Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
+    /// ToF effects: `default` (the profile's sensor: `field` in the field
+    /// profiles, else `lab`), `lab`, `field` or `off`, then overrides, e.g.
+    /// `default:sigma_1m=0.004`.
     #[arg(long, default_value = "default")]
     tof: String,
     /// Frames per dowel position (the thesis recorded 20 s of each).
@@ -41,7 +43,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
     let r = cp_filter::run(
         a.frames,
         a.seed,
-        &TofConfig::parse(&a.tof)?,
+        &TofConfig::parse(&a.tof, &TofConfig::lab())?,
         &c.cp_filter,
         &c.model,
         &c.soil,

@@ -8,7 +8,9 @@ use crate::cli::{progress, Ctx, Report};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// ToF effects: `default` or `off`, then overrides, e.g. `default:sigma_1m=0.004`.
+    /// ToF effects: `default` (the profile's sensor: `field` in the field
+    /// profiles, else `lab`), `lab`, `field` or `off`, then overrides, e.g.
+    /// `default:sigma_1m=0.004`.
     #[arg(long, default_value = "default")]
     tof: String,
     /// Frames, 0.9 m of row apart.
@@ -66,7 +68,7 @@ pub fn run(a: Args, ctx: &Ctx) -> anyhow::Result<()> {
         ..ctx.cfg.perceive().for_field()
     };
     let pb = progress::bar(ctx.progress, a.frames as u64, "eval spears: frame");
-    let tof = TofConfig::parse(&a.tof)?;
+    let tof = TofConfig::parse(&a.tof, &TofConfig::field())?;
     let r = spears::run(
         &pcfg,
         &tof,

@@ -20,7 +20,7 @@ use crate::eval::skipped::Skipped;
 use crate::mask::BoxMask;
 use crate::sim::miscalibration::{Miscalibration, WheelEncoder};
 use crate::sim::vehicle::SimVehicle;
-use crate::sim::{Profile, Simulator, TofConfig};
+use crate::sim::{Profile, Simulator};
 use crate::track::arm::SimRails;
 use crate::track::ground_speed::{GroundSpeed, SpeedControl};
 
@@ -241,7 +241,8 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
         x_end + 4.0,
         a - cleared,
     ))?;
-    let mut sim = Simulator::new(profile, TofConfig::default(), seed, frames)?;
+    let tof = profile.tof();
+    let mut sim = Simulator::new(profile, tof, seed, frames)?;
     let (start_x, counts_per_metre) = (sim.profile.start_x, sim.profile.counts_per_metre);
     // What the engine is told of the rig is off by the run's calibration
     // error; the encoder slips (`sim::miscalibration`). The configured
