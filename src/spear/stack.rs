@@ -12,11 +12,6 @@ use glam::DVec3;
 
 use super::{SpearModelConfig, SpearObservation};
 
-/// How far below the top of the spear it continues a piece's lowest point
-/// may lie (range noise at the cut), metres: an assumption, about three
-/// range sigmas at 1.5 m (the simulated sensor's 3 mm at 1 m, as z^1.5).
-const OVERLAP: f64 = 0.015;
-
 /// Join every piece to the spear it continues ([`SpearModelConfig::stack_gap`],
 /// `stack_offset`), lowest piece first, then drop the fragments left over.
 /// Models keep their order; a joined one keeps its lower part's base,
@@ -53,11 +48,15 @@ fn next_joint(cfg: &SpearModelConfig, spears: &[SpearObservation]) -> Option<(us
 }
 
 /// How far `piece`'s axis passes `below`'s top, where the piece stands on
-/// it: its lowest point between [`OVERLAP`] under that top and `stack_gap`
-/// over it, its top higher. `None` otherwise.
+/// it: its lowest point between `stack_overlap` under that top and
+/// `stack_gap` over it, its top higher. `None` otherwise.
 fn joint_offset(cfg: &SpearModelConfig, below: &SpearObservation, piece: &SpearObservation) -> Option<f64> {
     let gap = piece.bottom - below.z_height;
-    if !(gap >= -OVERLAP && gap <= cfg.stack_gap as f64 && piece.z_height > below.z_height && below.z_height > 0.0) {
+    if !(gap >= -(cfg.stack_overlap as f64)
+        && gap <= cfg.stack_gap as f64
+        && piece.z_height > below.z_height
+        && below.z_height > 0.0)
+    {
         return None;
     }
     // The piece's axis runs from its base (height 0) to its top (its
@@ -123,7 +122,7 @@ mod tests {
     }
 
     /// Three pieces make one spear; a grounded piece that overlaps the top
-    /// below it by up to OVERLAP joins too.
+    /// below it by up to `stack_overlap` (2.5 cm) joins too.
     #[test]
     fn pieces_stack_lowest_first() {
         let out = stacked(vec![
@@ -133,9 +132,11 @@ mod tests {
         ]);
         assert_eq!(out.len(), 1, "{out:?}");
         assert_eq!((out[0].cluster_id, out[0].z_height), (2, 0.3));
-        // 1.6 cm under the top is too deep: two spears side by side.
-        let out = stacked(vec![piece(0.1, 0.0, 0.2, 0.0, 0), piece(0.1, 0.0, 0.016, 0.0, 1)]);
+        // 2.6 cm under the top is too deep: two spears side by side; 2.4 cm joins.
+        let out = stacked(vec![piece(0.1, 0.0, 0.2, 0.0, 0), piece(0.1, 0.0, 0.026, 0.0, 1)]);
         assert_eq!(out.len(), 2);
+        let out = stacked(vec![piece(0.1, 0.0, 0.2, 0.0, 0), piece(0.1, 0.0, 0.024, 0.0, 1)]);
+        assert_eq!(out.len(), 1);
         let out = stacked(vec![piece(0.1, 0.03, 0.2, 0.0, 0), piece(0.1, 0.0, 0.044, 0.0, 1)]);
         assert_eq!(out.len(), 1);
         // A piece that ends no higher than the top below continues nothing.
