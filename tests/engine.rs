@@ -811,7 +811,10 @@ fn the_engine_tracks_its_mount_from_the_soil_plane() {
 
 /// An encoder that over-reads the travel by 2 %: the engine finds the
 /// over-read in the drift of the register's points and corrects its
-/// odometry; with `slip_gain = 0` it keeps λ as told.
+/// odometry; with `slip_gain = 0` it keeps λ as told. The row has the lab's
+/// sensor and the engine the lab's 1 cm soil band: with the default 1.5 cm
+/// band ŝ reads 0.0165 here, because the base points then move with the
+/// distance ahead (`docs/experiments.md`, "The field sensor").
 #[test]
 fn the_engine_measures_an_encoder_over_read_from_the_spears() {
     use asparagus_vision::engine::{EngineConfig, Mount};
@@ -829,6 +832,8 @@ fn the_engine_measures_an_encoder_over_read_from_the_spears() {
     let run = |gain: f64| {
         let mut cfg = EngineConfig::default();
         cfg.engine.slip_gain = gain;
+        cfg.perceive.soil.band_above = 0.01;
+        cfg.perceive.soil.band_below = 0.01;
         let engine = sim_engine(&sim, frames, cfg, Mount::of(p), over);
         let x_error = engine.robot_x - sim.robot_x(frames - 1);
         (engine.slip_estimate().clone(), x_error)

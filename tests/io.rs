@@ -185,12 +185,12 @@ fn a_recorded_run_replays_exactly_and_names_its_ros_types() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("R.mcap");
     let cfg = Config::default();
-    // Seed 2: a row whose first 100 frames end in a harvest.
-    let rec = run_model(&cfg, "sim:field-nz", 100, 2, Some(&path));
+    // Seed 3: a row whose first 100 frames end in a harvest.
+    let rec = run_model(&cfg, "sim:field-nz", 100, 3, Some(&path));
     assert!(rec.harvested > 0 && rec.targets > 0, "{rec:?}");
     let r = rec.recorded.as_ref().unwrap();
     assert_eq!(r.topics["/camera/depth/image_raw"], 100);
-    let play = run_model(&cfg, &format!("mcap:{}", path.display()), 100, 2, None);
+    let play = run_model(&cfg, &format!("mcap:{}", path.display()), 100, 3, None);
     assert_eq!(play.source, format!("mcap:{}", path.display()));
     assert_eq!(decisions(&play), decisions(&rec));
     let got: BTreeSet<(String, String)> = list_topics(&path)
