@@ -11,7 +11,8 @@
 //! The detector is kept out of this measurement: a perfect one stands in —
 //! each spear's depth-image bounding box from the truth, grown by 4 pixels,
 //! masks the cloud and tags its points, as the thesis' box mask (section
-//! 3.5.2) and the engine's box tags do; soil inside the boxes stays. (`eval harvest` measures with the simulated CNN.)
+//! 3.5.2) and the engine's box tags do; soil inside the boxes stays.
+//! (`eval harvest` measures with the simulated CNN.)
 
 use serde::Serialize;
 
