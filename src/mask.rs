@@ -148,29 +148,21 @@ fn truth_boxes(labels: &[u16], spears: &HashSet<u16>, w: usize, h: usize) -> Vec
 }
 
 /// [`truth_label_mask`] with box tags, as a detector's mask gives them: a
-/// kept point's `w` becomes 1 + the index of the box holding it whose
-/// centre is nearest (ties to the smaller index; `mask_warp`'s rule), so
+/// kept point's `w` becomes its tag by `cpu::mask_warp::tag` (1 + the
+/// index of the box holding its pixel whose centre is nearest in x), so
 /// that clusters never span two spears' boxes.
 pub fn truth_box_tags(labels: &[u16], spears: &HashSet<u16>, cloud: &mut OrganisedCloud) {
-    let (w, h) = (cloud.width as usize, cloud.height as usize);
-    let boxes = truth_boxes(labels, spears, w, h);
-    let mut best = vec![(f64::INFINITY, 0u32); w * h];
-    for (k, b) in boxes.iter().enumerate() {
-        let c = ((b[0] + b[2]) as f64 / 2.0, (b[1] + b[3]) as f64 / 2.0);
-        for v in b[1]..b[3] {
-            for u in b[0]..b[2] {
-                let d = (u as f64 + 0.5 - c.0).powi(2) + (v as f64 + 0.5 - c.1).powi(2);
-                if d < best[v * w + u].0 {
-                    best[v * w + u] = (d, k as u32 + 1);
-                }
-            }
-        }
-    }
-    for (p, &(_, t)) in cloud.points.iter_mut().zip(&best) {
-        if t == 0 || p.w <= 0.0 {
-            *p = Vec4::ZERO;
-        } else {
-            p.w = t as f32;
+    let w = cloud.width as usize;
+    // Inclusive pixel corners, as `mask_warp` reads a box.
+    let boxes: Vec<Vec4> = truth_boxes(labels, spears, w, cloud.height as usize)
+        .iter()
+        .map(|b| Vec4::new(b[0] as f32, b[1] as f32, (b[2] - 1) as f32, (b[3] - 1) as f32))
+        .collect();
+    for (i, p) in cloud.points.iter_mut().enumerate() {
+        let q = Vec2::new((i % w) as f32, (i / w) as f32);
+        match crate::cpu::mask_warp::tag(&boxes, q, 0.0) {
+            t if t > 0 && p.w > 0.0 => p.w = t as f32,
+            _ => *p = Vec4::ZERO,
         }
     }
 }
@@ -200,7 +192,7 @@ mod tests {
     }
 
     #[test]
-    fn truth_tags_split_overlapping_boxes_by_the_nearest_centre() {
+    fn truth_tags_split_overlapping_boxes_by_the_nearest_centre_in_x() {
         // Spear 3 fills columns 4-5 and spear 5 columns 12-13 of rows 4-5 of a
         // 30 x 10 image; grown by 4 px their boxes overlap over columns 8-9.
         let (w, h) = (30, 10);
@@ -217,15 +209,21 @@ mod tests {
             points: vec![Vec4::new(0.0, 0.0, 1.0, 1.0); w * h],
         };
         cloud.points[5 * w + 7] = Vec4::ZERO;
-        truth_box_tags(&labels, &HashSet::from([3, 5]), &mut cloud);
+        // Spear 7, one pixel at (20, 9): its box spans columns 16-24, rows 5-9.
+        labels[9 * w + 20] = 7;
+        truth_box_tags(&labels, &HashSet::from([3, 5, 7]), &mut cloud);
         let tag = |u: usize, v: usize| cloud.points[v * w + u].w;
         // Box 1 spans columns 0-9, box 2 columns 8-17 (half-open 0..10, 8..18).
         assert_eq!(
             (tag(0, 4), tag(7, 4), tag(8, 4), tag(9, 4), tag(17, 4)),
             (1.0, 1.0, 1.0, 2.0, 2.0)
         );
-        // Outside both boxes, and an invalid point, stay invalid.
+        // (16, 9) is 3.5 px from box 2's centre in x and 4 from box 3's; by
+        // the Euclidean distance box 3's centre (20, 7) would be the nearer.
+        assert_eq!((tag(16, 9), tag(18, 9), tag(16, 4)), (2.0, 3.0, 2.0));
+        // Outside every box, and an invalid point, stay invalid.
         assert_eq!((tag(18, 4), tag(5, 0).max(tag(5, 9)), tag(7, 5)), (0.0, 1.0, 0.0));
+        assert_eq!(tag(25, 9), 0.0);
         assert_eq!(cloud.points[4 * w + 18], Vec4::ZERO);
     }
 }

@@ -234,7 +234,7 @@ mod tests {
             crate::homography::invert(&m.homography(&h)).unwrap(),
         );
         let map = |g: &crate::homography::H, u: f64, v: f64| {
-            let (x, y) = crate::homography::apply(g, (u, v)).unwrap();
+            let (x, y) = crate::homography::apply(g, (u, v)).unwrap(); // ok: a test
             [x, y]
         };
         let (a, b) = (map(&inv, 200.0, 150.0), map(&inv_e, 200.0, 150.0));
