@@ -1,6 +1,7 @@
 //! cp_filter: GPU (lavapipe) keep flags against the CPU twin's, on the
 //! clusters of seeded simulated frames (flying pixels on; suspect bands'
-//! gated pilots and depth-trimmed points among them) and edge cases.
+//! gated pilots, shifted windows and depth-trimmed points among them) and
+//! edge cases.
 //! Tolerance: identical flags (integer-atomic reductions of the same f32
 //! values); and the twin agrees with the f64 single-cluster reference
 //! `spear::cp_filter` except for points within 1e-6 m of a band edge or of
@@ -18,7 +19,7 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
     let ctx = gpu();
     let k = CpFilter::new(ctx).unwrap();
     let cfg = CpFilterConfig::default();
-    let (mut checked, mut regated, mut trimmed) = (0, 0, 0);
+    let (mut checked, mut regated, mut trimmed, mut shifted) = (0, 0, 0, 0);
     for (f, cloud) in sim_clouds(20, 500).iter().enumerate() {
         let Some((plane, rest, clusters, labels)) = clustered(cloud, 10) else {
             continue;
@@ -41,6 +42,18 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
             &mut t,
         );
         regated += t.iter().zip(&c).filter(|(a, b)| a != b).count();
+        // Points whose flag the shift steps changed.
+        let unshifted = CpFilterConfig {
+            shift_steps: 0,
+            ..cfg.clone()
+        };
+        cpu::cp_filter::cp_filter(
+            &unshifted.params(plane, rest.len(), clusters.len()),
+            &rest,
+            &labels,
+            &mut t,
+        );
+        shifted += t.iter().zip(&c).filter(|(a, b)| a != b).count();
         // Points the depth trim dropped.
         let untrimmed = CpFilterConfig {
             depth_trim: 0.0,
@@ -82,6 +95,10 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
         "no suspect band changed a flag: the gated passes went untested"
     );
     assert!(trimmed > 0, "the depth trim dropped no point: its passes went untested");
+    assert!(
+        shifted > 0,
+        "no shift step changed a flag: the shift passes went untested"
+    );
 }
 
 /// The hand-built cases' soil plane: y = 0.3 below the camera, normal towards it.
@@ -160,7 +177,8 @@ fn edge_cases() {
 /// towards it) whose pilot lies 2 m away; a point 30 mm behind it in the band
 /// plane is kept when the threshold grows with depth (0.02 x 2 = 0.04 m) and
 /// dropped when it does not (0.02 m); one 50 mm behind is dropped either
-/// way. GPU, CPU twin and f64 reference agree.
+/// way. The pilot's own window (`shift_steps` 0): moved back, it would hold
+/// the 50 mm point too. GPU, CPU twin and f64 reference agree.
 #[test]
 fn the_threshold_grows_with_the_pilots_depth() {
     // Three points in the low band (h = 0.05 m) and one in the high band
@@ -176,6 +194,7 @@ fn the_threshold_grows_with_the_pilots_depth() {
             bands: 2,
             threshold: 0.02,
             range_scaled: scaled,
+            shift_steps: 0,
             ..Default::default()
         };
         assert_flags(&cfg, &pts, &want, &format!("range_scaled {scaled}"));
@@ -262,5 +281,39 @@ fn the_depth_trim_drops_a_flying_pixel_and_a_forward_pilot_inside_the_window() {
             ..Default::default()
         };
         assert_flags(&cfg, &pts, &want, &format!("depth_trim {depth_trim}"));
+    }
+}
+
+/// `shift_steps`: a low band of a spear 1.4 m away (threshold 0.02 x 1.4 =
+/// 0.028 m) whose points lie 15-38 mm behind a forward noise draw, its pilot,
+/// and a flying pixel 100 mm behind. The pilot's window (`shift_steps` 0)
+/// holds the points up to 28 mm behind: its mean is 15 mm, the depth trim
+/// (14 mm) drops the pilot, and the points 30-38 mm behind are lost, so the
+/// band's centre sits nearer the camera than its surface. One step moves
+/// the window back by 15 mm, where it holds all eight; their mean is 24.4 mm
+/// and the trim drops the pilot alone. More steps stay there. The flying
+/// pixel is outside every window. The high band's three points lie within
+/// 5 mm of each other and stay. `min_support` 0, so that the low band's
+/// pilot stays its nearest point (it keeps 4 of 9). GPU, CPU twin and f64
+/// reference agree.
+#[test]
+fn the_window_moves_back_to_the_bands_points() {
+    let low = [0.0, 0.015, 0.02, 0.025, 0.03, 0.032, 0.035, 0.038, 0.1];
+    let mut pts: Vec<glam::Vec4> = low
+        .iter()
+        .enumerate()
+        .map(|(j, &d)| v(if j % 2 == 0 { 0.0 } else { 0.002 }, 0.05, 1.4 + d))
+        .collect();
+    pts.extend([v(0.0, 0.25, 1.42), v(0.002, 0.25, 1.422), v(-0.002, 0.25, 1.425)]);
+    let pilots_window = [0, 1, 1, 1, 0, 0, 0, 0, 0, 1, 1, 1];
+    let shifted = [0, 1, 1, 1, 1, 1, 1, 1, 0, 1, 1, 1];
+    for (shift_steps, want) in [(0, pilots_window), (1, shifted), (3, shifted), (4, shifted)] {
+        let cfg = CpFilterConfig {
+            bands: 2,
+            shift_steps,
+            min_support: 0.0,
+            ..Default::default()
+        };
+        assert_flags(&cfg, &pts, &want, &format!("shift_steps {shift_steps}"));
     }
 }

@@ -3,7 +3,8 @@
 //! (cluster, band); floats reduce through integer atomics on an
 //! order-preserving encoding, so the result does not depend on the GPU's
 //! order. Entry points, in order (`reset` first when buffers are reused):
-//! extent, pilot, choose, support, regate, rechoose, keep, depth, trim —
+//! extent, pilot, choose, support, regate, rechoose, shift_0 ..
+//! shift_{steps-1}, keep, depth, trim —
 //! each pass is described in docs/stages.md ("The CP filter kernel").
 //! CPU twin: src/cpu/cp_filter.rs (same operations, same order).
 //!
@@ -14,7 +15,8 @@
 //!   @binding(3) extent: array<atomic<u32>> (2 per cluster: encoded min, max height)
 //!   @binding(4) pilots: array<atomic<u32>> (8 per band: encoded min z, pilot
 //!     index, points, points the pilot keeps, gated encoded min z, gated index,
-//!     kept points' depth sum (i32 bits), kept points)
+//!     kept points' depth sum (i32 bits), kept points, then per shift step
+//!     its window's depth sum (i32 bits) and points)
 //!   @binding(5) keep: array<u32> (written)
 #import common
 
@@ -29,9 +31,15 @@ struct CpFilterParams {
     min_support: f32,
     gate: f32,
     depth_trim: f32,
+    shift_steps: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
 }
 
-const PW: u32 = 8u; // words per band in `pilots`
+const PW: u32 = 16u; // words per band in `pilots`
+const SHIFT_WORDS: u32 = 8u; // the first shift step's words
+const MAX_SHIFT_STEPS: u32 = 4u; // CPU: spear::cp_filter::MAX_SHIFT_STEPS
 // Fixed-point units per threshold of a kept point's depth behind its pilot
 // (CPU twin: cpu::cp_filter::DEPTH_UNITS).
 const DEPTH_UNITS: f32 = 4096.0;
@@ -95,7 +103,7 @@ fn reset(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups)
     }
     if i < PW * params.n_clusters * params.n_bands {
         let w = i % PW;
-        atomicStore(&pilots[i], select(0xffffffffu, 0u, w == 2u || w == 3u || w == 6u || w == 7u));
+        atomicStore(&pilots[i], select(0xffffffffu, 0u, w == 2u || w == 3u || w >= 6u));
     }
 }
 
@@ -201,6 +209,66 @@ fn rechoose(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     }
 }
 
+/// The centre of band k's window after `steps` shift steps: the pilot pp
+/// moved back along its view direction in the band plane by the mean of the
+/// last of those steps whose window held a point (CPU: window_centre).
+fn window_centre(k: u32, pp: vec4<f32>, t: f32, steps: u32) -> vec4<f32> {
+    var s = 0.0;
+    for (var j = 0u; j < min(steps, MAX_SHIFT_STEPS); j = j + 1u) {
+        let count = atomicLoad(&pilots[PW * k + SHIFT_WORDS + 2u * j + 1u]);
+        if count > 0u {
+            s = f32(bitcast<i32>(atomicLoad(&pilots[PW * k + SHIFT_WORDS + 2u * j]))) / f32(count);
+        }
+    }
+    let q = params.plane;
+    let pn = pp.x * q.x + pp.y * q.y + pp.z * q.z;
+    let v = vec3<f32>(pp.x - q.x * pn, pp.y - q.y * pn, pp.z - q.z * pn);
+    let len = sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    if !(len > 0.0) {
+        return pp;
+    }
+    let f = s / DEPTH_UNITS * t / len;
+    return vec4<f32>(pp.x + v.x * f, pp.y + v.y * f, pp.z + v.z * f, pp.w);
+}
+
+/// Shift step j: the depth sum and count of band k's points inside the
+/// window of step j (the pilot's moved by the steps before).
+fn shift_step(i: u32, j: u32) {
+    if i >= params.n_points {
+        return;
+    }
+    let k = band_of(i);
+    if k == 0xffffffffu {
+        return;
+    }
+    let pp = pilot_of(k);
+    let t = threshold_at(pp.z);
+    if apart2(points[i], window_centre(k, pp, t, j)) <= t * t {
+        atomicAdd(&pilots[PW * k + SHIFT_WORDS + 2u * j], bitcast<u32>(quantised_depth(points[i], pp, t)));
+        atomicAdd(&pilots[PW * k + SHIFT_WORDS + 2u * j + 1u], 1u);
+    }
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn shift_0(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    shift_step(linear_index(gid, nwg), 0u);
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn shift_1(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    shift_step(linear_index(gid, nwg), 1u);
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn shift_2(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    shift_step(linear_index(gid, nwg), 2u);
+}
+
+@compute @workgroup_size(WG_SIZE)
+fn shift_3(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    shift_step(linear_index(gid, nwg), 3u);
+}
+
 @compute @workgroup_size(WG_SIZE)
 fn keep_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = linear_index(gid, nwg);
@@ -219,7 +287,7 @@ fn keep_pass(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgro
     }
     let pp = pilot_of(k);
     let t = threshold_at(pp.z);
-    keep[i] = select(0u, 1u, apart2(points[i], pp) <= t * t);
+    keep[i] = select(0u, 1u, apart2(points[i], window_centre(k, pp, t, params.shift_steps)) <= t * t);
 }
 
 /// Band k's pilot point: the gated one of a suspect band, else the nearest.

@@ -324,6 +324,7 @@ mod tests {
             ),
             ("[cp_filter]\nbands = 0\n", "[cp_filter] bands = 0"),
             ("[cp_filter]\nthreshold = -1.0\n", "[cp_filter] threshold = -1"),
+            ("[cp_filter]\nshift_steps = 5\n", "[cp_filter] shift_steps = 5"),
             ("[model]\nmax_lean_deg = nan\n", "[model] max_lean_deg"),
             ("[cloud]\nz_max = inf\n", "[cloud] z_max"),
             ("[engine]\narm_rate_hz = 0.0\n", "[engine] arm_rate_hz = 0"),

@@ -118,8 +118,14 @@ pub struct CpFilterParams {
     /// A kept point farther than this x the threshold from its band's mean
     /// depth is dropped (0: never).
     pub depth_trim: f32,
+    /// Mean-shift steps of each band's window, 0 to 4 (0: the window stays
+    /// on the pilot).
+    pub shift_steps: u32,
+    pub _pad0: u32,
+    pub _pad1: u32,
+    pub _pad2: u32,
 }
-shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, min_support, gate, depth_trim });
+shader_struct!(CpFilterParams in "cp_filter" { plane, n_points, n_clusters, n_bands, threshold, range_scaled, min_support, gate, depth_trim, shift_steps, _pad0, _pad1, _pad2 });
 
 /// Uniform of `mask_warp` (keep in sync with `shaders/mask_warp.wgsl`).
 #[repr(C)]

@@ -7,6 +7,7 @@
 use glam::Vec4;
 
 use crate::layout::CpFilterParams;
+use crate::spear::cp_filter::MAX_SHIFT_STEPS;
 
 /// Order-preserving u32 of an f32 (the shader's `encode`).
 pub fn encode(x: f32) -> u32 {
@@ -22,9 +23,9 @@ fn height(q: [f32; 4], p: Vec4) -> f32 {
     q[0] * p.x + q[1] * p.y + q[2] * p.z + q[3]
 }
 
-/// `keep[i]` = 1 for a point within the threshold of its band's pilot point
-/// and not farther than `depth_trim` x the threshold from its band's mean
-/// depth, else 0.
+/// `keep[i]` = 1 for a point within the threshold of its band's window
+/// centre (the pilot point, moved back by the shift steps) and not farther
+/// than `depth_trim` x the threshold from its band's mean depth, else 0.
 pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep: &mut [u32]) {
     let (nc, nb) = (params.n_clusters as usize, params.n_bands.max(1) as usize);
     let n = (params.n_points as usize).min(points.len());
@@ -111,6 +112,22 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
         }
     }
     let pilot_of = |k: usize| points[if gated[k].1 != u32::MAX { gated[k].1 } else { pilot[k].1 } as usize];
+    // shift_0..: each step's window is the pilot's moved back along its view
+    // by the mean depth of the points in the previous step's window.
+    let steps = params.shift_steps.min(MAX_SHIFT_STEPS) as usize;
+    let mut sums = vec![[(0i32, 0u32); MAX_SHIFT_STEPS as usize]; nc * nb];
+    for j in 0..steps {
+        for i in 0..n {
+            if let Some(k) = band_of(i) {
+                let pp = pilot_of(k);
+                let t = threshold_at(pp.z);
+                if apart2(points[i], window_centre(q, pp, t, &sums[k][..j])) <= t * t {
+                    sums[k][j].0 = sums[k][j].0.wrapping_add(quantised_depth(q, points[i], pp, t));
+                    sums[k][j].1 += 1;
+                }
+            }
+        }
+    }
     for i in 0..n {
         keep[i] = if (labels[i] as usize) >= nc {
             0
@@ -120,7 +137,7 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
                 Some(k) => {
                     let pp = pilot_of(k);
                     let t = threshold_at(pp.z);
-                    (apart2(points[i], pp) <= t * t) as u32
+                    (apart2(points[i], window_centre(q, pp, t, &sums[k][..steps])) <= t * t) as u32
                 }
             }
         };
@@ -159,6 +176,27 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
 /// threshold of the pilot, so a band's sum fits an i32 up to 2^31 / 4096 =
 /// 524,288 points.
 pub const DEPTH_UNITS: f32 = 4096.0;
+
+/// The centre of a band's window: the pilot `pp` moved back along its view
+/// direction in the band plane by the mean of the last step of `sums` that
+/// holds a point (quantised depths and counts), or `pp` itself (the shader's
+/// `window_centre`).
+pub fn window_centre(q: [f32; 4], pp: Vec4, t: f32, sums: &[(i32, u32)]) -> Vec4 {
+    let mut s = 0.0f32;
+    for &(sum, count) in sums {
+        if count > 0 {
+            s = sum as f32 / count as f32;
+        }
+    }
+    let pn = pp.x * q[0] + pp.y * q[1] + pp.z * q[2];
+    let v = [pp.x - q[0] * pn, pp.y - q[1] * pn, pp.z - q[2] * pn];
+    let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    if !(len > 0.0) {
+        return pp;
+    }
+    let f = s / DEPTH_UNITS * t / len;
+    Vec4::new(pp.x + v[0] * f, pp.y + v[1] * f, pp.z + v[2] * f, pp.w)
+}
 
 /// Depth of `p` behind the pilot `pp` along the pilot's view direction in
 /// the band plane (0 when the pilot lies on the soil normal through the

@@ -7,30 +7,50 @@ use crate::error::Result;
 use crate::gpu::context::GpuContext;
 use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, uniform, Bind, Kernel};
 use crate::layout::CpFilterParams;
+use crate::spear::cp_filter::MAX_SHIFT_STEPS;
 
 /// Words per (cluster, band) in the `pilots` buffer: encoded min z, pilot
 /// index, points, points the pilot keeps, gated encoded min z, gated index,
-/// kept points' depth sum (i32 bits), kept points.
-pub const PILOT_WORDS: usize = 8;
+/// kept points' depth sum (i32 bits), kept points, then a depth sum and a
+/// count per shift step.
+pub const PILOT_WORDS: usize = 8 + 2 * MAX_SHIFT_STEPS as usize;
 
-/// The passes after `reset`, in order.
-pub const PASSES: [&str; 9] = [
+/// The shift steps' entry points.
+const SHIFTS: [&str; MAX_SHIFT_STEPS as usize] = ["shift_0", "shift_1", "shift_2", "shift_3"];
+
+/// Every entry point after `reset` (all of them are compiled).
+const ENTRIES: [&str; 13] = [
     "extent_pass",
     "pilot",
     "choose",
     "support",
     "regate",
     "rechoose",
+    "shift_0",
+    "shift_1",
+    "shift_2",
+    "shift_3",
     "keep_pass",
     "depth_pass",
     "trim_pass",
 ];
 
+/// The passes after `reset`, in order, for `shift_steps` steps (as many as
+/// the uniform's `shift_steps`, at most [`MAX_SHIFT_STEPS`]).
+pub fn passes(shift_steps: u32) -> impl Iterator<Item = &'static str> {
+    let steps = shift_steps.min(MAX_SHIFT_STEPS) as usize;
+    ENTRIES[..6]
+        .iter()
+        .chain(&SHIFTS[..steps])
+        .chain(&ENTRIES[10..])
+        .copied()
+}
+
 /// The `pilots` buffer's initial words for `nk` bands (what `reset` writes).
 pub fn pilots_init(nk: usize) -> Vec<u32> {
     (0..PILOT_WORDS * nk)
         .map(|i| {
-            if matches!(i % PILOT_WORDS, 2 | 3 | 6 | 7) {
+            if matches!(i % PILOT_WORDS, 2 | 3) || i % PILOT_WORDS >= 6 {
                 0
             } else {
                 u32::MAX
@@ -51,7 +71,7 @@ impl CpFilter {
                 ctx,
                 "cp_filter",
                 &[Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite],
-                &std::iter::once("reset").chain(PASSES).collect::<Vec<_>>(),
+                &std::iter::once("reset").chain(ENTRIES).collect::<Vec<_>>(),
             )?,
         })
     }
@@ -76,7 +96,7 @@ impl CpFilter {
         let g = groups_1d(n as u32);
         let mut enc = ctx.device.create_command_encoder(&Default::default());
         ctx.scoped("cp_filter", || -> Result<()> {
-            for e in PASSES {
+            for e in passes(params.shift_steps) {
                 self.kernel.dispatch(&mut enc, e, &bg, g)?;
             }
             Ok(())

@@ -651,7 +651,7 @@ impl GpuFramePipeline {
                 &b.bg_cp,
                 groups_1d(cp_filter::PILOT_WORDS as u32 * self.max_clusters * bands),
             )?;
-            for entry in cp_filter::PASSES {
+            for entry in cp_filter::passes(self.cfg.cp_filter.shift_steps) {
                 cp.dispatch_indirect(e, entry, &b.bg_cp, rest_grid.0, rest_grid.1)?;
             }
             sel.dispatch_indirect(e, "drop_flying", &b.bg_select, rest_grid.0, rest_grid.1)?;

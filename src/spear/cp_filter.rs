@@ -13,6 +13,10 @@ use super::{v3, SpearScratch};
 use crate::check;
 use crate::error::Result;
 
+/// Most mean-shift steps (`shift_steps`): the kernel has a pair of
+/// accumulators per step.
+pub const MAX_SHIFT_STEPS: u32 = 4;
+
 /// The `[cp_filter]` section.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
 #[serde(deny_unknown_fields, default)]
@@ -37,6 +41,10 @@ pub struct CpFilterConfig {
     /// from its band's mean depth along the pilot's view goes too (default
     /// 0.5; 0: no trim, the thesis' window alone).
     pub depth_trim: f32,
+    /// Mean-shift steps that move each band's window from its pilot back
+    /// along the pilot's view to the mean depth of the points inside it, 0
+    /// to 4 (default 3; 0: the window stays on the pilot, the thesis).
+    pub shift_steps: u32,
 }
 
 impl Default for CpFilterConfig {
@@ -48,6 +56,7 @@ impl Default for CpFilterConfig {
             min_support: 0.5,
             gate: 0.5,
             depth_trim: 0.5,
+            shift_steps: 3,
         }
     }
 }
@@ -60,7 +69,8 @@ impl CpFilterConfig {
         check::positive(S, "threshold", self.threshold)?;
         check::range(S, "min_support", self.min_support, 0.0, 1.0)?;
         check::non_negative(S, "gate", self.gate)?;
-        check::non_negative(S, "depth_trim", self.depth_trim)
+        check::non_negative(S, "depth_trim", self.depth_trim)?;
+        check::range(S, "shift_steps", self.shift_steps, 0, MAX_SHIFT_STEPS)
     }
 
     /// The `cp_filter` kernel's uniform for `n_clusters` clusters of
@@ -76,6 +86,8 @@ impl CpFilterConfig {
             min_support: self.min_support,
             gate: self.gate,
             depth_trim: self.depth_trim,
+            shift_steps: self.shift_steps.min(MAX_SHIFT_STEPS),
+            ..Default::default()
         }
     }
 
@@ -166,27 +178,46 @@ pub fn cp_filter_with(
         }
     }
     let pilot_of = |b: usize| gated[b].or(pilot[b]);
-    let keeps = |k: usize, i: u32| {
-        pilot_of(scratch.band[k] as usize).is_none_or(|pp| apart(v3(points[i as usize]), pp) <= cfg.threshold_at(pp.z))
-    };
-    // The depth trim: each band's kept points' mean depth behind its pilot,
-    // along the pilot's view direction in the band plane.
+    // Each band's view direction in the band plane, from its pilot.
     let mut view = [(DVec3::ZERO, DVec3::ZERO); 256];
-    if cfg.depth_trim > 0.0 {
-        for (b, v) in view[..bands].iter_mut().enumerate() {
-            if let Some(pp) = pilot_of(b) {
-                *v = (pp, (pp - n * pp.dot(n)).normalize_or_zero());
-            }
+    for (b, v) in view[..bands].iter_mut().enumerate() {
+        if let Some(pp) = pilot_of(b) {
+            *v = (pp, (pp - n * pp.dot(n)).normalize_or_zero());
         }
     }
     let behind = |k: usize, i: u32| {
         let (pp, v) = view[scratch.band[k] as usize];
         (v3(points[i as usize]) - pp).dot(v)
     };
+    // The window: within the threshold of the pilot moved `shift` back along its view.
+    let inside = |k: usize, i: u32, shift: &[f64; 256]| {
+        let b = scratch.band[k] as usize;
+        let (pp, v) = view[b];
+        pilot_of(b).is_none_or(|_| apart(v3(points[i as usize]), pp + v * shift[b]) <= cfg.threshold_at(pp.z))
+    };
+    // Mean shift: each step moves the window to its points' mean depth.
+    let mut shift = [0.0f64; 256];
+    for _ in 0..cfg.shift_steps.min(MAX_SHIFT_STEPS) {
+        let mut depth = [(0.0f64, 0u32); 256];
+        for (k, &i) in cluster.iter().enumerate() {
+            if inside(k, i, &shift) {
+                let s = &mut depth[scratch.band[k] as usize];
+                s.0 += behind(k, i);
+                s.1 += 1;
+            }
+        }
+        for b in 0..bands {
+            if depth[b].1 > 0 {
+                shift[b] = depth[b].0 / depth[b].1 as f64;
+            }
+        }
+    }
+    // The depth trim: each band's kept points' mean depth behind its pilot,
+    // along the pilot's view direction in the band plane.
     let mut depth = [(0.0f64, 0u32); 256];
     if cfg.depth_trim > 0.0 {
         for (k, &i) in cluster.iter().enumerate() {
-            if keeps(k, i) {
+            if inside(k, i, &shift) {
                 let s = &mut depth[scratch.band[k] as usize];
                 s.0 += behind(k, i);
                 s.1 += 1;
@@ -194,7 +225,7 @@ pub fn cp_filter_with(
         }
     }
     kept.extend(cluster.iter().enumerate().filter_map(|(k, &i)| {
-        if !keeps(k, i) {
+        if !inside(k, i, &shift) {
             return None;
         }
         if cfg.depth_trim > 0.0 {
