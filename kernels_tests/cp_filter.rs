@@ -29,42 +29,33 @@ fn gpu_cp_filter_matches_cpu_on_seeded_frames() {
         cpu::cp_filter::cp_filter(&params, &rest, &labels, &mut c);
         let g = k.keep(ctx, &params, &rest, &labels).unwrap();
         assert_eq!(g, c, "frame {f}");
+        // The twin's flags with one setting changed.
+        let twin = |changed: CpFilterConfig| {
+            let mut t = vec![0u32; rest.len()];
+            cpu::cp_filter::cp_filter(
+                &changed.params(plane, rest.len(), clusters.len()),
+                &rest,
+                &labels,
+                &mut t,
+            );
+            t
+        };
+        let differ = |t: &[u32]| t.iter().zip(&c).filter(|(a, b)| a != b).count();
         // Points whose flag the suspect bands' gated pilots changed.
-        let thesis = CpFilterConfig {
+        regated += differ(&twin(CpFilterConfig {
             min_support: 0.0,
             ..cfg.clone()
-        };
-        let mut t = vec![0u32; rest.len()];
-        cpu::cp_filter::cp_filter(
-            &thesis.params(plane, rest.len(), clusters.len()),
-            &rest,
-            &labels,
-            &mut t,
-        );
-        regated += t.iter().zip(&c).filter(|(a, b)| a != b).count();
+        }));
         // Points whose flag the shift steps changed.
-        let unshifted = CpFilterConfig {
+        shifted += differ(&twin(CpFilterConfig {
             shift_steps: 0,
             ..cfg.clone()
-        };
-        cpu::cp_filter::cp_filter(
-            &unshifted.params(plane, rest.len(), clusters.len()),
-            &rest,
-            &labels,
-            &mut t,
-        );
-        shifted += t.iter().zip(&c).filter(|(a, b)| a != b).count();
+        }));
         // Points the depth trim dropped.
-        let untrimmed = CpFilterConfig {
+        let t = twin(CpFilterConfig {
             depth_trim: 0.0,
             ..cfg.clone()
-        };
-        cpu::cp_filter::cp_filter(
-            &untrimmed.params(plane, rest.len(), clusters.len()),
-            &rest,
-            &labels,
-            &mut t,
-        );
+        });
         trimmed += t.iter().zip(&c).filter(|&(a, b)| (*a, *b) == (1, 0)).count();
         assert!(
             t.iter().zip(&c).all(|(a, b)| a >= b),

@@ -39,7 +39,7 @@ struct CpFilterParams {
 
 const PW: u32 = 16u; // words per band in `pilots`
 const SHIFT_WORDS: u32 = 8u; // the first shift step's words
-const MAX_SHIFT_STEPS: u32 = 4u; // CPU: spear::cp_filter::MAX_SHIFT_STEPS
+const MAX_SHIFT_STEPS: u32 = 4u; // CPU: layout::MAX_SHIFT_STEPS
 // Fixed-point units per threshold of a kept point's depth behind its pilot
 // (CPU twin: cpu::cp_filter::DEPTH_UNITS).
 const DEPTH_UNITS: f32 = 4096.0;

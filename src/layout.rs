@@ -95,6 +95,10 @@ pub struct ClusterParams {
 }
 shader_struct!(ClusterParams in "cluster" { n_points, table_size, _pad0, _pad1, origin, r2, inv_edge, _pad2, _pad3 });
 
+/// Most mean-shift steps of `cp_filter` (`shift_steps`): the kernel has an
+/// entry point and a pair of accumulators per step.
+pub const MAX_SHIFT_STEPS: u32 = 4;
+
 /// Uniform of `cp_filter` (keep in sync with `shaders/cp_filter.wgsl`).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]

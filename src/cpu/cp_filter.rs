@@ -6,8 +6,7 @@
 
 use glam::Vec4;
 
-use crate::layout::CpFilterParams;
-use crate::spear::cp_filter::MAX_SHIFT_STEPS;
+use crate::layout::{CpFilterParams, MAX_SHIFT_STEPS};
 
 /// Order-preserving u32 of an f32 (the shader's `encode`).
 pub fn encode(x: f32) -> u32 {

@@ -6,8 +6,7 @@ use glam::Vec4;
 use crate::error::Result;
 use crate::gpu::context::GpuContext;
 use crate::gpu::kernel::{groups_1d, storage, storage_init, submit_and_read, uniform, Bind, Kernel};
-use crate::layout::CpFilterParams;
-use crate::spear::cp_filter::MAX_SHIFT_STEPS;
+use crate::layout::{CpFilterParams, MAX_SHIFT_STEPS};
 
 /// Words per (cluster, band) in the `pilots` buffer: encoded min z, pilot
 /// index, points, points the pilot keeps, gated encoded min z, gated index,

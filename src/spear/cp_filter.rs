@@ -12,10 +12,7 @@ use serde::{Deserialize, Serialize};
 use super::{v3, SpearScratch};
 use crate::check;
 use crate::error::Result;
-
-/// Most mean-shift steps (`shift_steps`): the kernel has a pair of
-/// accumulators per step.
-pub const MAX_SHIFT_STEPS: u32 = 4;
+use crate::layout::MAX_SHIFT_STEPS;
 
 /// The `[cp_filter]` section.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
