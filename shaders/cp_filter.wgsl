@@ -13,7 +13,7 @@
 //!   @binding(1) points: array<vec4<f32>>
 //!   @binding(2) labels: array<u32> (cluster of each point, 0xffffffff = none)
 //!   @binding(3) extent: array<atomic<u32>> (2 per cluster: encoded min, max height)
-//!   @binding(4) pilots: array<atomic<u32>> (8 per band: encoded min z, pilot
+//!   @binding(4) pilots: array<atomic<u32>> (PW per band: encoded min z, pilot
 //!     index, points, points the pilot keeps, gated encoded min z, gated index,
 //!     kept points' depth sum (i32 bits), kept points, then per shift step
 //!     its window's depth sum (i32 bits) and points)

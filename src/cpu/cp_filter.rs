@@ -171,9 +171,10 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
 }
 
 /// Fixed-point units per threshold of a kept point's depth behind its
-/// pilot (the shader's `DEPTH_UNITS`): a kept point lies within one
-/// threshold of the pilot, so a band's sum fits an i32 up to 2^31 / 4096 =
-/// 524,288 points.
+/// pilot (the shader's `DEPTH_UNITS`): each shift step moves a window by at
+/// most one threshold, so a point in one lies within 1 + `MAX_SHIFT_STEPS`
+/// thresholds of the pilot and a band's sum fits an i32 up to 2^31 / (5 x
+/// 4096) = 104,857 points.
 pub const DEPTH_UNITS: f32 = 4096.0;
 
 /// The centre of a band's window: the pilot `pp` moved back along its view

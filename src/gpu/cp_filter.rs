@@ -14,35 +14,18 @@ use crate::layout::{CpFilterParams, MAX_SHIFT_STEPS};
 /// count per shift step.
 pub const PILOT_WORDS: usize = 8 + 2 * MAX_SHIFT_STEPS as usize;
 
-/// The shift steps' entry points.
+/// The entry points before the shift steps.
+const BEFORE: [&str; 6] = ["extent_pass", "pilot", "choose", "support", "regate", "rechoose"];
+/// The shift steps' entry points, one per step.
 const SHIFTS: [&str; MAX_SHIFT_STEPS as usize] = ["shift_0", "shift_1", "shift_2", "shift_3"];
-
-/// Every entry point after `reset` (all of them are compiled).
-const ENTRIES: [&str; 13] = [
-    "extent_pass",
-    "pilot",
-    "choose",
-    "support",
-    "regate",
-    "rechoose",
-    "shift_0",
-    "shift_1",
-    "shift_2",
-    "shift_3",
-    "keep_pass",
-    "depth_pass",
-    "trim_pass",
-];
+/// The entry points after the shift steps.
+const AFTER: [&str; 3] = ["keep_pass", "depth_pass", "trim_pass"];
 
 /// The passes after `reset`, in order, for `shift_steps` steps (as many as
 /// the uniform's `shift_steps`, at most [`MAX_SHIFT_STEPS`]).
 pub fn passes(shift_steps: u32) -> impl Iterator<Item = &'static str> {
     let steps = shift_steps.min(MAX_SHIFT_STEPS) as usize;
-    ENTRIES[..6]
-        .iter()
-        .chain(&SHIFTS[..steps])
-        .chain(&ENTRIES[10..])
-        .copied()
+    BEFORE.iter().chain(&SHIFTS[..steps]).chain(&AFTER).copied()
 }
 
 /// The `pilots` buffer's initial words for `nk` bands (what `reset` writes).
@@ -70,7 +53,12 @@ impl CpFilter {
                 ctx,
                 "cp_filter",
                 &[Uniform, Read, Read, ReadWrite, ReadWrite, ReadWrite],
-                &std::iter::once("reset").chain(ENTRIES).collect::<Vec<_>>(),
+                &std::iter::once(&"reset")
+                    .chain(&BEFORE)
+                    .chain(&SHIFTS)
+                    .chain(&AFTER)
+                    .copied()
+                    .collect::<Vec<_>>(),
             )?,
         })
     }
