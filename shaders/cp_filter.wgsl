@@ -209,6 +209,15 @@ fn rechoose(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(num_workgrou
     }
 }
 
+/// The pilot pp's view direction in the band plane, unnormalised, and its
+/// length in w (0 on the soil normal through the camera; CPU: view).
+fn view(pp: vec4<f32>) -> vec4<f32> {
+    let q = params.plane;
+    let pn = pp.x * q.x + pp.y * q.y + pp.z * q.z;
+    let v = vec3<f32>(pp.x - q.x * pn, pp.y - q.y * pn, pp.z - q.z * pn);
+    return vec4<f32>(v, sqrt(v.x * v.x + v.y * v.y + v.z * v.z));
+}
+
 /// The centre of band k's window after `steps` shift steps: the pilot pp
 /// moved back along its view direction in the band plane by the mean of the
 /// last of those steps whose window held a point (CPU: window_centre).
@@ -220,10 +229,9 @@ fn window_centre(k: u32, pp: vec4<f32>, t: f32, steps: u32) -> vec4<f32> {
             s = f32(bitcast<i32>(atomicLoad(&pilots[PW * k + SHIFT_WORDS + 2u * j]))) / f32(count);
         }
     }
-    let q = params.plane;
-    let pn = pp.x * q.x + pp.y * q.y + pp.z * q.z;
-    let v = vec3<f32>(pp.x - q.x * pn, pp.y - q.y * pn, pp.z - q.z * pn);
-    let len = sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    let vl = view(pp);
+    let v = vl.xyz;
+    let len = vl.w;
     if !(len > 0.0) {
         return pp;
     }
@@ -300,10 +308,9 @@ fn pilot_of(k: u32) -> vec4<f32> {
 /// band plane (0 when the pilot lies on the soil normal through the camera),
 /// in units of t / DEPTH_UNITS, rounded.
 fn quantised_depth(p: vec4<f32>, pp: vec4<f32>, t: f32) -> i32 {
-    let q = params.plane;
-    let pn = pp.x * q.x + pp.y * q.y + pp.z * q.z;
-    let v = vec3<f32>(pp.x - q.x * pn, pp.y - q.y * pn, pp.z - q.z * pn);
-    let len = sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    let vl = view(pp);
+    let v = vl.xyz;
+    let len = vl.w;
     if !(len > 0.0) {
         return 0;
     }

@@ -177,6 +177,16 @@ pub fn cp_filter(params: &CpFilterParams, points: &[Vec4], labels: &[u32], keep:
 /// 4096) = 104,857 points.
 pub const DEPTH_UNITS: f32 = 4096.0;
 
+/// The pilot `pp`'s view direction in the band plane, unnormalised, and its
+/// length; none when the pilot lies on the soil normal through the camera
+/// (the shader's `view`).
+fn view(q: [f32; 4], pp: Vec4) -> Option<([f32; 3], f32)> {
+    let pn = pp.x * q[0] + pp.y * q[1] + pp.z * q[2];
+    let v = [pp.x - q[0] * pn, pp.y - q[1] * pn, pp.z - q[2] * pn];
+    let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    (len > 0.0).then_some((v, len))
+}
+
 /// The centre of a band's window: the pilot `pp` moved back along its view
 /// direction in the band plane by the mean of the last step of `sums` that
 /// holds a point (quantised depths and counts), or `pp` itself (the shader's
@@ -188,12 +198,9 @@ pub fn window_centre(q: [f32; 4], pp: Vec4, t: f32, sums: &[(i32, u32)]) -> Vec4
             s = sum as f32 / count as f32;
         }
     }
-    let pn = pp.x * q[0] + pp.y * q[1] + pp.z * q[2];
-    let v = [pp.x - q[0] * pn, pp.y - q[1] * pn, pp.z - q[2] * pn];
-    let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if !(len > 0.0) {
+    let Some((v, len)) = view(q, pp) else {
         return pp;
-    }
+    };
     let f = s / DEPTH_UNITS * t / len;
     Vec4::new(pp.x + v[0] * f, pp.y + v[1] * f, pp.z + v[2] * f, pp.w)
 }
@@ -203,12 +210,9 @@ pub fn window_centre(q: [f32; 4], pp: Vec4, t: f32, sums: &[(i32, u32)]) -> Vec4
 /// camera), in units of `t` / [`DEPTH_UNITS`], rounded (the shader's
 /// `quantised_depth`).
 pub fn quantised_depth(q: [f32; 4], p: Vec4, pp: Vec4, t: f32) -> i32 {
-    let pn = pp.x * q[0] + pp.y * q[1] + pp.z * q[2];
-    let v = [pp.x - q[0] * pn, pp.y - q[1] * pn, pp.z - q[2] * pn];
-    let len = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    if !(len > 0.0) {
+    let Some((v, len)) = view(q, pp) else {
         return 0;
-    }
+    };
     let d = ((p.x - pp.x) * v[0] + (p.y - pp.y) * v[1] + (p.z - pp.z) * v[2]) / len;
     (d / t * DEPTH_UNITS + 0.5).floor() as i32
 }

@@ -192,35 +192,34 @@ pub fn cp_filter_with(
         let (pp, v) = view[b];
         pilot_of(b).is_none_or(|_| apart(v3(points[i as usize]), pp + v * shift[b]) <= cfg.threshold_at(pp.z))
     };
-    // Mean shift: each step moves the window to its points' mean depth.
-    let mut shift = [0.0f64; 256];
-    for _ in 0..cfg.shift_steps.min(MAX_SHIFT_STEPS) {
+    // Each band's depth sum and count over the points in its window.
+    let window_depth = |shift: &[f64; 256]| {
         let mut depth = [(0.0f64, 0u32); 256];
         for (k, &i) in cluster.iter().enumerate() {
-            if inside(k, i, &shift) {
+            if inside(k, i, shift) {
                 let s = &mut depth[scratch.band[k] as usize];
                 s.0 += behind(k, i);
                 s.1 += 1;
             }
         }
+        depth
+    };
+    // Mean shift: each step moves the window to its points' mean depth.
+    let mut shift = [0.0f64; 256];
+    for _ in 0..cfg.shift_steps.min(MAX_SHIFT_STEPS) {
+        let depth = window_depth(&shift);
         for b in 0..bands {
             if depth[b].1 > 0 {
                 shift[b] = depth[b].0 / depth[b].1 as f64;
             }
         }
     }
-    // The depth trim: each band's kept points' mean depth behind its pilot,
-    // along the pilot's view direction in the band plane.
-    let mut depth = [(0.0f64, 0u32); 256];
-    if cfg.depth_trim > 0.0 {
-        for (k, &i) in cluster.iter().enumerate() {
-            if inside(k, i, &shift) {
-                let s = &mut depth[scratch.band[k] as usize];
-                s.0 += behind(k, i);
-                s.1 += 1;
-            }
-        }
-    }
+    // The depth trim: about the mean depth of the final window's points.
+    let depth = if cfg.depth_trim > 0.0 {
+        window_depth(&shift)
+    } else {
+        [(0.0, 0); 256]
+    };
     kept.extend(cluster.iter().enumerate().filter_map(|(k, &i)| {
         if !inside(k, i, &shift) {
             return None;
