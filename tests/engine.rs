@@ -813,8 +813,8 @@ fn the_engine_tracks_its_mount_from_the_soil_plane() {
 /// over-read in the drift of the register's points and corrects its
 /// odometry; with `slip_gain = 0` it keeps λ as told. The row has the lab's
 /// sensor and the engine the lab's 1 cm soil band: with the default 1.5 cm
-/// band ŝ reads 0.0164 on this row, though 0.0187-0.0200 on seeds 1-4
-/// (`docs/experiments.md`, "The field sensor").
+/// band ŝ reads 0.0150 on this row (`docs/experiments.md`, "The field
+/// sensor" and "The CP filter's window").
 #[test]
 fn the_engine_measures_an_encoder_over_read_from_the_spears() {
     use asparagus_vision::engine::{EngineConfig, Mount};
