@@ -48,11 +48,13 @@ pub struct SpearModelConfig {
     /// "Broken spears"; 0: fragments are dropped, as the thesis).
     pub stack_gap: f32,
     /// How far a stacked piece's axis may pass the top of the spear below,
-    /// across the soil normal, metres (default 0.03).
+    /// across the soil normal (for a fragment, the mean of that and the
+    /// distance between the two bases, where that is less), metres
+    /// (default 0.03).
     pub stack_offset: f32,
     /// How far under the top of the spear below a stacked piece's lowest
-    /// point may lie (range noise at the cut: about two range sigmas at 1.5
-    /// m), metres (default 0.025, chosen on eval spears seeds 1-5).
+    /// point may lie (range noise at the cut: about two range sigmas at 2
+    /// m), metres (default 0.05, chosen on eval spears seeds 1-5).
     pub stack_overlap: f32,
 }
 
@@ -68,7 +70,7 @@ impl Default for SpearModelConfig {
             range_sigma_1m: 0.006,
             stack_gap: 0.08,
             stack_offset: 0.03,
-            stack_overlap: 0.025,
+            stack_overlap: 0.05,
         }
     }
 }

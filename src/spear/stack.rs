@@ -49,12 +49,15 @@ fn next_joint(cfg: &SpearModelConfig, spears: &[SpearObservation]) -> Option<(us
 
 /// How far `piece`'s axis passes `below`'s top, where the piece stands on
 /// it: its lowest point between `stack_overlap` under that top and
-/// `stack_gap` over it, its top higher. `None` otherwise.
+/// `stack_gap` over it, above the lowest point below, its top higher.
+/// `None` otherwise. For a fragment, the mean of that miss and the
+/// distance between the two bases when the bases lie closer.
 fn joint_offset(cfg: &SpearModelConfig, below: &SpearObservation, piece: &SpearObservation) -> Option<f64> {
     let gap = piece.bottom - below.z_height;
     if !(gap >= -(cfg.stack_overlap as f64)
         && gap <= cfg.stack_gap as f64
         && piece.z_height > below.z_height
+        && piece.bottom > below.bottom
         && below.z_height > 0.0)
     {
         return None;
@@ -65,13 +68,24 @@ fn joint_offset(cfg: &SpearModelConfig, below: &SpearObservation, piece: &SpearO
     let (base, top) = (DVec3::from_array(piece.base), DVec3::from_array(piece.top));
     let at = base + (top - base) * (below.z_height / piece.z_height);
     let across = (at - DVec3::from_array(below.top)).length();
-    (across <= cfg.stack_offset as f64).then_some(across)
+    // The top below is its highest band's centroid, a short piece's
+    // noisiest point; each base is a lean-prior fit's foot. A fragment's
+    // axis is then also measured at the soil: the two lines' mean distance.
+    let offset = if cfg.is_fragment(piece) {
+        let feet = (base - DVec3::from_array(below.base)).length();
+        across.min(0.5 * (across + feet))
+    } else {
+        across
+    };
+    (offset <= cfg.stack_offset as f64).then_some(offset)
 }
 
 /// `piece` on top of `m`: the top, z-height and upper widths are the
-/// piece's, the length runs on straight through the hidden band.
+/// piece's, the length the straight line from `m`'s base to that top.
 fn join(m: &mut SpearObservation, piece: &SpearObservation) {
-    m.length += (DVec3::from_array(piece.top) - DVec3::from_array(m.top)).length();
+    // Spears are straight: a hidden band, or two pieces side by side, adds
+    // no length (the segment between two pieces' tops reads long).
+    m.length = (DVec3::from_array(piece.top) - DVec3::from_array(m.base)).length();
     m.top = piece.top;
     m.z_height = piece.z_height;
     for &w in piece.widths.iter() {
@@ -117,12 +131,15 @@ mod tests {
         assert_eq!((m.cluster_id, m.z_height, m.n_points, m.bottom), (1, 0.28, 40, 0.01));
         assert_eq!(m.base, [0.1, 0.3, 1.0]);
         assert!((m.top[1] - 0.02).abs() < 1e-12);
-        assert!((m.length - (0.03 + 0.24)).abs() < 1e-12, "{}", m.length);
+        // Base to top in a straight line (not the lower part's 3 cm plus
+        // the 24 cm from its top to the piece's).
+        assert!((m.length - 0.28).abs() < 1e-12, "{}", m.length);
         assert_eq!(m.widths.len(), 4);
     }
 
     /// Three pieces make one spear; a grounded piece that overlaps the top
-    /// below it by up to `stack_overlap` (2.5 cm) joins too.
+    /// below it by up to `stack_overlap` (5 cm) joins too, one that starts
+    /// lower than the spear below does not.
     #[test]
     fn pieces_stack_lowest_first() {
         let out = stacked(vec![
@@ -132,13 +149,22 @@ mod tests {
         ]);
         assert_eq!(out.len(), 1, "{out:?}");
         assert_eq!((out[0].cluster_id, out[0].z_height), (2, 0.3));
-        // 2.6 cm under the top is too deep: two spears side by side; 2.4 cm joins.
-        let out = stacked(vec![piece(0.1, 0.0, 0.2, 0.0, 0), piece(0.1, 0.0, 0.026, 0.0, 1)]);
+        // 5.1 cm under the top is too deep: two spears side by side; 4.9 cm joins.
+        let out = stacked(vec![piece(0.1, 0.001, 0.2, 0.0, 0), piece(0.1, 0.0, 0.052, 0.0, 1)]);
         assert_eq!(out.len(), 2);
-        let out = stacked(vec![piece(0.1, 0.0, 0.2, 0.0, 0), piece(0.1, 0.0, 0.024, 0.0, 1)]);
+        let out = stacked(vec![piece(0.1, 0.001, 0.2, 0.0, 0), piece(0.1, 0.0, 0.05, 0.0, 1)]);
         assert_eq!(out.len(), 1);
-        let out = stacked(vec![piece(0.1, 0.03, 0.2, 0.0, 0), piece(0.1, 0.0, 0.044, 0.0, 1)]);
+        let out = stacked(vec![piece(0.1, 0.03, 0.2, 0.0, 0), piece(0.1, 0.0, 0.079, 0.0, 1)]);
         assert_eq!(out.len(), 1);
+        // A whole spear whose foot is lower than a stub's is not the stub's
+        // top: both stay, the spear with its own base.
+        let out = stacked(vec![piece(0.1, 0.02, 0.06, 0.0, 0), piece(0.1, 0.015, 0.25, 0.0, 1)]);
+        assert_eq!(out.len(), 2, "{out:?}");
+        assert_eq!(out[1].z_height, 0.25);
+        // Nor when both start level (at the soil band's edge, as grounded
+        // neighbours do).
+        let out = stacked(vec![piece(0.1, 0.015, 0.25, 0.0, 0), piece(0.1, 0.015, 0.04, 0.0, 1)]);
+        assert_eq!(out.len(), 2, "{out:?}");
         // A piece that ends no higher than the top below continues nothing.
         let out = stacked(vec![piece(0.1, 0.035, 0.045, 0.0, 0), piece(0.1, 0.0, 0.045, 0.0, 1)]);
         assert_eq!(out.len(), 2);
@@ -173,7 +199,7 @@ mod tests {
 
     /// The axis must pass the top below within stack_offset: a piece 2.9 cm
     /// aside joins, 3.1 cm aside does not; a leaning piece is followed
-    /// along its axis, not straight down.
+    /// along its axis, not straight down from its lowest point.
     #[test]
     fn the_axis_must_pass_the_top_below() {
         let aside = |dx: f64| vec![piece(0.1 + dx, 0.08, 0.3, 0.0, 0), piece(0.1, 0.0, 0.05, 0.0, 1)];
@@ -183,8 +209,29 @@ mod tests {
         // Leaning 0.8 m per m: at 5 cm its axis is 4 cm over from its base.
         let lean = vec![piece(0.06, 0.08, 0.3, 0.8, 0), piece(0.1, 0.0, 0.05, 0.0, 1)];
         assert_eq!(stacked(lean)[0].z_height, 0.3);
-        let lean = vec![piece(0.1, 0.08, 0.3, 0.8, 0), piece(0.1, 0.0, 0.05, 0.0, 1)];
+        // Its base 4 cm aside, its axis 8 cm from the top below.
+        let lean = vec![piece(0.14, 0.08, 0.3, 0.8, 0), piece(0.1, 0.0, 0.05, 0.0, 1)];
         assert_eq!(stacked(lean)[0].z_height, 0.05);
+    }
+
+    /// A fragment whose axis passes the top below 3.4 cm aside, but whose
+    /// base lies 1 cm from the base below (a mean of 2.2 cm), joins; with
+    /// its base 3 cm away (a mean of 3.2 cm) it does not, nor does a
+    /// grounded piece, which is judged at the top alone.
+    #[test]
+    fn a_fragment_is_also_measured_at_its_base() {
+        let below = || piece(0.1, 0.0, 0.05, 0.0, 1);
+        // At the top below (5 cm up) both axes pass 0.134.
+        let near_feet = vec![piece(0.11, 0.08, 0.3, 0.48, 0), below()];
+        assert_eq!(stacked(near_feet)[0].z_height, 0.3);
+        let far_feet = vec![piece(0.13, 0.08, 0.3, 0.08, 0), below()];
+        assert_eq!(stacked(far_feet)[0].z_height, 0.05);
+        let grounded = stacked(vec![piece(0.11, 0.04, 0.3, 0.48, 0), below()]);
+        assert_eq!(grounded.len(), 2, "{grounded:?}");
+        // Bases farther apart than the miss at the top (4.5 against 2.5 cm)
+        // do not count against it.
+        let apart_feet = vec![piece(0.145, 0.08, 0.3, -0.4, 0), below()];
+        assert_eq!(stacked(apart_feet)[0].z_height, 0.3);
     }
 
     /// Two grounded spears side by side stay two, whatever their heights,
