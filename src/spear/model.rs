@@ -53,8 +53,8 @@ pub struct SpearModelConfig {
     /// (default 0.03).
     pub stack_offset: f32,
     /// How far under the top of the spear below a stacked piece's lowest
-    /// point may lie (range noise at the cut: about two range sigmas at 2
-    /// m), metres (default 0.05, chosen on eval spears seeds 1-5).
+    /// point may lie (range noise at the cut: about three range sigmas at
+    /// 2 m), metres (default 0.05, chosen on eval spears seeds 1-5).
     pub stack_overlap: f32,
 }
 
