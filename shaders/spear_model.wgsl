@@ -9,7 +9,7 @@
 //! lowest `base_fit_bands` centroids (2: the thesis' q1 → q0; its slope
 //! shrunk towards upright by the lean prior's ridge) and extends it
 //! to the soil plane for the base point, lifts the top band's centroid to the
-//! highest point for the top, and sums the polyline length.
+//! highest point for the top, and takes the length from base to top.
 //! CPU twin: src/cpu/spear_model.rs (the same threads, tree and order).
 //!
 //! Bindings (= host bind-group order = CPU argument order):
@@ -276,14 +276,11 @@ fn main(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid
     base = base - n * height(vec4<f32>(base, 1.0));
     let qt = pts[m - 1u];
     let top = qt + n * (ext.y - height(vec4<f32>(qt, 1.0)));
-    var len = length(q0 - base);
-    for (var k = 1u; k < m; k = k + 1u) {
-        len = len + length(pts[k] - pts[k - 1u]);
-    }
-    len = len + length(top - qt);
     out.base = vec4<f32>(base, 1.0);
     out.top = vec4<f32>(top, 1.0);
-    out.length = len;
+    // Base to top in a straight line (not the polyline through the
+    // centroids, whose range noise zig-zags it long).
+    out.length = length(top - base);
     out.z_height = ext.y;
     out.valid = select(1u, 2u, ext.x > params.max_base_height);
     out.n_widths = m;

@@ -190,14 +190,9 @@ pub fn model(params: &SpearModelParams, points: &[Vec4], labels: &[u32], c: u32)
     base -= nrm * h3(base);
     let qt = pts[pts.len() - 1];
     let top = qt + nrm * (hi - h3(qt));
-    let mut len = (q0 - base).length();
-    for k in 1..pts.len() {
-        len += (pts[k] - pts[k - 1]).length();
-    }
-    len += (top - qt).length();
     out.base = base.extend(1.0).to_array();
     out.top = top.extend(1.0).to_array();
-    out.length = len;
+    out.length = (top - base).length();
     out.z_height = hi;
     out.valid = if lo > params.max_base_height { 2 } else { 1 };
     out.n_widths = pts.len() as u32;

@@ -29,8 +29,8 @@ pub struct SpearObservation {
     /// Where the model's axis meets the soil plane.
     pub base: [f64; 3],
     pub top: [f64; 3],
-    /// Polyline length base → band centroids → top (of a joined model, the
-    /// straight line base → top: `stack`).
+    /// Length from base to top in a straight line (the thesis' polyline
+    /// through the band centroids reads long with their range noise).
     pub length: f64,
     /// Height of the top above the soil plane.
     pub z_height: f64,

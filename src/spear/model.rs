@@ -241,11 +241,9 @@ pub fn spear_model_with(
     let base = base - n * height(&plane, base);
     let qt = *q.last()?;
     let top = qt + n * (hi - height(&plane, qt));
-    let mut length = (q0 - base).length();
-    for w in q.windows(2) {
-        length += (w[1] - w[0]).length();
-    }
-    length += (top - qt).length();
+    // Base to top in a straight line: the polyline through the band
+    // centroids (the thesis') zig-zags with their range noise and reads long.
+    let length = (top - base).length();
     Some(SpearObservation {
         base: base.to_array(),
         top: top.to_array(),
@@ -393,6 +391,22 @@ mod tests {
         let e = spear_model(&free, plane, &pts, &idx, 0).unwrap();
         assert!(e.base[0] < q0x - 0.001, "extended line {e:?}");
         assert!((e.base[1] - 0.3).abs() < 1e-9 && (m.base[1] - 0.3).abs() < 1e-9);
+    }
+
+    /// Range noise that moves whole stretches of an upright spear 8 mm
+    /// nearer or farther in turn: the polyline through the band centroids
+    /// would zig-zag 2 cm and more long, the length base to top does not.
+    #[test]
+    fn the_length_is_not_zig_zagged_long_by_range_noise() {
+        let (mut pts, plane) = spear(false);
+        for (i, p) in pts.iter_mut().enumerate() {
+            let row = i / 9;
+            p.z += if (row / 5) % 2 == 0 { 0.008 } else { -0.008 };
+        }
+        let idx: Vec<u32> = (0..pts.len() as u32).collect();
+        let m = spear_model(&SpearModelConfig::default(), plane, &pts, &idx, 0).unwrap();
+        assert!((m.z_height - 0.195).abs() < 1e-6, "{m:?}");
+        assert!((m.length - 0.195).abs() < 0.003, "{}", m.length);
     }
 
     #[test]
