@@ -26,6 +26,7 @@ use crate::track::motion::MotionController;
 use crate::track::mount_estimate::{MountEstimate, MountTracking};
 use crate::track::register::{Detection, Entry, Register, RegisterConfig};
 use crate::track::slip_estimate::{SlipEstimate, SlipTracking};
+use crate::track::strips::{joined_base, strips, Strip};
 
 /// The `[engine]` section: the run loop's own settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -137,6 +138,9 @@ pub struct EngineStats {
     pub detections: u64,
     /// Detections dropped as a taller one's fragments ([`crate::track::fragments`]; not in `detections`).
     pub fragments: u64,
+    /// Detections joined to a taller one of their frame as its other strip
+    /// ([`crate::track::strips`]; not in `detections`).
+    pub strips: u64,
     /// Detections whose top may be hidden (their lengths are not averaged).
     pub hidden_tops: u64,
     pub primaries: u64,
@@ -560,13 +564,37 @@ fn register_spears(
     top_hidden: &dyn Fn([f64; 3]) -> bool,
     spears: &[SpearObservation],
 ) {
-    let bases: Vec<[f64; 3]> = spears
+    let mut bases: Vec<[f64; 3]> = spears
         .iter()
         .map(|m| to_world(DVec3::from_array(m.base)).to_array())
         .collect();
-    let feet: Vec<Footprint> = bases
+    // One spear's two strips become one detection, the taller's.
+    let cut: Vec<Strip> = bases
         .iter()
         .zip(spears)
+        .map(|(&base, m)| Strip {
+            base,
+            z_height: m.z_height,
+            points: m.n_points,
+        })
+        .collect();
+    let joins = strips(&cut, register.cfg.min_apart);
+    for (i, j) in joins.iter().enumerate() {
+        if let Some(j) = *j {
+            bases[j] = joined_base(&cut[i], &cut[j]);
+        }
+    }
+    stats.strips += joins.iter().filter(|j| j.is_some()).count() as u64;
+    let (spears, bases): (Vec<SpearObservation>, Vec<[f64; 3]>) = spears
+        .iter()
+        .zip(bases)
+        .zip(&joins)
+        .filter(|(_, j)| j.is_none())
+        .map(|((m, b), _)| (*m, b))
+        .unzip();
+    let feet: Vec<Footprint> = bases
+        .iter()
+        .zip(&spears)
         .map(|(&base, m)| Footprint {
             base,
             z_height: m.z_height,
@@ -626,6 +654,30 @@ mod tests {
             assert_eq!(reg.entries.len(), entries, "ratio {ratio}");
             assert_eq!(stats.fragments, dropped, "ratio {ratio}");
             assert_eq!(stats.detections, entries as u64, "ratio {ratio}");
+        }
+    }
+
+    #[test]
+    fn two_strips_of_one_spear_are_one_detection_at_their_mean() {
+        // A spear's two strips 12 mm apart (300 and 100 points), a neighbour 40 mm away.
+        let mut spears = [obs(1.0, 0.30), obs(1.012, 0.28), obs(1.04, 0.25)];
+        spears[0].n_points = 300;
+        spears[1].n_points = 100;
+        for (min_apart, entries, joined) in [(0.015, 2, 1), (0.0, 3, 0)] {
+            let mut reg = Register::new(RegisterConfig {
+                min_apart,
+                ..Default::default()
+            });
+            let mut stats = EngineStats::default();
+            register_spears(&mut reg, &mut stats, 0.3, &|p| p, &|_| false, &spears);
+            assert_eq!(reg.entries.len(), entries, "min_apart {min_apart}");
+            assert_eq!(stats.strips, joined, "min_apart {min_apart}");
+            assert_eq!(stats.detections, entries as u64, "min_apart {min_apart}");
+            if joined > 0 {
+                let e = reg.entries.iter().find(|e| e.base[0] < 1.02).unwrap();
+                assert!((e.base[0] - 1.003).abs() < 1e-9, "{:?}", e.base);
+                assert_eq!(e.lengths, vec![0.30]);
+            }
         }
     }
 

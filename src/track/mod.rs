@@ -13,4 +13,5 @@ pub mod mount_estimate;
 pub mod register;
 pub mod schedule;
 pub mod slip_estimate;
+pub mod strips;
 pub mod sync;

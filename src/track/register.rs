@@ -48,6 +48,12 @@ pub struct RegisterConfig {
     /// dropped before association (`src/track/fragments.rs`; default 0.5;
     /// 0: every detection counts, as in the thesis).
     pub fragment_ratio: f64,
+    /// Two detections of one frame whose bases lie closer than this are
+    /// one spear split between two overlapping boxes: they go to the
+    /// register as one, the taller's, at their point-weighted mean base
+    /// (`src/track/strips.rs`), metres (default 0.015, an assumption: two
+    /// touching 15 mm spears' axes; 0: never).
+    pub min_apart: f64,
     /// How an entry's measured lengths are read against h_t: "quantile"
     /// (default: the `length_quantile` quantile) or "mean" (the thesis).
     /// A length is cut short far more often than it is stretched (a
@@ -90,6 +96,7 @@ impl RegisterConfig {
         check::non_negative("register", "t_r_speed", self.t_r_speed)?;
         check::non_negative("register", "h_t", self.h_t)?;
         check::range("register", "fragment_ratio", self.fragment_ratio, 0.0, 1.0)?;
+        check::range("register", "min_apart", self.min_apart, 0.0, 0.1)?;
         check::range("register", "length_quantile", self.length_quantile, 0.0, 1.0)?;
         check::range("register", "min_rate", self.min_rate, 0.0, 1.0)?;
         check::positive("register", "rate_range", self.rate_range)
@@ -128,6 +135,7 @@ impl Default for RegisterConfig {
             one_per_frame: true,
             merge: true,
             fragment_ratio: 0.5,
+            min_apart: 0.015,
             min_rate: 0.3,
             rate_range: 2.0,
             length_rule: LengthRule::Quantile,
