@@ -88,6 +88,10 @@ mod tests {
         let b = joined_base(&dets[0], &dets[1]);
         assert!((b[0] - 1.0105).abs() < 1e-12 && b[1] == 0.0, "{b:?}");
         assert!(strips(&[], 0.015).is_empty());
+        // At exactly min_apart apart they stay two.
+        let d = dist(dets[2].base, dets[3].base);
+        assert_eq!(strips(&dets[2..4], d), vec![None, None]);
+        assert_eq!(strips(&dets[2..4], d * (1.0 + 1e-12)), vec![Some(1), None]);
     }
 
     #[test]
