@@ -26,7 +26,6 @@ use crate::track::motion::MotionController;
 use crate::track::mount_estimate::{MountEstimate, MountTracking};
 use crate::track::register::{Detection, Entry, Register, RegisterConfig};
 use crate::track::slip_estimate::{SlipEstimate, SlipTracking};
-use crate::track::strips::{joined_base, strips, Strip};
 
 /// The `[engine]` section: the run loop's own settings.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize, JsonSchema)]
@@ -138,8 +137,7 @@ pub struct EngineStats {
     pub detections: u64,
     /// Detections dropped as a taller one's fragments ([`crate::track::fragments`]; not in `detections`).
     pub fragments: u64,
-    /// Detections joined to a taller one of their frame as its other strip
-    /// ([`crate::track::strips`]; not in `detections`).
+    /// Detections joined to a taller one as its other strip ([`crate::track::strips`]; not in `detections`).
     pub strips: u64,
     /// Detections whose top may be hidden (their lengths are not averaged).
     pub hidden_tops: u64,
@@ -564,37 +562,12 @@ fn register_spears(
     top_hidden: &dyn Fn([f64; 3]) -> bool,
     spears: &[SpearObservation],
 ) {
-    let mut bases: Vec<[f64; 3]> = spears
+    let bases: Vec<[f64; 3]> = spears
         .iter()
         .map(|m| to_world(DVec3::from_array(m.base)).to_array())
         .collect();
-    // One spear's two strips become one detection, the taller's.
-    let cut: Vec<Strip> = bases
-        .iter()
-        .zip(spears)
-        .map(|(&base, m)| Strip {
-            base,
-            z_height: m.z_height,
-            points: m.n_points,
-        })
-        .collect();
-    let joins = strips(&cut, register.cfg.min_apart);
-    for (i, j) in joins.iter().enumerate() {
-        if let Some(j) = *j {
-            bases[j] = joined_base(&cut[i], &cut[j]);
-        }
-    }
-    stats.strips += joins.iter().filter(|j| j.is_some()).count() as u64;
-    let (spears, bases): (Vec<SpearObservation>, Vec<[f64; 3]>) = spears
-        .iter()
-        .zip(bases)
-        .zip(&joins)
-        .filter(|(_, j)| j.is_none())
-        .map(|((m, b), _)| (*m, b))
-        .unzip();
-    let feet: Vec<Footprint> = bases
-        .iter()
-        .zip(&spears)
+    let (spears, bases) = crate::track::strips::join_strips(spears, bases, register.cfg.min_apart, &mut stats.strips);
+    let feet: Vec<Footprint> = (bases.iter().zip(&spears))
         .map(|(&base, m)| Footprint {
             base,
             z_height: m.z_height,

@@ -6,6 +6,8 @@
 //! detections seen apart in one frame are two spears keeps the two strips'
 //! entries apart for good (`eval harvest`'s duplicate entries).
 
+use crate::spear::SpearObservation;
+
 /// One frame's detection as the test sees it: its base in the world frame,
 /// its z-height above the soil and its cluster's point count.
 #[derive(Clone, Copy, Debug)]
@@ -58,6 +60,41 @@ pub fn strips(dets: &[Strip], min_apart: f64) -> Vec<Option<usize>> {
 pub fn joined_base(a: &Strip, b: &Strip) -> [f64; 3] {
     let (wa, wb) = (a.points.max(1) as f64, b.points.max(1) as f64);
     std::array::from_fn(|i| (a.base[i] * wa + b.base[i] * wb) / (wa + wb))
+}
+
+/// One frame's models and their world bases with each pair of strips
+/// joined ([`strips`]): the taller model, at [`joined_base`]; `joined`
+/// counts the detections joined to another.
+pub fn join_strips(
+    spears: &[SpearObservation],
+    mut bases: Vec<[f64; 3]>,
+    min_apart: f64,
+    joined: &mut u64,
+) -> (Vec<SpearObservation>, Vec<[f64; 3]>) {
+    let cut: Vec<Strip> = bases
+        .iter()
+        .zip(spears)
+        .map(|(&base, m)| Strip {
+            base,
+            z_height: m.z_height,
+            points: m.n_points,
+        })
+        .collect();
+    let joins = strips(&cut, min_apart);
+    for (i, j) in joins.iter().enumerate() {
+        if let Some(j) = *j {
+            bases[j] = joined_base(&cut[i], &cut[j]);
+        }
+    }
+    *joined += joins.iter().filter(|j| j.is_some()).count() as u64;
+    let (spears, bases) = spears
+        .iter()
+        .zip(bases)
+        .zip(&joins)
+        .filter(|(_, j)| j.is_none())
+        .map(|((m, b), _)| (*m, b))
+        .unzip();
+    (spears, bases)
 }
 
 #[cfg(test)]
