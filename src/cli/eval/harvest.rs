@@ -161,6 +161,13 @@ impl Report for HarvestReport {
                 row_label(r), u.pair, u.hidden, u.malformed, u.other
             );
         }
+        for r in rows {
+            let l = &r.lost_eligible;
+            s += &format!(
+                "{} m/s: eligible spears not harvested: {} undetected, {} classified short, {} targets the arm did not go for, {} grips beside them\n",
+                row_label(r), l.undetected, l.classified_short, l.not_attempted, l.missed
+            );
+        }
         s
     }
 }

@@ -11,7 +11,7 @@ pub mod table_5_4;
 use serde::Serialize;
 
 use odometry::OdometryLog;
-pub use score::{Block, Unmatched};
+pub use score::{Block, Lost, Unmatched};
 use score::{Sighting, TruthSpear};
 
 use crate::engine::{Engine, EngineConfig, Mount};
@@ -84,6 +84,8 @@ pub struct SpeedResult {
     /// says of them: planted in a close pair (CE2), hidden behind another
     /// (CE1), malformed (CE3), or none of these.
     pub undetected_eligible: Undetected,
+    /// Eligible spears not harvested, by the stage that lost them.
+    pub lost_eligible: Lost,
     /// Per section: the rig's calibration error and what was left of its
     /// tilt and height error once the engine tracked the soil plane.
     pub calibration: Vec<SectionCalibration>,
@@ -141,6 +143,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
         let (mut errs, mut dets, mut spears, mut eligible) = (Vec::new(), Vec::new(), 0, 0);
         let (mut frames, mut dropped, mut targets, mut grips) = (0, 0, 0, 0);
         let mut undetected = Undetected::default();
+        let mut lost = Lost::default();
         let (mut unmatched, mut skipped) = (Unmatched::default(), Skipped::default());
         let mut seconds = 0.0;
         let mut calibration = Vec::new();
@@ -154,6 +157,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             undetected.malformed += r.undetected.malformed;
             undetected.other += r.undetected.other;
             unmatched.add(&r.unmatched);
+            lost.add(&r.lost);
             skipped.merge(&r.skipped);
             errs.extend(r.base_errors);
             dets.extend(r.detections);
@@ -191,6 +195,7 @@ pub fn run(e: &HarvestEval, cfg: &EngineConfig, mut progress: impl FnMut(usize, 
             unmatched,
             harvested_per_m: h.tp as f64 / metres,
             undetected_eligible: undetected,
+            lost_eligible: lost,
             calibration,
         });
     }
@@ -207,6 +212,7 @@ fn section_seed(seed: u64, si: usize, s: usize) -> u64 {
 struct SectionResult {
     blocks: [Block; 3],
     undetected: Undetected,
+    lost: Lost,
     unmatched: Unmatched,
     skipped: Skipped,
     base_errors: Vec<f64>,
@@ -418,6 +424,7 @@ fn section(e: &HarvestEval, cfg: &EngineConfig, speed: f64, adaptive: bool, seed
     Ok(SectionResult {
         blocks: tally.blocks,
         undetected,
+        lost: tally.lost.clone(),
         unmatched: tally.unmatched,
         skipped,
         base_errors: tally.base_errors.iter().map(|d| d * 1e3).collect(),
@@ -573,6 +580,7 @@ mod tests {
             unmatched: Unmatched::default(),
             harvested_per_m: 0.2,
             undetected_eligible: Undetected::default(),
+            lost_eligible: Lost::default(),
             calibration: Vec::new(),
         };
         let csv = csv(&[r]);

@@ -84,6 +84,31 @@ impl Unmatched {
     }
 }
 
+/// Why the section's eligible spears were not harvested, each at the first
+/// stage that lost it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct Lost {
+    /// No confirmed entry matched it (Targets Only FN).
+    pub undetected: usize,
+    /// Its entry was classified not harvestable (too short).
+    pub classified_short: usize,
+    /// Its entry was a target, but no grip closed within [`MATCH_RADIUS`]
+    /// of its base: the arm did not go (out of reach or out of time).
+    pub not_attempted: usize,
+    /// A grip closed within [`MATCH_RADIUS`] of it, but not on it: the
+    /// jaws were off by more than [`JAW_WINDOW`] or took a neighbour.
+    pub missed: usize,
+}
+
+impl Lost {
+    pub fn add(&mut self, o: &Lost) {
+        self.undetected += o.undetected;
+        self.classified_short += o.classified_short;
+        self.not_attempted += o.not_attempted;
+        self.missed += o.missed;
+    }
+}
+
 /// One section's tally.
 #[derive(Clone, Debug, Default)]
 pub struct Tally {
@@ -96,6 +121,7 @@ pub struct Tally {
     pub gripped: Vec<bool>,
     /// Distances of the section's matched entries from their spears, m.
     pub base_errors: Vec<f64>,
+    pub lost: Lost,
 }
 
 fn dist(a: [f64; 2], b: [f64; 2]) -> f64 {
@@ -157,11 +183,20 @@ pub fn score(truth: &[TruthSpear], entries: &[Sighting], grips: &[[f64; 2]], fro
         }
     }
     let mut b = [Block::default(), Block::default(), Block::default()];
+    let mut lost = Lost::default();
     for (ti, t) in truth.iter().enumerate() {
         if !inside(t.base[0]) {
             continue;
         }
         let green = matched[ti].map(|ei| entries[ei].harvestable);
+        if t.eligible && !gripped[ti] {
+            match green {
+                None => lost.undetected += 1,
+                Some(false) => lost.classified_short += 1,
+                Some(true) if grips.iter().any(|g| dist(*g, t.base) <= MATCH_RADIUS) => lost.missed += 1,
+                Some(true) => lost.not_attempted += 1,
+            }
+        }
         match green {
             Some(g) if g == t.eligible => b[0].tp += 1,
             Some(_) => b[0].fp += 1,
@@ -192,6 +227,7 @@ pub fn score(truth: &[TruthSpear], entries: &[Sighting], grips: &[[f64; 2]], fro
         matched,
         gripped,
         base_errors,
+        lost,
     }
 }
 
@@ -271,6 +307,41 @@ mod tests {
         assert_eq!((h.tp, h.fp, h.fn_, h.unmatched), (1, 2, 0, 2));
         assert!((h.precision - 1.0 / 3.0).abs() < 1e-12);
         assert_eq!(s.gripped, vec![true, false]);
+    }
+
+    #[test]
+    fn each_lost_eligible_spear_has_one_stage() {
+        // Eligible spears at 1.0 (gripped), 1.2 (undetected), 1.4 (short),
+        // 1.6 (a target, no grip near), 1.8 (a grip 35 mm along: near, not in
+        // the window); 2.0 is not eligible and 3.5 is outside the section.
+        let truth = [
+            t(1.0, 0.0, true),
+            t(1.2, 0.0, true),
+            t(1.4, 0.0, true),
+            t(1.6, 0.0, true),
+            t(1.8, 0.0, true),
+            t(2.0, 0.0, false),
+            t(3.5, 0.0, true),
+        ];
+        let entries = [
+            e(1.0, 0.0, true),
+            e(1.4, 0.0, false),
+            e(1.6, 0.0, true),
+            e(1.8, 0.0, true),
+            e(2.0, 0.0, false),
+        ];
+        let grips = [[1.0, 0.0], [1.835, 0.0], [1.6501, 0.0]];
+        let s = score(&truth, &entries, &grips, 1.0, 3.0);
+        let want = Lost {
+            undetected: 1,
+            classified_short: 1,
+            not_attempted: 1,
+            missed: 1,
+        };
+        assert_eq!(s.lost, want);
+        // A grip 49.9 mm from the untaken target makes it a miss.
+        let s = score(&truth, &entries, &[[1.0, 0.0], [1.835, 0.0], [1.6499, 0.0]], 1.0, 3.0);
+        assert_eq!((s.lost.not_attempted, s.lost.missed), (0, 2));
     }
 
     #[test]
