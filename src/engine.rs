@@ -341,7 +341,7 @@ impl<M: MotionController> Engine<M> {
         let s = gs::Situation {
             targets: &targets,
             current,
-            busy_for: gs::busy_for(&self.arm.state, t, &self.cfg.arm),
+            busy_for: gs::busy_for(&self.arm.state, t, &self.cfg.arm, self.arm.move_ends()),
             from,
             speed_now: self.speed,
         };

@@ -219,6 +219,12 @@ impl Arm {
         }
     }
 
+    /// When the move last sent should end (its trapezoid from when it was
+    /// sent), if one was sent.
+    pub fn move_ends(&self) -> Option<f64> {
+        self.deadline.map(|d| d - self.cfg.motion_timeout_s)
+    }
+
     /// Where the end-effector was last sent (rail frame), if anywhere yet.
     pub fn heading(&self) -> Option<[f64; 3]> {
         self.last_target
@@ -272,7 +278,7 @@ impl Arm {
                 let zone =
                     schedule::exclusion_zone(speed, self.cfg.t_cy, self.cfg.d_f, ws.max[1] - ws.min[1], ws.max[2]);
                 let pick = match self.cfg.strategy {
-                    Strategy::Thesis => schedule::select_thesis(reg, bl, zone),
+                    Strategy::Thesis => schedule::select_thesis(reg),
                     Strategy::Lookahead => schedule::select_lookahead(reg, bl, speed, p, &self.cfg),
                 };
                 let Some(id) = pick else { return Ok(()) };
@@ -295,6 +301,9 @@ impl Arm {
                         e.attainable = false;
                     }
                     return Ok(());
+                }
+                if self.cfg.strategy == Strategy::Thesis {
+                    schedule::exclude_zone(reg, id, bl, zone);
                 }
                 self.targets += 1;
                 self.send(rails, p, target)?;
@@ -623,6 +632,29 @@ mod tests {
         assert!(!reg.entries[0].attainable);
         assert!(rails.log.is_empty());
         assert_eq!(arm.state, ArmState::Idle);
+    }
+
+    #[test]
+    fn a_target_out_of_reach_excludes_nothing() {
+        // Spear 1 (the lowest ID) lies across the row out of reach; spear 2,
+        // 0.4 m ahead of the arm's home, lies in the exclusion zone the arm
+        // would have drawn for it (0.54 m at 0.3 m/s). The arm gives up 1
+        // and takes 2.
+        let mut reg = one_confirmed([0.4, 0.6, 0.0]);
+        reg.detect([0.4, 0.0, 0.0], 0.3);
+        reg.entries[1].confirmed = true;
+        let cfg = ArmConfig::default();
+        let mut arm = Arm::new(cfg.clone());
+        let mut rails = SimRails::new(cfg.rails.clone());
+        arm.step(0.0, cfg.camera_ahead, 0.3, &mut reg, &mut rails).unwrap();
+        assert!(!reg.entries[0].attainable);
+        assert!(
+            reg.entries[1].attainable,
+            "the zone of a target not taken excludes nothing"
+        );
+        arm.step(0.01, cfg.camera_ahead + 0.003, 0.3, &mut reg, &mut rails)
+            .unwrap();
+        assert_eq!(arm.target(), Some(reg.entries[1].id));
     }
 
     #[test]

@@ -109,11 +109,14 @@ pub struct Situation<'a> {
 }
 
 /// Seconds before the arm in `state` at time `t` is free to start a new
-/// cycle, as far as that is known without its target (0: free, or on a
-/// target whose cycle [`command`] plans from scratch).
-pub fn busy_for(state: &ArmState, t: f64, arm: &ArmConfig) -> f64 {
+/// cycle, as far as that is known without its target (0: free, or waiting
+/// on a target whose cycle [`command`] plans from scratch). An approach
+/// still has until `move_ends` to reach its down position: the plan starts
+/// there, so that a faster vehicle does not bring the spear past it first.
+pub fn busy_for(state: &ArmState, t: f64, arm: &ArmConfig, move_ends: Option<f64>) -> f64 {
     let lift = schedule::move_time(arm.z_down, arm.rails.speed[2], arm.rails.accel[2]);
     match state {
+        ArmState::Approach { .. } => move_ends.map_or(0.0, |e| (e - t).max(0.0)),
         ArmState::Grabbing { closes, .. } => (closes - t).max(0.0) + lift.max(arm.t_drop),
         ArmState::DropOff { until } if until.is_finite() => (until - t).max(0.0).max(lift),
         ArmState::DropOff { .. } => lift,
@@ -224,10 +227,30 @@ mod tests {
         let t = [(0.35, 0.2)];
         let mut s = situation(&t, 0.3);
         assert_eq!(completed(&cfg, &arm, &s, 0.3), 1);
-        s.busy_for = busy_for(&ArmState::DropOff { until: 2.0 }, 0.0, &arm);
+        s.busy_for = busy_for(&ArmState::DropOff { until: 2.0 }, 0.0, &arm, None);
         assert!(s.busy_for >= 2.0);
         assert_eq!(completed(&cfg, &arm, &s, 0.3), 0);
         assert!(command(&cfg, &arm, &s) < 0.3);
+    }
+
+    #[test]
+    fn an_approach_under_way_holds_the_vehicle_back() {
+        let (cfg, arm) = (GroundSpeedConfig::default(), ArmConfig::default());
+        // The arm is on its way to a down position 0.3 m behind the spear
+        // and arrives in 0.8 s; planned as if it were there, the vehicle
+        // could go faster than the approach allows.
+        let approach = ArmState::Approach { id: 1 };
+        assert_eq!(busy_for(&approach, 1.0, &arm, Some(1.8)), 0.8);
+        assert_eq!(busy_for(&approach, 2.0, &arm, Some(1.8)), 0.0);
+        let t = [(0.6, 0.0)];
+        let mut s = situation(&t, 0.3);
+        s.current = Some(t[0]);
+        s.from = (0.3, 0.0);
+        let there = command(&cfg, &arm, &s);
+        s.busy_for = busy_for(&approach, 1.0, &arm, Some(1.8));
+        let on_the_way = command(&cfg, &arm, &s);
+        assert!(on_the_way < there, "{on_the_way} against {there}");
+        assert_eq!(completed(&cfg, &arm, &s, on_the_way), 1);
     }
 
     #[test]

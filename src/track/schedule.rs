@@ -45,18 +45,22 @@ pub fn exclusion_zone(v_g: f64, t_cy: f64, d_f: f64, w: f64, h: f64) -> [f64; 3]
     [v_g * t_cy * d_f, w, h]
 }
 
-/// The thesis strategy: the lowest qualifying ID; then every other entry
+/// The thesis strategy: the lowest qualifying ID.
+pub fn select_thesis(reg: &Register) -> Option<u64> {
+    reg.entries.iter().filter(|e| qualifies(e)).map(|e| e.id).min()
+}
+
+/// Once the arm has taken `target` (it is within reach), every other entry
 /// whose base lies within the exclusion zone ahead of the arm at `arm_x`
-/// (world x of the arm's home) loses its attainable flag. Returns the target.
-pub fn select_thesis(reg: &mut Register, arm_x: f64, zone: [f64; 3]) -> Option<u64> {
-    let target = reg.entries.iter().filter(|e| qualifies(e)).map(|e| e.id).min()?;
+/// (world x of the arm's home) loses its attainable flag (section 4.3.5). A
+/// target found out of reach is not taken, and excludes nothing.
+pub fn exclude_zone(reg: &mut Register, target: u64, arm_x: f64, zone: [f64; 3]) {
     for e in &mut reg.entries {
         let dx = e.base[0] - arm_x;
         if e.id != target && (0.0..=zone[0]).contains(&dx) && e.base[1].abs() <= zone[1] / 2.0 {
             e.attainable = false;
         }
     }
-    Some(target)
 }
 
 /// One harvest cycle, planned: starting at time offset `tau` with the
@@ -339,11 +343,16 @@ mod tests {
             e.confirmed = true;
         }
         let zone = exclusion_zone(0.5, 2.0, 1.0, 0.6, 0.3); // 1.0 m ahead
-        assert_eq!(select_thesis(&mut r, 1.0, zone), Some(2));
+        assert_eq!(select_thesis(&r), Some(2));
+        assert!(
+            r.get(3).unwrap().attainable,
+            "nothing is excluded before the target is taken"
+        );
+        exclude_zone(&mut r, 2, 1.0, zone);
         assert!(!r.get(3).unwrap().attainable);
         assert!(r.get(4).unwrap().attainable && r.get(2).unwrap().attainable);
         // Next cycle: 2 harvested, 3 excluded, so 4.
         r.get_mut(2).unwrap().harvested = true;
-        assert_eq!(select_thesis(&mut r, 2.5, zone), Some(4));
+        assert_eq!(select_thesis(&r), Some(4));
     }
 }
