@@ -185,13 +185,14 @@ fn genicam_camera_killed_mid_run_is_reported_reopened_and_its_frames_counted_los
         let t = Instant::now();
         std::thread::sleep(Duration::from_secs(4));
         let again = FakeCamera::start("AVT3");
-        outage_tx.send(t.elapsed().as_secs_f64()).unwrap();
+        let gone = t.elapsed().as_secs_f64();
         let r = run.join().unwrap();
+        outage_tx.send((gone, t.elapsed().as_secs_f64())).unwrap();
         drop(again);
         r
     });
     let r = report.unwrap();
-    let outage = outage_rx.recv().unwrap();
+    let (gone, to_end) = outage_rx.recv().unwrap();
     assert_eq!(r.frames, 120, "the stream resumed: {r:?}");
     assert!(
         r.source_errors >= 2,
@@ -203,16 +204,22 @@ fn genicam_camera_killed_mid_run_is_reported_reopened_and_its_frames_counted_los
     assert!(c["disconnects"].as_u64().unwrap() >= 1, "{c}");
     assert!(c["reconnects"].as_u64().unwrap() >= 1, "{c}");
     assert!(c["reconnect_failures"].as_u64().unwrap() >= 1, "{c}");
-    // At 30 frames/s the camera was gone at least `outage` seconds.
-    let lost = c["lost"].as_u64().unwrap();
+    // The source's outage runs from the last frame before the kill to the
+    // first after reopening (which takes seconds on a loaded machine): at
+    // least the time the camera was gone, at most the time to the run's end.
+    let outage = c["outage_s"].as_f64().unwrap();
     assert!(
-        lost as f64 >= 30.0 * outage - 2.0,
-        "lost {lost} over {outage:.2} s: {c}"
+        outage > gone - 0.1 && outage < to_end,
+        "outage {outage:.2} s, camera gone {gone:.2} s, run ended {to_end:.2} s after: {c}"
     );
+    // At 30 frames/s the outage's frames were lost (one frame's rounding);
+    // the consumer's own drops come on top.
+    let (lost, in_outage) = (c["lost"].as_u64().unwrap(), c["outage_lost"].as_u64().unwrap());
     assert!(
-        (lost as f64) < 30.0 * (outage + 3.0),
-        "lost {lost} over {outage:.2} s: {c}"
+        (in_outage as f64 - 30.0 * outage).abs() <= 2.0,
+        "{in_outage} lost over {outage:.2} s: {c}"
     );
+    assert!(lost >= in_outage, "{c}");
 }
 
 /// A depth camera and an RGB camera (a second fake camera, on 127.0.0.2:

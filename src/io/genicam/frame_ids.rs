@@ -16,6 +16,11 @@ pub struct FrameIds {
     /// Ids that went backwards within a connection (a camera that restarted
     /// its counter): the sequence goes on from there.
     pub restarts: u64,
+    /// Seconds without frames across reconnections, from the last frame
+    /// before each outage to the first after it (reopening included).
+    pub outage_s: f64,
+    /// The part of `lost` counted for those outages.
+    pub outage_lost: u64,
 }
 
 /// The largest 16-bit block id; the next one is 1.
@@ -61,12 +66,14 @@ impl FrameIds {
     /// a new count (a restarted camera numbers from its own start).
     pub fn reconnected(&mut self, gone_s: f64, fps: f64) {
         let missed = if gone_s.is_finite() && fps.is_finite() && gone_s > 0.0 && fps > 0.0 {
+            self.outage_s += gone_s;
             // The frame at each end arrived; those between did not.
             ((gone_s * fps).round() as u64).saturating_sub(1)
         } else {
             0
         };
         self.lost += missed;
+        self.outage_lost += missed;
         self.seq += missed;
         self.last_id = None;
     }
@@ -122,5 +129,10 @@ mod tests {
         assert_eq!(f.numbered(), 32);
         f.reconnected(f64::NAN, 30.0);
         assert_eq!(f.lost, 29);
+        f.reconnected(0.5, 30.0);
+        assert_eq!((f.lost, f.outage_s, f.outage_lost), (43, 1.5, 43));
+        f.see(9);
+        f.see(12);
+        assert_eq!((f.lost, f.outage_lost), (45, 43));
     }
 }

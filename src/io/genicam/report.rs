@@ -37,6 +37,12 @@ pub struct CameraReport {
     /// its frame ids (failed buffers and underruns leave gaps too), and the
     /// frames of its outages (their length at its frame rate).
     pub lost: u64,
+    /// Seconds the camera sent nothing across its outages, from the last
+    /// frame before each to the first after reopening it.
+    pub outage_s: f64,
+    /// The frames of `lost` counted for the outages (their length at the
+    /// frame rate); the rest are gaps in the frame ids.
+    pub outage_lost: u64,
     /// Times the camera was lost, and reopened.
     pub disconnects: u64,
     pub reconnects: u64,

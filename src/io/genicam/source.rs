@@ -324,6 +324,8 @@ impl GenicamSource {
         }
         (r.completed, r.failed, r.underruns) = (a, b, u);
         r.lost = self.ids.lost;
+        r.outage_s = self.ids.outage_s;
+        r.outage_lost = self.ids.outage_lost;
         r.numbered = self.ids.numbered();
         r.sync = self.sync.as_ref().map(|s| s.stats.clone());
         r
