@@ -24,7 +24,7 @@ use crate::track::arm::{Arm, ArmConfig};
 use crate::track::fragments::{fragments, Footprint};
 use crate::track::motion::MotionController;
 use crate::track::mount_estimate::{MountEstimate, MountTracking};
-use crate::track::register::{Detection, Entry, Register, RegisterConfig};
+use crate::track::register::{Detection, Entry, Measure, Register, RegisterConfig};
 use crate::track::slip_estimate::{SlipEstimate, SlipTracking};
 
 /// The `[engine]` section: the run loop's own settings.
@@ -581,7 +581,11 @@ fn register_spears(
         .zip(&fragment)
         .filter(|(_, &f)| !f)
         .map(|((m, &base), _)| {
-            let length = (!top_hidden(m.top)).then_some(m.length);
+            let measured = match register.cfg.measure {
+                Measure::Height => m.z_height,
+                Measure::Length => m.length,
+            };
+            let length = (!top_hidden(m.top)).then_some(measured);
             stats.hidden_tops += length.is_none() as u64;
             (base, length)
         })
@@ -651,6 +655,24 @@ mod tests {
                 assert!((e.base[0] - 1.003).abs() < 1e-9, "{:?}", e.base);
                 assert_eq!(e.lengths, vec![0.30]);
             }
+        }
+    }
+
+    #[test]
+    fn a_leaning_spear_is_judged_by_its_height_not_its_length() {
+        // 0.21 m tall, 0.26 m long: under h_t = 0.23 by height, over it by length.
+        let mut leaning = obs(1.0, 0.21);
+        leaning.length = 0.26;
+        for (measure, want, harvestable) in [(Measure::Height, 0.21, false), (Measure::Length, 0.26, true)] {
+            let mut reg = Register::new(RegisterConfig {
+                measure,
+                ..Default::default()
+            });
+            let mut stats = EngineStats::default();
+            register_spears(&mut reg, &mut stats, 0.3, &|p| p, &|_| false, &[leaning]);
+            let e = &reg.entries[0];
+            assert_eq!(e.lengths, vec![want], "{measure:?}");
+            assert_eq!(reg.cfg.harvestable(&e.lengths), harvestable, "{measure:?}");
         }
     }
 

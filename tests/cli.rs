@@ -376,7 +376,9 @@ fn clustering_at_any_tolerance_finishes_at_once() {
                 assert_eq!(sizes.len(), 1, "{backend}: one cluster of everything: {v}");
                 assert_eq!(sizes[0], v["points_after_plane"], "{backend}: {v}");
             }
-            assert!(secs < 10.0, "{backend} κr {tol}: {secs:.1} s");
+            // Seconds alone on 2 cores; the bound leaves room for a loaded
+            // machine and still fails the quadratic minute.
+            assert!(secs < 30.0, "{backend} κr {tol}: {secs:.1} s");
         }
     }
 }

@@ -29,7 +29,8 @@ pub struct RegisterConfig {
     /// T_R(V) = max(1, round(t_r x t_r_speed / V)), as the thesis lowered it
     /// by hand for 0.7 m/s (lines ~7705, ~7988), m/s (default 0.3; 0: T_R fixed).
     pub t_r_speed: f64,
-    /// h_t: harvestable when the mean length is at least this, metres (default 0.23, line ~1760).
+    /// h_t: harvestable when the mean length (by default the median height,
+    /// `measure`, `length_rule`) is at least this, metres (default 0.23, line ~1760).
     pub h_t: f64,
     /// One frame's detections are associated together and an entry takes at
     /// most one of them (default true; false: the thesis' one detection at a
@@ -77,6 +78,21 @@ pub struct RegisterConfig {
     /// `docs/experiments.md`, "The harvest test's length rule" and
     /// "Broken spears").
     pub length_quantile: f64,
+    /// What each detection measures against h_t: "height" (default: its
+    /// top's height above the soil plane, the harvest criterion of the
+    /// thesis' line ~249 and of its laser planes at 230 mm, line ~1760) or
+    /// "length" (base to top, the thesis' length list). A leaning spear
+    /// is longer than it is tall: by length, short leaning spears read
+    /// harvestable (`docs/experiments.md`, "Height, not length").
+    pub measure: Measure,
+}
+
+/// See [`RegisterConfig::measure`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum Measure {
+    Height,
+    Length,
 }
 
 /// See [`RegisterConfig::length_rule`].
@@ -140,6 +156,7 @@ impl Default for RegisterConfig {
             rate_range: 2.0,
             length_rule: LengthRule::Quantile,
             length_quantile: 0.5,
+            measure: Measure::Height,
         }
     }
 }
