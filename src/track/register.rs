@@ -29,8 +29,8 @@ pub struct RegisterConfig {
     /// T_R(V) = max(1, round(t_r x t_r_speed / V)), as the thesis lowered it
     /// by hand for 0.7 m/s (lines ~7705, ~7988), m/s (default 0.3; 0: T_R fixed).
     pub t_r_speed: f64,
-    /// h_t: harvestable when the mean length (by default the median height,
-    /// `measure`, `length_rule`) is at least this, metres (default 0.23, line ~1760).
+    /// h_t: harvestable when the mean length (by default the median,
+    /// `length_rule`; or height, `measure`) is at least this, metres (default 0.23, line ~1760).
     pub h_t: f64,
     /// One frame's detections are associated together and an entry takes at
     /// most one of them (default true; false: the thesis' one detection at a
@@ -78,12 +78,14 @@ pub struct RegisterConfig {
     /// `docs/experiments.md`, "The harvest test's length rule" and
     /// "Broken spears").
     pub length_quantile: f64,
-    /// What each detection measures against h_t: "height" (default: its
-    /// top's height above the soil plane, the harvest criterion of the
-    /// thesis' line ~249 and of its laser planes at 230 mm, line ~1760) or
-    /// "length" (base to top, the thesis' length list). A leaning spear
-    /// is longer than it is tall: by length, short leaning spears read
-    /// harvestable (`docs/experiments.md`, "Height, not length").
+    /// What each detection measures against h_t: "length" (default: base
+    /// to top, the thesis' length list) or "height" (its top's height
+    /// above the soil plane, the harvest criterion of the thesis' line
+    /// ~249 and of its laser planes at 230 mm, line ~1760). A leaning spear
+    /// is longer than it is tall, so by length short leaning spears read
+    /// harvestable; by height, at constant speed fewer do, but under
+    /// ground-speed regulation more eligible spears read short
+    /// (`docs/experiments.md`, "Height or length").
     pub measure: Measure,
 }
 
@@ -156,7 +158,7 @@ impl Default for RegisterConfig {
             rate_range: 2.0,
             length_rule: LengthRule::Quantile,
             length_quantile: 0.5,
-            measure: Measure::Height,
+            measure: Measure::Length,
         }
     }
 }
