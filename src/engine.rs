@@ -24,7 +24,7 @@ use crate::track::arm::{Arm, ArmConfig};
 use crate::track::fragments::{fragments, Footprint};
 use crate::track::motion::MotionController;
 use crate::track::mount_estimate::{MountEstimate, MountTracking};
-use crate::track::register::{Detection, Entry, Measure, Register, RegisterConfig};
+use crate::track::register::{Detection, Entry, Register, RegisterConfig};
 use crate::track::slip_estimate::{SlipEstimate, SlipTracking};
 
 /// The `[engine]` section: the run loop's own settings.
@@ -581,11 +581,7 @@ fn register_spears(
         .zip(&fragment)
         .filter(|(_, &f)| !f)
         .map(|((m, &base), _)| {
-            let measured = match register.cfg.measure {
-                Measure::Height => m.z_height,
-                Measure::Length => m.length,
-            };
-            let length = (!top_hidden(m.top)).then_some(measured);
+            let length = (!top_hidden(m.top)).then_some(register.cfg.measured(m.length, m.z_height));
             stats.hidden_tops += length.is_none() as u64;
             (base, length)
         })
@@ -660,6 +656,7 @@ mod tests {
 
     #[test]
     fn a_leaning_spear_is_judged_by_its_height_not_its_length() {
+        use crate::track::register::Measure;
         // 0.21 m tall, 0.26 m long: under h_t = 0.23 by height, over it by length.
         let mut leaning = obs(1.0, 0.21);
         leaning.length = 0.26;

@@ -126,6 +126,14 @@ impl RegisterConfig {
         detections > t_r && detections as f64 >= self.min_rate * seen as f64
     }
 
+    /// What a detection of this length and height measures against h_t (`measure`).
+    pub fn measured(&self, length: f64, height: f64) -> f64 {
+        match self.measure {
+            Measure::Height => height,
+            Measure::Length => length,
+        }
+    }
+
     /// Is an entry with these measured lengths harvestable (none measured: not yet)?
     pub fn harvestable(&self, lengths: &[f64]) -> bool {
         if lengths.is_empty() {
