@@ -655,7 +655,7 @@ mod tests {
     }
 
     #[test]
-    fn a_leaning_spear_is_judged_by_its_height_not_its_length() {
+    fn a_leaning_spear_reads_tall_by_length_and_short_by_height() {
         use crate::track::register::Measure;
         // 0.21 m tall, 0.26 m long: under h_t = 0.23 by height, over it by length.
         let mut leaning = obs(1.0, 0.21);
