@@ -82,10 +82,8 @@ pub struct RegisterConfig {
     /// to top, the thesis' length list) or "height" (its top's height
     /// above the soil plane, the harvest criterion of the thesis' line
     /// ~249 and of its laser planes at 230 mm, line ~1760). A leaning spear
-    /// is longer than it is tall, so by length short leaning spears read
-    /// harvestable; by height, at constant speed fewer do, but under
-    /// ground-speed regulation more eligible spears read short
-    /// (`docs/experiments.md`, "Height or length").
+    /// is longer than it is tall. What each trades: `docs/experiments.md`,
+    /// "Height or length".
     pub measure: Measure,
 }
 
